@@ -1,0 +1,132 @@
+"""The one robot interface skills and controllers are written against; backends adapt an engine to it.
+
+Conventions (the same on every engine):
+- SI units; world frame z up, origin on the table surface below the arm base.
+- Quaternions are (w, x, y, z), scalar first.
+- The end effector (TCP) is the centre of the peg's tip face; its frame is the flange frame
+  moved along the flange z axis, so z points out of the peg.
+- Twists and Jacobians are [linear; angular] (linear rows first), in the world frame, at the TCP.
+- Wrenches are [force; torque] in the world frame, torques about the TCP.
+
+Why a state buffer: the controller runs at 500 Hz and must not allocate or call back into the
+engine piecemeal. A backend fills one preallocated `RobotState` in place after every control
+period; the controller reads it directly. Everything slower (object poses, contact wrench)
+is a method, called at the tree rate.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from backends.scene import EpisodeSetup, SceneDescription
+
+
+class RobotState:
+    """Arm state at the current simulated time, as views into one contiguous float64 buffer.
+
+    Layout (n = number of arm joints): q[n], dq[n], jacobian[6, n], mass_matrix[n, n],
+    bias[n] (gravity + Coriolis/centrifugal torques), tcp_position[3], tcp_rotation[3, 3]
+    (columns are the TCP axes in world), tcp_twist[6].
+    """
+
+    def __init__(self, n_joints: int) -> None:
+        n = n_joints
+        self.n_joints = n
+        sizes = (n, n, 6 * n, n * n, n, 3, 9, 6)
+        self.buffer = np.zeros(sum(sizes))
+        offsets = np.cumsum((0,) + sizes)
+        views = [self.buffer[a:b] for a, b in zip(offsets[:-1], offsets[1:], strict=True)]
+        self.q, self.dq = views[0], views[1]
+        self.jacobian = views[2].reshape(6, n)
+        self.mass_matrix = views[3].reshape(n, n)
+        self.bias = views[4]
+        self.tcp_position = views[5]
+        self.tcp_rotation = views[6].reshape(3, 3)
+        self.tcp_twist = views[7]
+
+    def tcp_quaternion(self) -> np.ndarray:
+        """TCP orientation as (w, x, y, z)."""
+        return rotation_to_quaternion(self.tcp_rotation)
+
+
+def rotation_to_quaternion(rotation: np.ndarray) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) with w >= 0 of a 3x3 rotation matrix (Shepperd's method)."""
+    m = rotation
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    if trace > 0:
+        s = 2.0 * np.sqrt(trace + 1.0)
+        quat = np.array([0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s])
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        quat = np.array([(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s])
+    elif m[1, 1] > m[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        quat = np.array([(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s])
+    else:
+        s = 2.0 * np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        quat = np.array([(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s])
+    return quat if quat[0] >= 0 else -quat
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A position and a (w, x, y, z) quaternion in the world frame."""
+
+    position: np.ndarray
+    quaternion: np.ndarray
+
+
+class RobotBackend(ABC):
+    """A physics engine seen through the robot interface. Holds no skill logic."""
+
+    #: registry name, e.g. "mujoco"
+    name: str = ""
+
+    def __init__(self, scene: SceneDescription, physics_dt: float) -> None:
+        self.scene = scene
+        self.physics_dt = physics_dt
+        self.state = RobotState(n_joints=7)
+
+    @staticmethod
+    @abstractmethod
+    def engine_version() -> str:
+        """Version string of the engine, for reports."""
+
+    @abstractmethod
+    def reset(self, setup: EpisodeSetup) -> None:
+        """Place the box and the arm as `setup` says, zero velocities and time, fill `state`."""
+
+    @abstractmethod
+    def advance(self, joint_torques: np.ndarray, physics_steps: int) -> None:
+        """Hold `joint_torques` (N m) for `physics_steps` physics steps, then refresh `state`."""
+
+    @abstractmethod
+    def replay(self, joint_torques: np.ndarray, physics_steps: int) -> None:
+        """As `advance`, but without refreshing `state`: physics alone, for speed measurements."""
+
+    @property
+    @abstractmethod
+    def time(self) -> float:
+        """Simulated seconds since reset."""
+
+    @abstractmethod
+    def object_pose(self, name: str) -> Pose:
+        """Pose of a scene object ("box", "peg" or an obstacle's name)."""
+
+    @abstractmethod
+    def peg_contact_wrench(self) -> np.ndarray:
+        """Wrench [force; torque] (N, N m) the environment exerts on the peg now, about the TCP."""
+
+    @property
+    def joint_positions(self) -> np.ndarray:
+        return self.state.q
+
+    @property
+    def joint_velocities(self) -> np.ndarray:
+        return self.state.dq
+
+    def tcp_pose(self) -> Pose:
+        return Pose(self.state.tcp_position.copy(), self.state.tcp_quaternion())

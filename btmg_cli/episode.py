@@ -1,0 +1,164 @@
+"""One rollout: a scenario's tree on a backend with one parameter set and one seed.
+
+The seed draws the domain randomization (box x/y offset from a truncated Gaussian, one of the
+start configurations) from its own numpy Generator, so the same (scenario, backend,
+parameters, seed) gives a bit-identical result, and every backend meets the same boxes.
+
+Loop: the tree ticks at the tree rate; between ticks the controller runs its control periods,
+each holding its torques for the physics steps of one period. Objectives are sampled after
+every tree period (see `objectives.py`). After the tree succeeds it is no longer ticked: the
+controller keeps holding and the episode runs to its end, so an early success earns more.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from backends import make_backend
+from backends.robot_interface import RobotBackend
+from backends.scene import EpisodeSetup, SceneDescription
+from btmg_cli.objectives import ObjectiveAccumulator
+from btmg_cli.scenarios import Scenario
+from skills.behavior_tree import BehaviorTree, Status
+from skills.controller import CartesianImpedanceController, ControllerSettings
+from skills.motion_nodes import insertion_depth, lateral_error
+from skills.registry import SKILLS
+
+DIVERGED_DISTANCE = 3.0  # m from the base: the simulation blew up
+
+
+def draw_setup(scenario: Scenario, seed: int) -> EpisodeSetup:
+    """The randomization of episode `seed`: box offset (truncated Gaussian) and start configuration."""
+    rng = np.random.default_rng(seed)
+    r = scenario.randomization
+    limit = r.box_offset_truncation * r.box_offset_sigma
+    offset = [0.0, 0.0]
+    for axis in range(2):
+        value = rng.normal(0.0, r.box_offset_sigma) if r.box_offset_sigma > 0 else 0.0
+        while abs(value) > limit:
+            value = rng.normal(0.0, r.box_offset_sigma)
+        offset[axis] = float(value)
+    start = int(r.start_configurations[rng.integers(len(r.start_configurations))])
+    return EpisodeSetup(box_offset=(offset[0], offset[1]), start_configuration=start)
+
+
+@dataclass
+class EpisodeResult:
+    scenario: str
+    backend: str
+    seed: int
+    parameters: dict[str, float]
+    box_offset: tuple[float, float]
+    start_configuration: int
+    success: bool
+    time_to_success: float | None  # s
+    insertion_depth: float  # m below the box top at the end (negative: above)
+    max_insertion_depth: float  # m
+    contact_force_integral: float  # N s, of |Fx|+|Fy|+|Fz| measured on the peg
+    commanded_force_integral: float  # N s, of the superimposed wrench's force
+    max_contact_force: float  # N, largest |F| sample
+    final_goal_distance: float  # m, peg tip to the bottom of the (real) hole
+    insertion_reward: float
+    force_objective: float
+    failure_reason: str | None
+    tree_status: str
+    simulated_time: float  # s
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+class EpisodeRunner:
+    """Keeps one backend and controller for many episodes of a scenario (models are built once)."""
+
+    def __init__(self, scenario: Scenario, backend_name: str, scene: SceneDescription | None = None) -> None:
+        self.scenario = scenario
+        self.scene = scene or SceneDescription()
+        self.timing = scenario.timing
+        self.robot: RobotBackend = make_backend(backend_name, self.scene, self.timing.physics_dt)
+        self.controller = CartesianImpedanceController(
+            self.robot.state, self.timing.controller_dt, ControllerSettings()
+        )
+        self.skill = SKILLS[scenario.skill]
+        self.tree: BehaviorTree | None = None
+
+    def build_tree(self, parameters: dict[str, float]) -> BehaviorTree:
+        root = self.skill.build(self.controller, self.robot, parameters, self.scenario.insertion_depth)
+        return BehaviorTree(root, now=lambda: self.robot.time)
+
+    def run(self, seed: int, parameters: dict[str, float] | None = None) -> EpisodeResult:
+        scenario, robot, controller, timing = self.scenario, self.robot, self.controller, self.timing
+        params = dict(scenario.parameters if parameters is None else parameters)
+        setup = draw_setup(scenario, seed)
+        robot.reset(setup)
+        controller.reset()
+        self.tree = tree = self.build_tree(params)
+        goal = setup.hole_goal(self.scene)
+        objectives = ObjectiveAccumulator(scenario.objectives, timing.tree_dt)
+        ticks = int(round(scenario.episode_duration * timing.tree_rate))
+        periods = timing.control_steps_per_tick
+        substeps = timing.physics_steps_per_control
+        step, advance, state = controller.step, robot.advance, robot.state
+        status = Status.RUNNING
+        time_to_success: float | None = None
+        max_depth = -math.inf
+        failure: str | None = None
+        for _ in range(ticks):
+            if status is Status.RUNNING:
+                status = tree.tick()
+                if status is Status.SUCCESS:
+                    time_to_success = robot.time
+            for _ in range(periods):
+                advance(step(), substeps)
+            if not np.isfinite(state.buffer).all() or np.linalg.norm(state.tcp_position) > DIVERGED_DISTANCE:
+                failure = f"simulation diverged at t = {robot.time:.2f} s"
+                break
+            depth = insertion_depth(robot)
+            max_depth = max(max_depth, depth)
+            objectives.sample(
+                succeeded=time_to_success is not None,
+                tip_to_goal=float(np.linalg.norm(state.tcp_position - goal)),
+                contact_wrench=robot.peg_contact_wrench(),
+                commanded_wrench=controller.wrench,
+            )
+        success = time_to_success is not None and failure is None
+        depth = insertion_depth(robot)
+        if not success and failure is None:
+            failure = _why_not_inserted(robot, status, depth, scenario.insertion_depth)
+        return EpisodeResult(
+            scenario=scenario.name,
+            backend=robot.name,
+            seed=seed,
+            parameters=params,
+            box_offset=setup.box_offset,
+            start_configuration=setup.start_configuration,
+            success=success,
+            time_to_success=time_to_success,
+            insertion_depth=depth,
+            max_insertion_depth=max_depth,
+            contact_force_integral=objectives.contact_force_integral,
+            commanded_force_integral=objectives.commanded_force_integral,
+            max_contact_force=objectives.max_contact_force,
+            final_goal_distance=float(np.linalg.norm(state.tcp_position - goal)),
+            insertion_reward=objectives.insertion_reward,
+            force_objective=objectives.force_objective,
+            failure_reason=failure,
+            tree_status=status.name,
+            simulated_time=robot.time,
+        )
+
+
+def _why_not_inserted(robot: RobotBackend, status: Status, depth: float, required: float) -> str:
+    if status is Status.FAILURE:
+        return "the tree failed"
+    lateral = lateral_error(robot)
+    where = f"tip {abs(depth) * 1000:.1f} mm {'below' if depth >= 0 else 'above'} the box top"
+    return (
+        f"not inserted within the episode: {where}, {lateral * 1000:.1f} mm from the hole axis"
+        f" (needs {required * 1000:.0f} mm deep)"
+    )

@@ -1,0 +1,737 @@
+"""Behavior-tree engine whose action leaves drive a Cartesian impedance controller.
+
+Node names follow BehaviorTree.CPP so that a reader never has to guess whether a composite
+remembers its progress: ``ReactiveSequence`` / ``ReactiveFallback`` re-evaluate every child
+from the first one on every tick, ``SequenceWithMemory`` / ``FallbackWithMemory`` resume from
+the child that was running.
+
+The one rule this engine exists to enforce
+------------------------------------------
+Two motion generators must never command the controller at the same time. Every action leaf
+is a potential motion generator, so outside of an explicit ``Parallel`` at most one action may
+be RUNNING, and an action may only be started or ticked once the previously running one has
+been halted (its ``on_halt`` has stopped its motion).
+
+BehaviorTree.CPP users keep hitting the opposite order: a reactive sequence whose condition
+flips ticks (and thereby starts) the next action first, and halts the formerly running one
+only afterwards, so for one control cycle both command the robot. Here the reactive
+composites remember the index of their running child and, *before* ticking any child that is
+not instantaneous and is not that running child, halt the running child. Instantaneous
+subtrees (conditions, and composites/decorators made only of conditions) cannot command
+anything, so they are ticked every tick in front of the running child without halting it;
+that is what reactivity means. When a composite returns SUCCESS or FAILURE, or is itself
+halted, it halts its running children first, so a finished or halted node never leaves a
+RUNNING descendant behind.
+
+Time is simulated: nodes read ``context.now()``, supplied by whoever owns the tree.
+"""
+
+from __future__ import annotations
+
+import enum
+import io
+import math
+import numbers
+import operator
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from rich.console import Console
+from rich.text import Text
+from rich.tree import Tree
+
+__all__ = [
+    "Action",
+    "ActionFunction",
+    "BehaviorTree",
+    "Blackboard",
+    "Composite",
+    "Condition",
+    "ConditionFunction",
+    "Decorator",
+    "FallbackWithMemory",
+    "ForceFailure",
+    "ForceSuccess",
+    "Inverter",
+    "Node",
+    "Parallel",
+    "ReactiveFallback",
+    "ReactiveSequence",
+    "Retry",
+    "SequenceWithMemory",
+    "Status",
+    "Timeout",
+    "TreeContext",
+    "render",
+    "render_text",
+    "walk",
+]
+
+
+class Status(enum.Enum):
+    """Result of a tick. IDLE means not ticked since the last reset or halt."""
+
+    SUCCESS = "SUCCESS"
+    FAILURE = "FAILURE"
+    RUNNING = "RUNNING"
+    IDLE = "IDLE"
+
+
+_TICK_RESULTS = (Status.SUCCESS, Status.FAILURE, Status.RUNNING)
+
+
+class Blackboard:
+    """Key/value store shared by the nodes of one tree.
+
+    Reading a missing key is an error rather than ``None``: a typo in a key name should stop
+    the tree, not silently feed a default into the controller.
+    """
+
+    def __init__(self, initial: Mapping[str, Any] | None = None) -> None:
+        self._data: dict[str, Any] = dict(initial) if initial is not None else {}
+
+    def get(self, key: str) -> Any:
+        try:
+            return self._data[key]
+        except KeyError:
+            known = ", ".join(repr(k) for k in sorted(self._data)) or "none"
+            raise KeyError(f"blackboard has no key {key!r}; known keys: {known}") from None
+
+    def set(self, key: str, value: Any) -> None:
+        self._data[key] = value
+
+    def keys(self) -> list[str]:
+        return sorted(self._data)
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._data
+
+    def __repr__(self) -> str:
+        return f"Blackboard({self._data!r})"
+
+
+@dataclass
+class TreeContext:
+    """What every node of one tree shares: its blackboard and the simulated clock."""
+
+    blackboard: Blackboard
+    now: Callable[[], float]
+
+
+class Node(ABC):
+    """Base of all nodes: status bookkeeping shared by leaves, composites and decorators.
+
+    Subclasses implement ``_evaluate`` (one tick's work) and, if they can be RUNNING,
+    ``_stop`` (what halting means for them). ``tick`` and ``halt`` keep ``status`` and
+    ``halted`` consistent so subclasses cannot forget to.
+    """
+
+    #: Blackboard keys this node reads / writes; checked by ``BehaviorTree`` at construction.
+    blackboard_reads: tuple[str, ...] = ()
+    blackboard_writes: tuple[str, ...] = ()
+
+    def __init__(self, name: str, children: Iterable[Node] = ()) -> None:
+        if not isinstance(name, str):
+            raise TypeError(f"node name must be a str, got {name!r}")
+        self.name = name
+        self.status = Status.IDLE
+        self.halted = False
+        self.children: list[Node] = list(children)
+        for child in self.children:
+            if not isinstance(child, Node):
+                raise TypeError(f"{self._label()}: child {child!r} is not a Node")
+        self.context: TreeContext | None = None
+
+    def _label(self) -> str:
+        return f"{self.name!r} [{type(self).__name__}]"
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.name!r}, status={self.status.name})"
+
+    def setup(self, context: TreeContext) -> None:
+        """Attach the tree's context; called once by ``BehaviorTree`` before the first tick."""
+        self.context = context
+        for child in self.children:
+            child.setup(context)
+
+    @property
+    def blackboard(self) -> Blackboard:
+        return self._require_context().blackboard
+
+    def _require_context(self) -> TreeContext:
+        if self.context is None:
+            raise RuntimeError(
+                f"node {self._label()} has no context; wrap the root in BehaviorTree "
+                "(or call setup) before ticking"
+            )
+        return self.context
+
+    def tick(self) -> Status:
+        """Tick once, record and return the result (``status``) and clear ``halted``."""
+        status = self._evaluate()
+        if status not in _TICK_RESULTS:
+            raise ValueError(
+                f"node {self._label()} returned {status!r} from a tick; "
+                "expected Status.SUCCESS, FAILURE or RUNNING"
+            )
+        self.status = status
+        self.halted = False
+        return status
+
+    def halt(self) -> None:
+        """Interrupt a RUNNING node (stopping any motion it commands); no-op otherwise."""
+        if self.status is not Status.RUNNING:
+            return
+        self._stop()
+        self.status = Status.IDLE
+        self.halted = True
+
+    def reset(self) -> None:
+        """Return the subtree to IDLE for a new episode without calling ``on_halt``.
+
+        Use ``halt()`` first if anything may still be running (``BehaviorTree.reset`` does).
+        """
+        self.status = Status.IDLE
+        self.halted = False
+        self._clear_memory()
+        for child in self.children:
+            child.reset()
+
+    @property
+    def is_instantaneous(self) -> bool:
+        """True if this subtree finishes within one tick and commands nothing.
+
+        The default is conservative: a leaf that is neither Action nor Condition may command.
+        """
+        return bool(self.children) and all(child.is_instantaneous for child in self.children)
+
+    @abstractmethod
+    def _evaluate(self) -> Status:
+        """Do one tick's work and return SUCCESS, FAILURE or RUNNING."""
+
+    def _stop(self) -> None:
+        """Halt hook, called only while RUNNING: composites/decorators halt running children."""
+        for child in self.children:
+            child.halt()
+        self._clear_memory()
+
+    def _clear_memory(self) -> None:
+        """Forget per-run progress (running index, attempt counters, start times)."""
+
+
+# --------------------------------------------------------------------------- leaves
+
+
+class Action(Node):
+    """Leaf that may run over several ticks and command the controller.
+
+    Lifecycle: ``on_start`` when ticked while not RUNNING (a fresh start, also after it
+    finished or was halted), then ``on_tick`` on every tick; ``on_halt`` when interrupted
+    while RUNNING, where a motion generator must stop commanding.
+    """
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+
+    def on_start(self) -> None:
+        """Called before the first ``on_tick`` of each run."""
+
+    @abstractmethod
+    def on_tick(self) -> Status:
+        """Advance one tick; return SUCCESS, FAILURE or RUNNING."""
+
+    def on_halt(self) -> None:
+        """Called when the action is interrupted while RUNNING."""
+
+    @property
+    def is_instantaneous(self) -> bool:
+        return False
+
+    def _evaluate(self) -> Status:
+        if self.status is not Status.RUNNING:
+            self.on_start()
+        return self.on_tick()
+
+    def _stop(self) -> None:
+        self.on_halt()
+
+
+class Condition(Node):
+    """Leaf that checks something and never runs: SUCCESS if ``check()`` is true, else FAILURE.
+
+    Conditions must not command the controller; reactive composites rely on that to tick them
+    in front of a running action without halting it.
+    """
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+
+    @abstractmethod
+    def check(self) -> bool:
+        """Return whether the condition holds now."""
+
+    @property
+    def is_instantaneous(self) -> bool:
+        return True
+
+    def _evaluate(self) -> Status:
+        return Status.SUCCESS if self.check() else Status.FAILURE
+
+
+class ConditionFunction(Condition):
+    """Condition backed by a callable, for tests and simple trees."""
+
+    def __init__(self, name: str, fn: Callable[[], bool]) -> None:
+        super().__init__(name)
+        self.fn = fn
+
+    def check(self) -> bool:
+        return bool(self.fn())
+
+
+class ActionFunction(Action):
+    """Action backed by a callable returning the tick's status, for tests and simple trees.
+
+    Optional ``on_start`` / ``on_halt`` callables let a simple action stop its motion.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        fn: Callable[[], Status],
+        *,
+        on_start: Callable[[], None] | None = None,
+        on_halt: Callable[[], None] | None = None,
+    ) -> None:
+        super().__init__(name)
+        self.fn = fn
+        self._start_fn = on_start
+        self._halt_fn = on_halt
+
+    def on_start(self) -> None:
+        if self._start_fn is not None:
+            self._start_fn()
+
+    def on_tick(self) -> Status:
+        return self.fn()
+
+    def on_halt(self) -> None:
+        if self._halt_fn is not None:
+            self._halt_fn()
+
+
+# --------------------------------------------------------------------------- composites
+
+
+def _count_in(node: Node, label: str, value: object, high: int | None) -> int:
+    """Validate an integer parameter in 1..high (numpy ints accepted, bools and floats not)."""
+    try:
+        number = operator.index(value) if not isinstance(value, bool) else None
+    except TypeError:
+        number = None
+    if number is None or number < 1 or (high is not None and number > high):
+        bound = f"1..{high} (number of children)" if high is not None else ">= 1"
+        raise ValueError(f"{node._label()}: {label} must be an int in {bound}, got {value!r}")
+    return number
+
+
+class Composite(Node):
+    """Node with one or more children."""
+
+    def __init__(self, name: str, children: Iterable[Node]) -> None:
+        super().__init__(name, children)
+        if not self.children:
+            raise ValueError(f"{self._label()} needs at least one child")
+
+
+class _ReactiveComposite(Composite):
+    """Shared logic of ReactiveSequence / ReactiveFallback (see the module docstring).
+
+    ``_continue_on`` is the child result that moves on to the next child; any other finished
+    result is returned immediately; if every child yields ``_continue_on`` it is returned.
+    """
+
+    _continue_on: Status
+
+    def __init__(self, name: str, children: Iterable[Node]) -> None:
+        super().__init__(name, children)
+        self._running_index = -1
+        self._refresh_instantaneous()
+
+    def _refresh_instantaneous(self) -> None:
+        # Cached so the per-tick loop does not walk subtrees; refreshed in setup in case the
+        # children list was edited after construction.
+        self._instantaneous = tuple(child.is_instantaneous for child in self.children)
+
+    def setup(self, context: TreeContext) -> None:
+        super().setup(context)
+        self._refresh_instantaneous()
+
+    def _halt_running_child(self) -> None:
+        index = self._running_index
+        if index >= 0:
+            self._running_index = -1
+            self.children[index].halt()
+
+    def _evaluate(self) -> Status:
+        children = self.children
+        instantaneous = self._instantaneous
+        for i in range(len(children)):
+            running = self._running_index
+            if running >= 0 and running != i and not instantaneous[i]:
+                # Stop the old motion before anything else may command.
+                self._halt_running_child()
+            status = children[i].tick()
+            if status is Status.RUNNING:
+                if self._running_index != i:
+                    # Only reachable if an instantaneous child reports RUNNING: a composite
+                    # has at most one running child.
+                    self._halt_running_child()
+                    self._running_index = i
+                return Status.RUNNING
+            if self._running_index == i:
+                self._running_index = -1
+            if status is not self._continue_on:
+                self._halt_running_child()
+                return status
+        self._halt_running_child()
+        return self._continue_on
+
+    def _clear_memory(self) -> None:
+        self._running_index = -1
+
+
+class ReactiveSequence(_ReactiveComposite):
+    """Ticks children from the first on every tick: FAILURE at the first FAILURE, RUNNING at
+    the first RUNNING, SUCCESS if all succeed. Guard conditions placed first are re-checked
+    every tick while the action after them runs; if one fails, that action is halted."""
+
+    _continue_on = Status.SUCCESS
+
+
+class ReactiveFallback(_ReactiveComposite):
+    """Ticks children from the first on every tick: SUCCESS at the first SUCCESS, RUNNING at
+    the first RUNNING, FAILURE if all fail. A higher-priority child that succeeds (or starts
+    running) pre-empts a running lower-priority one, which is halted first."""
+
+    _continue_on = Status.FAILURE
+
+
+class _MemoryComposite(Composite):
+    """Shared logic of SequenceWithMemory / FallbackWithMemory: resume at the current child."""
+
+    _continue_on: Status
+
+    def __init__(self, name: str, children: Iterable[Node]) -> None:
+        super().__init__(name, children)
+        self._current = 0
+
+    def _evaluate(self) -> Status:
+        if self.status is not Status.RUNNING:
+            self._current = 0
+        children = self.children
+        count = len(children)
+        while self._current < count:
+            status = children[self._current].tick()
+            if status is Status.RUNNING:
+                return Status.RUNNING
+            if status is not self._continue_on:
+                self._current = 0
+                return status
+            self._current += 1
+        self._current = 0
+        return self._continue_on
+
+    def _clear_memory(self) -> None:
+        self._current = 0
+
+
+class SequenceWithMemory(_MemoryComposite):
+    """Runs children in order, resuming at the running child: children that succeeded are not
+    re-ticked until the sequence finishes or is halted. FAILURE at the first FAILURE."""
+
+    _continue_on = Status.SUCCESS
+
+
+class FallbackWithMemory(_MemoryComposite):
+    """Tries children in order, resuming at the running child: children that failed are not
+    re-ticked until the fallback finishes or is halted. SUCCESS at the first SUCCESS."""
+
+    _continue_on = Status.FAILURE
+
+
+class Parallel(Composite):
+    """Ticks every unfinished child each tick.
+
+    SUCCESS once ``success_threshold`` children succeeded, FAILURE once ``failure_threshold``
+    failed, or as soon as success has become impossible (fewer unfailed children than the
+    success threshold), so the node can never hang with all children finished. Thresholds are
+    checked after each child, so the tick stops at the deciding child. On finishing, children
+    still RUNNING are halted. Finished children are not re-ticked until the parallel finishes
+    or is halted. Unlike the other composites it deliberately runs several children at once:
+    put at most one motion generator in it.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        children: Iterable[Node],
+        success_threshold: int,
+        failure_threshold: int,
+    ) -> None:
+        super().__init__(name, children)
+        count = len(self.children)
+        self.success_threshold = _count_in(self, "success_threshold", success_threshold, count)
+        self.failure_threshold = _count_in(self, "failure_threshold", failure_threshold, count)
+
+    def _evaluate(self) -> Status:
+        fresh = self.status is not Status.RUNNING
+        count = len(self.children)
+        successes = 0
+        failures = 0
+        result = Status.RUNNING
+        for child in self.children:
+            status = child.status
+            if fresh or status is Status.RUNNING or status is Status.IDLE:
+                status = child.tick()
+            if status is Status.SUCCESS:
+                successes += 1
+            elif status is Status.FAILURE:
+                failures += 1
+            if successes >= self.success_threshold:
+                result = Status.SUCCESS
+                break
+            if failures >= self.failure_threshold or count - failures < self.success_threshold:
+                result = Status.FAILURE
+                break
+        if result is not Status.RUNNING:
+            for child in self.children:
+                child.halt()
+        return result
+
+
+# --------------------------------------------------------------------------- decorators
+
+
+class Decorator(Node):
+    """Node with exactly one child."""
+
+    def __init__(self, name: str, child: Node) -> None:
+        super().__init__(name, (child,))
+
+    @property
+    def child(self) -> Node:
+        return self.children[0]
+
+
+class Inverter(Decorator):
+    """Swaps SUCCESS and FAILURE; RUNNING passes through."""
+
+    def _evaluate(self) -> Status:
+        status = self.child.tick()
+        if status is Status.SUCCESS:
+            return Status.FAILURE
+        if status is Status.FAILURE:
+            return Status.SUCCESS
+        return status
+
+
+class ForceSuccess(Decorator):
+    """Turns FAILURE into SUCCESS; RUNNING passes through."""
+
+    def _evaluate(self) -> Status:
+        status = self.child.tick()
+        return Status.RUNNING if status is Status.RUNNING else Status.SUCCESS
+
+
+class ForceFailure(Decorator):
+    """Turns SUCCESS into FAILURE; RUNNING passes through."""
+
+    def _evaluate(self) -> Status:
+        status = self.child.tick()
+        return Status.RUNNING if status is Status.RUNNING else Status.FAILURE
+
+
+class Retry(Decorator):
+    """Restarts a failing child, up to ``attempts`` attempts in total.
+
+    When the child fails, the next attempt starts immediately within the same tick (as in
+    BehaviorTree.CPP's RetryNode), so there is no idle tick between attempts and a Retry around
+    a condition stays instantaneous. The failed child is not RUNNING, so restarting it cannot
+    overlap with anything. FAILURE after the last attempt fails; the count restarts whenever
+    the Retry finishes or is halted.
+    """
+
+    def __init__(self, name: str, child: Node, attempts: int) -> None:
+        super().__init__(name, child)
+        self.attempts = _count_in(self, "attempts", attempts, None)
+        self.failed_attempts = 0
+
+    def _evaluate(self) -> Status:
+        if self.status is not Status.RUNNING:
+            self.failed_attempts = 0
+        while True:
+            status = self.child.tick()
+            if status is not Status.FAILURE:
+                if status is Status.SUCCESS:
+                    self.failed_attempts = 0
+                return status
+            self.failed_attempts += 1
+            if self.failed_attempts >= self.attempts:
+                self.failed_attempts = 0
+                return Status.FAILURE
+
+    def _clear_memory(self) -> None:
+        self.failed_attempts = 0
+
+
+class Timeout(Decorator):
+    """Fails a child that is still RUNNING ``seconds`` after this decorator started running.
+
+    Time is ``context.now()`` (simulated). The deadline is checked before ticking the child:
+    once ``now - start >= seconds`` the child is halted without another tick and the
+    decorator returns FAILURE. A child that finishes earlier passes its result through.
+    """
+
+    def __init__(self, name: str, child: Node, seconds: float) -> None:
+        super().__init__(name, child)
+        # numbers.Real admits numpy floats but not strings (float("1") would accept those).
+        real = isinstance(seconds, numbers.Real) and not isinstance(seconds, bool)
+        value = float(seconds) if real else math.nan
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"{self._label()}: seconds must be a finite number > 0, got {seconds!r}")
+        self.seconds = value
+        self._start = 0.0
+
+    def _evaluate(self) -> Status:
+        now = self._require_context().now()
+        if self.status is not Status.RUNNING:
+            self._start = now
+        elif now - self._start >= self.seconds:
+            self.child.halt()
+            return Status.FAILURE
+        return self.child.tick()
+
+
+# --------------------------------------------------------------------------- tree
+
+
+def walk(root: Node) -> Iterator[Node]:
+    """Yield every node of the subtree in depth-first pre-order (children in order)."""
+    stack = [root]
+    while stack:
+        node = stack.pop()
+        yield node
+        stack.extend(reversed(node.children))
+
+
+def _no_clock() -> float:
+    raise RuntimeError(
+        "this tree has a time-dependent node (e.g. Timeout) but BehaviorTree was built "
+        "without now=...; pass the simulation clock"
+    )
+
+
+def _declared_keys(node: Node, attribute: str) -> tuple[str, ...]:
+    keys = getattr(node, attribute, ())
+    if isinstance(keys, str) or not all(isinstance(key, str) for key in keys):
+        raise TypeError(f"node {node._label()}: {attribute} must be a tuple of key names, got {keys!r}")
+    return tuple(keys)
+
+
+class BehaviorTree:
+    """Owns a root node, its blackboard and clock; validates the tree once at construction.
+
+    Checks: every node appears only once (a node has one status, hence one parent), and every
+    declared blackboard read is either pre-set or declared as written by some node.
+    """
+
+    def __init__(
+        self,
+        root: Node,
+        blackboard: Blackboard | None = None,
+        now: Callable[[], float] | None = None,
+    ) -> None:
+        if not isinstance(root, Node):
+            raise TypeError(f"root must be a Node, got {root!r}")
+        self.root = root
+        self.blackboard = blackboard if blackboard is not None else Blackboard()
+        self.context = TreeContext(blackboard=self.blackboard, now=now or _no_clock)
+        self.tick_count = 0
+        self._validate()
+        root.setup(self.context)
+
+    def _validate(self) -> None:
+        seen: set[int] = set()
+        nodes: list[Node] = []
+        for node in walk(self.root):
+            if id(node) in seen:
+                raise ValueError(
+                    f"node {node._label()} appears more than once in the tree; "
+                    "each node keeps its own status, so it can have only one parent"
+                )
+            seen.add(id(node))
+            nodes.append(node)
+        written = {key for node in nodes for key in _declared_keys(node, "blackboard_writes")}
+        for node in nodes:
+            for key in _declared_keys(node, "blackboard_reads"):
+                if key not in self.blackboard and key not in written:
+                    raise ValueError(
+                        f"node {node._label()} reads blackboard key {key!r}, which is neither "
+                        "set in the blackboard nor declared in any node's blackboard_writes"
+                    )
+
+    def tick(self) -> Status:
+        status = self.root.tick()
+        self.tick_count += 1
+        return status
+
+    def halt(self) -> None:
+        """Halt every running node (running actions get ``on_halt``)."""
+        self.root.halt()
+
+    def reset(self) -> None:
+        """Start a new episode: halt what is running, return all nodes to IDLE, zero the tick
+        count. The blackboard is kept (it holds the episode's parameters)."""
+        self.root.halt()
+        self.root.reset()
+        self.tick_count = 0
+
+
+# --------------------------------------------------------------------------- rendering
+
+_STATUS_STYLE = {
+    Status.SUCCESS: "green",
+    Status.FAILURE: "red",
+    Status.RUNNING: "yellow",
+    Status.IDLE: "dim",
+}
+
+
+def _node_label(node: Node) -> Text:
+    # Text, not markup: "[Type]" would otherwise be parsed as a rich style tag.
+    label = f"{node.name} [{type(node).__name__}]: {node.status.name}"
+    if node.halted:
+        label += " (halted)"
+    return Text(label, style=_STATUS_STYLE[node.status])
+
+
+def render(node: Node) -> Tree:
+    """Rich tree of the subtree: ``name [Type]: STATUS`` coloured by status."""
+    tree = Tree(_node_label(node))
+    stack = [(node, tree)]
+    while stack:
+        parent, branch = stack.pop()
+        for child in parent.children:
+            child_branch = branch.add(_node_label(child))
+            stack.append((child, child_branch))
+    return tree
+
+
+def render_text(node: Node) -> str:
+    """Plain-text rendering of ``render(node)``, e.g. for logs and tests."""
+    console = Console(file=io.StringIO(), width=120, color_system=None, record=True)
+    console.print(render(node))
+    return console.export_text()

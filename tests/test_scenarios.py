@@ -1,0 +1,585 @@
+"""Tests for btmg_cli.scenarios: loading, validating and overriding scenarios."""
+
+from __future__ import annotations
+
+import dataclasses
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from btmg_cli.scenarios import (
+    ObjectiveWeights,
+    Randomization,
+    Scenario,
+    ScenarioError,
+    Timing,
+    get_scenario,
+    load_scenarios,
+    parse_param_overrides,
+)
+from skills.parameters import ParameterSpec
+
+FORCE = ParameterSpec("force", "N", 0.0, 20.0, 4.0, "pushing force")
+RADIUS = ParameterSpec("radius", "m", 0.0, 0.07, 0.03, "spiral radius")
+VELOCITY = ParameterSpec("path_velocity", "m/s", 0.001, 0.1, 0.02, "path speed")
+SPECS = (FORCE, RADIUS, VELOCITY)
+REGISTRY = {"peg_insertion": SPECS}
+
+FILE = "scenarios.toml"
+
+MINIMAL = """
+[baseline]
+description = "PegInsertion only"
+skill = "peg_insertion"
+episode_duration = 18.0
+insertion_depth = 0.02
+min_inserts_for_success = 3
+evaluations = 5
+"""
+
+
+@pytest.fixture(autouse=True)
+def _in_tmp_path(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Load by relative name so messages read exactly as a user sees them.
+    monkeypatch.chdir(tmp_path)
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    (tmp_path / FILE).write_text(textwrap.dedent(text), encoding="utf-8")
+    return Path(FILE)
+
+
+def load(tmp_path: Path, text: str) -> dict[str, Scenario]:
+    return load_scenarios(write(tmp_path, text), REGISTRY)
+
+
+def error_of(tmp_path: Path, text: str) -> str:
+    with pytest.raises(ScenarioError) as info:
+        load(tmp_path, text)
+    message = str(info.value)
+    assert "\n" not in message, message
+    assert FILE in message, message
+    return message
+
+
+def with_line(base: str, table: str, line: str) -> str:
+    """`base` plus `line` appended inside `[baseline.<table>]` (or the scenario if '')."""
+    if table:
+        return base + f"\n[baseline.{table}]\n{line}\n"
+    lines = base.strip().splitlines()
+    return "\n".join([lines[0], line, *lines[1:]]) + "\n"
+
+
+def replace_line(base: str, key: str, line: str | None) -> str:
+    """`base` with the `key = ...` line replaced by `line` (or removed if None)."""
+    out = []
+    for current in base.splitlines():
+        if current.split("=")[0].strip() == key:
+            if line is not None:
+                out.append(line)
+        else:
+            out.append(current)
+    return "\n".join(out) + "\n"
+
+
+# ---------------------------------------------------------------------------------------
+# Valid files
+
+
+def test_minimal_scenario_loads_with_all_defaults_filled(tmp_path: Path) -> None:
+    path = write(tmp_path, MINIMAL)
+    scenarios = load_scenarios(path, REGISTRY)
+    assert list(scenarios) == ["baseline"]
+    s = scenarios["baseline"]
+    assert s.name == "baseline"
+    assert s.description == "PegInsertion only"
+    assert s.skill == "peg_insertion"
+    assert s.episode_duration == 18.0
+    assert s.insertion_depth == 0.02
+    assert s.min_inserts_for_success == 3
+    assert isinstance(s.min_inserts_for_success, int)
+    assert s.evaluations == 5
+    assert isinstance(s.evaluations, int)
+    assert s.parameters == {"force": 4.0, "radius": 0.03, "path_velocity": 0.02}
+    assert s.randomization == Randomization(0.008, 3.0, (0, 1, 2, 3, 4))
+    assert s.objectives == ObjectiveWeights(10.0, 50.0, 0.15, 10.0)
+    assert s.timing == Timing(1000.0, 500.0, 10.0)
+    assert s.source == str(path)
+
+
+def test_complete_scenario_loads_every_value(tmp_path: Path) -> None:
+    text = (
+        MINIMAL
+        + """
+[baseline.parameters]
+force = 8
+radius = 0.05
+
+[baseline.randomization]
+box_offset_sigma = 0.01
+box_offset_truncation = 2
+start_configurations = [4, 0, 2]
+
+[baseline.objectives]
+success_weight = 1.0
+goal_proximity_weight = 0
+box_distance_weight = 0.5
+force_weight = 2.5
+
+[baseline.timing]
+physics_rate = 2000
+controller_rate = 250.0
+tree_rate = 25.0
+
+[other]
+description = "second"
+skill = "peg_insertion"
+episode_duration = 600
+insertion_depth = 0.09
+min_inserts_for_success = 1
+evaluations = 1
+"""
+    )
+    scenarios = load(tmp_path, text)
+    assert list(scenarios) == ["baseline", "other"]
+    s = scenarios["baseline"]
+    # Declared but unset parameters take the default; TOML ints become floats.
+    assert s.parameters == {"force": 8.0, "radius": 0.05, "path_velocity": 0.02}
+    assert all(type(v) is float for v in s.parameters.values())
+    assert s.randomization == Randomization(0.01, 2.0, (4, 0, 2))
+    assert type(s.randomization.box_offset_truncation) is float
+    assert s.objectives == ObjectiveWeights(1.0, 0.0, 0.5, 2.5)
+    assert s.timing == Timing(2000.0, 250.0, 25.0)
+    assert type(s.timing.physics_rate) is float
+    assert s.timing.physics_steps_per_control == 8
+    assert s.timing.control_steps_per_tick == 10
+    assert s.timing.physics_dt == pytest.approx(0.0005)
+    assert s.timing.controller_dt == pytest.approx(0.004)
+    assert s.timing.tree_dt == pytest.approx(0.04)
+    other = scenarios["other"]
+    assert other.episode_duration == 600.0
+    assert type(other.episode_duration) is float
+    assert other.insertion_depth == 0.09
+
+
+def test_default_timing_ratios() -> None:
+    timing = Timing()
+    assert timing.physics_steps_per_control == 2
+    assert timing.control_steps_per_tick == 50
+    assert isinstance(timing.physics_steps_per_control, int)
+    assert isinstance(timing.control_steps_per_tick, int)
+    assert timing.tree_dt == pytest.approx(0.1)
+
+
+def test_non_integer_timing_rejected_when_built_directly() -> None:
+    with pytest.raises(ValueError):
+        Timing(1000.0, 300.0, 10.0)
+    with pytest.raises(ValueError):
+        Timing(1000.0, 500.0, 30.0)
+
+
+def test_dataclasses_are_frozen(tmp_path: Path) -> None:
+    s = load(tmp_path, MINIMAL)["baseline"]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.skill = "other"  # type: ignore[misc]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.timing.tree_rate = 1.0  # type: ignore[misc]
+
+
+# ---------------------------------------------------------------------------------------
+# File-level errors
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    path = tmp_path / FILE
+    with pytest.raises(ScenarioError) as info:
+        load_scenarios(path, REGISTRY)
+    assert str(info.value) == f"{path}: file not found"
+
+
+def test_toml_syntax_error_names_line_and_column(tmp_path: Path) -> None:
+    message = error_of(tmp_path, '[baseline]\ndescription = "x"\nskill = = 3\n')
+    assert "line 3" in message
+    assert "column" in message
+    assert "syntax" in message.lower()
+
+
+def test_toml_syntax_error_at_end_of_document(tmp_path: Path) -> None:
+    message = error_of(tmp_path, '[baseline]\ndescription = "unterminated\n')
+    assert "syntax" in message.lower()
+
+
+def test_duplicate_key_is_a_syntax_error(tmp_path: Path) -> None:
+    message = error_of(tmp_path, MINIMAL + 'skill = "peg_insertion"\n')
+    assert "syntax" in message.lower()
+
+
+def test_empty_file_rejected(tmp_path: Path) -> None:
+    message = error_of(tmp_path, "")
+    assert "at least one scenario" in message
+
+
+def test_top_level_value_must_be_a_table(tmp_path: Path) -> None:
+    message = error_of(tmp_path, "version = 3\n" + MINIMAL)
+    assert f"{FILE}: version: expected a table" in message
+    assert "got 3" in message
+
+
+def test_section_must_be_a_table(tmp_path: Path) -> None:
+    message = error_of(tmp_path, with_line(MINIMAL, "", "timing = 5"))
+    assert f"{FILE}: baseline.timing: expected a table, got 5" in message
+
+
+# ---------------------------------------------------------------------------------------
+# Unknown keys at every level
+
+
+@pytest.mark.parametrize(
+    ("table", "key", "expected"),
+    [
+        (
+            "",
+            "episode_length",
+            (
+                "description, skill, episode_duration, insertion_depth, "
+                "min_inserts_for_success, evaluations, parameters, randomization, "
+                "objectives, timing"
+            ),
+        ),
+        ("parameters", "foo", "force, radius, path_velocity"),
+        (
+            "randomization",
+            "sigma",
+            "box_offset_sigma, box_offset_truncation, start_configurations",
+        ),
+        (
+            "objectives",
+            "reward",
+            "success_weight, goal_proximity_weight, box_distance_weight, force_weight",
+        ),
+        ("timing", "sim_rate", "physics_rate, controller_rate, tree_rate"),
+    ],
+)
+def test_unknown_key(tmp_path: Path, table: str, key: str, expected: str) -> None:
+    message = error_of(tmp_path, with_line(MINIMAL, table, f"{key} = 1.0"))
+    dotted = ".".join(p for p in ("baseline", table, key) if p)
+    assert message == f"{FILE}: {dotted}: unknown key; expected one of {expected}"
+
+
+def test_unknown_key_in_nested_subtable(tmp_path: Path) -> None:
+    message = error_of(tmp_path, MINIMAL + "\n[baseline.timing.extra]\nx = 1\n")
+    assert f"{FILE}: baseline.timing.extra: unknown key" in message
+
+
+# ---------------------------------------------------------------------------------------
+# Required keys, skill
+
+
+@pytest.mark.parametrize(
+    ("key", "expectation"),
+    [
+        ("description", "a non-empty string"),
+        ("skill", "one of peg_insertion"),
+        ("episode_duration", "a number in (0, 600] s"),
+        ("insertion_depth", "a number in (0, 0.09] m"),
+        ("min_inserts_for_success", "an integer >= 1"),
+        ("evaluations", "an integer >= 1"),
+    ],
+)
+def test_missing_required_key(tmp_path: Path, key: str, expectation: str) -> None:
+    message = error_of(tmp_path, replace_line(MINIMAL, key, None))
+    assert f"{FILE}: baseline.{key}: missing required key" in message
+    assert expectation in message
+
+
+def test_unknown_skill(tmp_path: Path) -> None:
+    text = replace_line(MINIMAL, "skill", 'skill = "pick_and_place"')
+    message = error_of(tmp_path, text)
+    assert message == (
+        f'{FILE}: baseline.skill: expected one of peg_insertion, got the string "pick_and_place"'
+    )
+
+
+def test_unknown_skill_lists_every_registered_skill(tmp_path: Path) -> None:
+    path = write(tmp_path, replace_line(MINIMAL, "skill", 'skill = "nope"'))
+    registry = {"peg_insertion": SPECS, "spiral_search": (FORCE,)}
+    with pytest.raises(ScenarioError, match="expected one of peg_insertion, spiral_search"):
+        load_scenarios(path, registry)
+
+
+def test_empty_description_rejected(tmp_path: Path) -> None:
+    message = error_of(tmp_path, replace_line(MINIMAL, "description", 'description = "  "'))
+    assert f"{FILE}: baseline.description: expected a non-empty string" in message
+
+
+def test_parameters_validated_against_the_scenarios_own_skill(tmp_path: Path) -> None:
+    registry = {"peg_insertion": SPECS, "push": (FORCE,)}
+    text = replace_line(MINIMAL, "skill", 'skill = "push"')
+    path = write(tmp_path, with_line(text, "parameters", "radius = 0.01"))
+    with pytest.raises(ScenarioError) as info:
+        load_scenarios(path, registry)
+    assert str(info.value) == (f"{path}: baseline.parameters.radius: unknown key; expected one of force")
+    ok = load_scenarios(write(tmp_path, text), registry)
+    assert ok["baseline"].parameters == {"force": 4.0}
+
+
+# ---------------------------------------------------------------------------------------
+# Ranges
+
+
+def test_out_of_range_parameter(tmp_path: Path) -> None:
+    message = error_of(tmp_path, with_line(MINIMAL, "parameters", "force = 25.0"))
+    assert message == (f"{FILE}: baseline.parameters.force: expected a number in [0, 20] N, got 25.0")
+
+
+@pytest.mark.parametrize("value", ["-0.001", "0.0701"])
+def test_parameter_bounds_are_the_specs(tmp_path: Path, value: str) -> None:
+    message = error_of(tmp_path, with_line(MINIMAL, "parameters", f"radius = {value}"))
+    assert "baseline.parameters.radius: expected a number in [0, 0.07] m" in message
+
+
+def test_parameter_bounds_are_inclusive(tmp_path: Path) -> None:
+    text = with_line(MINIMAL, "parameters", "force = 20\nradius = 0.0")
+    assert load(tmp_path, text)["baseline"].parameters["force"] == 20.0
+
+
+@pytest.mark.parametrize(
+    ("table", "line", "dotted", "expectation"),
+    [
+        ("", "episode_duration = 0.0", "episode_duration", "a number in (0, 600] s, got 0.0"),
+        ("", "episode_duration = 600.5", "episode_duration", "a number in (0, 600] s"),
+        ("", "insertion_depth = 0.1", "insertion_depth", "a number in (0, 0.09] m, got 0.1"),
+        ("", "insertion_depth = -0.01", "insertion_depth", "a number in (0, 0.09] m"),
+        ("", "evaluations = 0", "evaluations", "an integer >= 1, got 0"),
+        ("", "min_inserts_for_success = 0", "min_inserts_for_success", "an integer >= 1"),
+        (
+            "randomization",
+            "box_offset_sigma = 0.06",
+            "randomization.box_offset_sigma",
+            "a number in [0, 0.05] m, got 0.06",
+        ),
+        (
+            "randomization",
+            "box_offset_sigma = -0.001",
+            "randomization.box_offset_sigma",
+            "a number in [0, 0.05] m",
+        ),
+        (
+            "randomization",
+            "box_offset_truncation = 0",
+            "randomization.box_offset_truncation",
+            "a number in (0, 10]",
+        ),
+        (
+            "randomization",
+            "box_offset_truncation = 10.5",
+            "randomization.box_offset_truncation",
+            "a number in (0, 10]",
+        ),
+        ("objectives", "force_weight = -1.0", "objectives.force_weight", "a number >= 0, got -1.0"),
+        ("objectives", "success_weight = inf", "objectives.success_weight", "a number >= 0"),
+        ("objectives", "box_distance_weight = nan", "objectives.box_distance_weight", "a number >= 0"),
+        ("timing", "physics_rate = 0.0", "timing.physics_rate", "a number > 0 Hz, got 0.0"),
+        ("timing", "tree_rate = -10.0", "timing.tree_rate", "a number > 0 Hz"),
+    ],
+)
+def test_out_of_range_value(tmp_path: Path, table: str, line: str, dotted: str, expectation: str) -> None:
+    key = line.split("=")[0].strip()
+    text = with_line(MINIMAL, table, line) if table else replace_line(MINIMAL, key, line)
+    message = error_of(tmp_path, text)
+    assert f"{FILE}: baseline.{dotted}: expected {expectation}" in message
+
+
+def test_min_inserts_cannot_exceed_evaluations(tmp_path: Path) -> None:
+    text = replace_line(MINIMAL, "min_inserts_for_success", "min_inserts_for_success = 6")
+    message = error_of(tmp_path, text)
+    assert f"{FILE}: baseline.min_inserts_for_success: expected an integer in [1, 5]" in message
+    assert "got 6" in message
+
+
+# ---------------------------------------------------------------------------------------
+# Types
+
+
+@pytest.mark.parametrize(
+    ("table", "line", "dotted", "found"),
+    [
+        ("", 'episode_duration = "abc"', "episode_duration", 'got the string "abc"'),
+        ("", "episode_duration = true", "episode_duration", "got the boolean true"),
+        ("", "insertion_depth = [0.02]", "insertion_depth", "got a list of 1 item"),
+        ("", "evaluations = 5.0", "evaluations", "got 5.0"),
+        ("", "evaluations = 2.5", "evaluations", "got 2.5"),
+        ("", "evaluations = true", "evaluations", "got the boolean true"),
+        ("", 'min_inserts_for_success = "3"', "min_inserts_for_success", 'got the string "3"'),
+        ("", "skill = 3", "skill", "got 3"),
+        ("", "description = 1979-05-27", "description", "got the date 1979-05-27"),
+        ("parameters", "force = false", "parameters.force", "got the boolean false"),
+        ("parameters", 'force = "8"', "parameters.force", 'got the string "8"'),
+        (
+            "randomization",
+            "box_offset_sigma = true",
+            "randomization.box_offset_sigma",
+            "got the boolean true",
+        ),
+        ("objectives", "force_weight = { a = 1 }", "objectives.force_weight", "got a table"),
+        ("timing", 'tree_rate = "10"', "timing.tree_rate", 'got the string "10"'),
+    ],
+)
+def test_wrong_type(tmp_path: Path, table: str, line: str, dotted: str, found: str) -> None:
+    key = line.split("=")[0].strip()
+    text = with_line(MINIMAL, table, line) if table else replace_line(MINIMAL, key, line)
+    message = error_of(tmp_path, text)
+    assert f"{FILE}: baseline.{dotted}: expected " in message
+    assert message.endswith(found), message
+
+
+def test_wrong_type_message_states_expectation(tmp_path: Path) -> None:
+    text = replace_line(MINIMAL, "episode_duration", 'episode_duration = "abc"')
+    assert error_of(tmp_path, text) == (
+        f'{FILE}: baseline.episode_duration: expected a number in (0, 600] s, got the string "abc"'
+    )
+    text = replace_line(MINIMAL, "evaluations", "evaluations = 5.0")
+    assert error_of(tmp_path, text) == (f"{FILE}: baseline.evaluations: expected an integer >= 1, got 5.0")
+
+
+def test_multiline_string_value_still_gives_one_line(tmp_path: Path) -> None:
+    text = replace_line(MINIMAL, "skill", 'skill = """peg\ninsertion"""')
+    message = error_of(tmp_path, text)
+    assert "baseline.skill: expected one of peg_insertion" in message
+
+
+# ---------------------------------------------------------------------------------------
+# Timing ratios
+
+
+@pytest.mark.parametrize(
+    ("lines", "dotted"),
+    [
+        ("controller_rate = 300.0", "controller_rate"),
+        ("controller_rate = 2000.0", "controller_rate"),  # faster than physics
+        ("tree_rate = 30.0", "tree_rate"),
+        ("controller_rate = 250.0\ntree_rate = 100.0", "tree_rate"),
+        ("physics_rate = 999.0", "controller_rate"),
+    ],
+)
+def test_non_integer_timing_ratio_rejected(tmp_path: Path, lines: str, dotted: str) -> None:
+    message = error_of(tmp_path, with_line(MINIMAL, "timing", lines))
+    assert f"{FILE}: baseline.timing.{dotted}: expected a rate that divides" in message
+    assert "integer number of times" in message
+
+
+def test_integer_timing_ratios_accepted(tmp_path: Path) -> None:
+    text = with_line(MINIMAL, "timing", "physics_rate = 600\ncontroller_rate = 200\ntree_rate = 20")
+    timing = load(tmp_path, text)["baseline"].timing
+    assert timing.physics_steps_per_control == 3
+    assert timing.control_steps_per_tick == 10
+
+
+def test_equal_rates_accepted(tmp_path: Path) -> None:
+    rates = "physics_rate = 100\ncontroller_rate = 100\ntree_rate = 100"
+    text = with_line(MINIMAL, "timing", rates)
+    timing = load(tmp_path, text)["baseline"].timing
+    assert timing.physics_steps_per_control == 1
+    assert timing.control_steps_per_tick == 1
+
+
+# ---------------------------------------------------------------------------------------
+# start_configurations
+
+
+@pytest.mark.parametrize(
+    ("value", "dotted", "found"),
+    [
+        ("[0, 5]", "start_configurations[1]", "expected an integer in [0, 4], got 5"),
+        ("[-1]", "start_configurations[0]", "expected an integer in [0, 4], got -1"),
+        ("[0, 1.0]", "start_configurations[1]", "expected an integer in [0, 4], got 1.0"),
+        ("[true]", "start_configurations[0]", "got the boolean true"),
+        ('["0"]', "start_configurations[0]", 'got the string "0"'),
+        ("[1, 2, 1]", "start_configurations[2]", "expected distinct integers, got 1 again"),
+        ("[]", "start_configurations", "got an empty list"),
+        ("3", "start_configurations", "expected a non-empty list of distinct integers"),
+    ],
+)
+def test_bad_start_configurations(tmp_path: Path, value: str, dotted: str, found: str) -> None:
+    text = with_line(MINIMAL, "randomization", f"start_configurations = {value}")
+    message = error_of(tmp_path, text)
+    assert f"{FILE}: baseline.randomization.{dotted}: " in message
+    assert found in message
+
+
+# ---------------------------------------------------------------------------------------
+# get_scenario
+
+
+def test_get_scenario(tmp_path: Path) -> None:
+    scenarios = load(tmp_path, MINIMAL + MINIMAL.replace("[baseline]", "[fast]"))
+    assert get_scenario(scenarios, "fast", FILE) is scenarios["fast"]
+    with pytest.raises(ScenarioError) as info:
+        get_scenario(scenarios, "slow", FILE)
+    assert str(info.value) == f'{FILE}: unknown scenario "slow"; expected one of baseline, fast'
+
+
+def test_get_scenario_with_no_scenarios() -> None:
+    with pytest.raises(ScenarioError, match=r"scenarios\.toml: unknown scenario \"x\""):
+        get_scenario({}, "x", FILE)
+
+
+# ---------------------------------------------------------------------------------------
+# parse_param_overrides
+
+
+def test_parse_param_overrides_good() -> None:
+    assert parse_param_overrides([], SPECS) == {}
+    result = parse_param_overrides(["force=8", " radius = 0.07 ", "path_velocity=1e-2"], SPECS)
+    assert result == {"force": 8.0, "radius": 0.07, "path_velocity": 0.01}
+    assert all(type(v) is float for v in result.values())
+
+
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [
+        ("force=abc", "--param force=abc: expected a number in [0, 20] N"),
+        ("force=25", "--param force=25: expected a number in [0, 20] N"),
+        ("force=-1", "--param force=-1: expected a number in [0, 20] N"),
+        ("force=nan", "--param force=nan: expected a number in [0, 20] N"),
+        ("force=inf", "--param force=inf: expected a number in [0, 20] N"),
+        ("radius=0.08", "--param radius=0.08: expected a number in [0, 0.07] m"),
+        (
+            "foo=1",
+            "--param foo=1: unknown parameter; expected one of force, radius, path_velocity",
+        ),
+        ("force", "--param force: expected name=value"),
+        ("force=", "--param force=: expected name=value"),
+        ("=3", "--param =3: expected name=value"),
+    ],
+)
+def test_parse_param_overrides_bad(value: str, message: str) -> None:
+    with pytest.raises(ScenarioError) as info:
+        parse_param_overrides([value], SPECS)
+    assert str(info.value) == message
+
+
+def test_parse_param_overrides_rejects_repeated_name() -> None:
+    with pytest.raises(ScenarioError, match="force given more than once"):
+        parse_param_overrides(["force=1", "force=2"], SPECS)
+
+
+# ---------------------------------------------------------------------------------------
+# with_parameters
+
+
+def test_with_parameters_returns_merged_copy(tmp_path: Path) -> None:
+    base = load(tmp_path, with_line(MINIMAL, "parameters", "radius = 0.05"))["baseline"]
+    changed = base.with_parameters(parse_param_overrides(["force=9"], SPECS))
+    assert changed.parameters == {"force": 9.0, "radius": 0.05, "path_velocity": 0.02}
+    assert base.parameters == {"force": 4.0, "radius": 0.05, "path_velocity": 0.02}
+    assert changed is not base
+    assert dataclasses.replace(changed, parameters=base.parameters) == base
+    assert base.with_parameters({}) == base
+
+
+def test_with_parameters_rejects_undeclared_name(tmp_path: Path) -> None:
+    base = load(tmp_path, MINIMAL)["baseline"]
+    with pytest.raises(ScenarioError, match="unknown parameter foo"):
+        base.with_parameters({"foo": 1.0})
