@@ -156,8 +156,12 @@ class EpisodeSetup:
         return np.array([x + self.box_offset[0], y + self.box_offset[1], 0.0])
 
     def hole_goal(self, scene: SceneDescription) -> np.ndarray:
-        """Where the TCP is when the peg sits at the bottom of the hole (moves with the box)."""
-        return self.box_position(scene) + np.array([0.0, 0.0, scene.box.height - scene.box.hole_depth])
+        """Where the TCP is when the peg is fully inserted (moves with the box).
+
+        The hole (94 mm) is deeper than the peg (49 mm): fully inserted, the flange is at the top.
+        """
+        depth = min(scene.box.hole_depth, scene.peg.length)
+        return self.box_position(scene) + np.array([0.0, 0.0, scene.box.height - depth])
 
     def hole_entry(self, scene: SceneDescription) -> np.ndarray:
         """Centre of the hole's opening in the box's top face."""

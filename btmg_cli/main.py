@@ -1,0 +1,181 @@
+"""The `btmg` command line: run scenarios and show what the registries hold.
+
+Bad input (scenario file, --param, --backend) ends with one line on stderr naming the file or
+option, the key and what was expected, and exit code 2; tracebacks are for bugs only.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from backends import BACKENDS, DEFAULT_BACKEND, BackendUnavailable, backend_info
+from btmg_cli.episode import EpisodeResult, EpisodeRunner
+from btmg_cli.scenarios import Scenario, ScenarioError, get_scenario, load_scenarios, parse_param_overrides
+from skills.behavior_tree import render
+from skills.registry import SKILLS, skill_parameters
+
+BUNDLED_SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios.toml"
+
+app = typer.Typer(
+    help="Behavior Trees and Motion Generators: robot skills and recoveries on physics engines.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+# piped output (files, CI logs) gets a width that fits the results table
+console = Console() if sys.stdout.isatty() else Console(width=130)
+errors = Console(stderr=True, width=1000)
+
+ScenariosOption = Annotated[
+    Path, typer.Option("--scenarios", help="Scenario file (TOML).", show_default="the bundled scenarios.toml")
+]
+
+
+def fail(message: str) -> None:
+    """Report bad input in one line and exit with code 2."""
+    errors.print(f"error: {message}", markup=False, highlight=False, soft_wrap=True)
+    raise typer.Exit(code=2)
+
+
+def load_scenario(path: Path, name: str, overrides: list[str]) -> Scenario:
+    try:
+        scenarios = load_scenarios(path, skill_parameters())
+        scenario = get_scenario(scenarios, name, str(path))
+        values = parse_param_overrides(overrides, SKILLS[scenario.skill].parameters)
+    except ScenarioError as error:
+        fail(str(error))
+    return scenario.with_parameters(values)
+
+
+def check_backend(name: str) -> None:
+    if name not in BACKENDS:
+        fail(f"--backend {name}: unknown backend; expected one of {', '.join(BACKENDS)}")
+    info = backend_info(name)
+    if not info.available:
+        fail(f"--backend {name}: {info.version}")
+
+
+@app.command()
+def run(
+    scenario: Annotated[str, typer.Argument(help="Scenario name from the scenario file, e.g. baseline.")],
+    backend: Annotated[str, typer.Option(help="Physics engine.")] = DEFAULT_BACKEND,
+    seed: Annotated[int, typer.Option(min=0, help="Seed of the first episode; episode i uses seed + i.")] = 0,
+    episodes: Annotated[int, typer.Option(min=1, help="Number of episodes.")] = 1,
+    param: Annotated[
+        list[str] | None, typer.Option(help="Override a parameter: name=value (SI units). Repeatable.")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the results as JSON only.")] = False,
+    scenarios: ScenariosOption = BUNDLED_SCENARIOS,
+) -> None:
+    """Run episodes of a scenario and show the tree's final statuses and the results."""
+    chosen = load_scenario(scenarios, scenario, param or [])
+    check_backend(backend)
+    try:
+        runner = EpisodeRunner(chosen, backend)
+    except BackendUnavailable as error:
+        fail(str(error))
+    results = [runner.run(seed + i) for i in range(episodes)]
+    if as_json:
+        payload = {
+            "scenario": chosen.name,
+            "backend": backend,
+            "engine_version": backend_info(backend).version,
+            "parameters": chosen.parameters,
+            "episodes": [result.to_json() for result in results],
+        }
+        sys.stdout.write(json.dumps(payload, indent=2) + "\n")
+        return
+    console.print(f"[bold]{chosen.name}[/] on [bold]{backend}[/]: {chosen.description}")
+    console.print(
+        "parameters: " + ", ".join(f"{name} = {value:g}" for name, value in chosen.parameters.items())
+    )
+    if runner.tree is not None:
+        console.print(render(runner.tree.root))
+    print_results(results)
+
+
+def results_table(results: list[EpisodeResult]) -> Table:
+    inserted = sum(r.success for r in results)
+    table = Table(title="episodes", caption=f"inserted in {inserted} of {len(results)}")
+    columns = ("seed", "start", "box mm", "in", "t s", "depth mm", "F N s", "cmd N s", "reward", "force")
+    for column in columns:
+        table.add_column(column, justify="right")
+    for r in results:
+        table.add_row(
+            str(r.seed),
+            str(r.start_configuration),
+            f"{r.box_offset[0] * 1000:+.1f},{r.box_offset[1] * 1000:+.1f}",
+            "[green]yes[/]" if r.success else "[red]no[/]",
+            "-" if r.time_to_success is None else f"{r.time_to_success:.1f}",
+            f"{r.insertion_depth * 1000:.1f}",
+            f"{r.contact_force_integral:.1f}",
+            f"{r.commanded_force_integral:.1f}",
+            f"{r.insertion_reward:.1f}",
+            f"{r.force_objective:.1f}",
+        )
+    return table
+
+
+def print_results(results: list[EpisodeResult]) -> None:
+    console.print(results_table(results))
+    console.print(
+        "start: start configuration; in: inserted; t: time to insertion; depth: of the tip below the"
+        " box top at the end; F: measured contact force |Fx|+|Fy|+|Fz| integrated over time; cmd: the"
+        " same of the commanded wrench; reward and force: the two objectives.",
+        style="dim",
+    )
+    for r in results:
+        if r.failure_reason:
+            console.print(f"seed {r.seed}: {r.failure_reason}")
+
+
+@app.command("list")
+def list_registries(scenarios: ScenariosOption = BUNDLED_SCENARIOS) -> None:
+    """Show the scenarios, backends and skills with their learnable parameters."""
+    try:
+        loaded = load_scenarios(scenarios, skill_parameters())
+    except ScenarioError as error:
+        fail(str(error))
+    table = Table(title=f"scenarios ({scenarios})")
+    table.add_column("name")
+    table.add_column("skill")
+    table.add_column("description", overflow="fold")
+    for s in loaded.values():
+        table.add_row(s.name, s.skill, s.description)
+    console.print(table)
+
+    table = Table(title="backends")
+    for column in ("name", "available", "engine version / reason"):
+        table.add_column(column)
+    for name in BACKENDS:
+        info = backend_info(name)
+        default = " (default)" if name == DEFAULT_BACKEND else ""
+        table.add_row(name + default, "yes" if info.available else "no", info.version)
+    console.print(table)
+
+    table = Table(title="skills and their parameters")
+    for column in ("skill", "parameter", "unit", "range", "default", "learnable", "meaning"):
+        table.add_column(column)
+    for skill in SKILLS.values():
+        for spec in skill.parameters:
+            table.add_row(
+                skill.name,
+                spec.name,
+                spec.unit,
+                f"[{spec.low:g}, {spec.high:g}]",
+                f"{spec.default:g}",
+                "yes" if spec.learnable else "no",
+                spec.description,
+            )
+    console.print(table)
+
+
+if __name__ == "__main__":
+    app()

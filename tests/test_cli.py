@@ -1,0 +1,101 @@
+"""The command line as a user meets it: JSON results, bad input in one line with exit code 2."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import SCENARIOS_FILE
+
+
+def btmg(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "btmg_cli.main", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=Path(__file__).resolve().parent.parent,
+    )
+
+
+def short_scenarios(tmp_path: Path, duration: float = 3.0) -> Path:
+    text = SCENARIOS_FILE.read_text().replace("episode_duration = 18.0", f"episode_duration = {duration}")
+    path = tmp_path / "scenarios.toml"
+    path.write_text(text)
+    return path
+
+
+def assert_one_line_error(result: subprocess.CompletedProcess, *fragments: str) -> None:
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, result.stderr
+    for fragment in fragments:
+        assert fragment in lines[0]
+
+
+def test_run_json_reports_each_episode_and_repeats_exactly(tmp_path):
+    path = short_scenarios(tmp_path)
+    args = ("run", "baseline", "--episodes", "2", "--seed", "4", "--json", "--scenarios", str(path))
+    first = btmg(*args)
+    assert first.returncode == 0, first.stderr
+    payload = json.loads(first.stdout)
+    assert [e["seed"] for e in payload["episodes"]] == [4, 5]
+    assert all(isinstance(e["success"], bool) for e in payload["episodes"])
+    assert payload["parameters"]["force"] == 8.0
+    assert btmg(*args).stdout == first.stdout
+
+
+def test_run_shows_tree_and_table(tmp_path):
+    result = btmg("run", "baseline", "--param", "force=0", "--scenarios", str(short_scenarios(tmp_path)))
+    assert result.returncode == 0, result.stderr
+    assert "PegInsertion [SequenceWithMemory]" in result.stdout
+    assert "Spiral [OverlayMotion]" in result.stdout
+    assert "force = 0" in result.stdout
+    assert "inserted in 0 of 1" in result.stdout
+
+
+@pytest.mark.parametrize(
+    ("args", "fragments"),
+    [
+        (("--param", "force=25"), ("--param force=25", "[0, 20] N")),
+        (("--param", "force=abc"), ("--param force=abc", "expected a number")),
+        (("--param", "stiffness=3"), ("--param stiffness=3", "unknown parameter", "path_velocity")),
+        (("--param", "force"), ("--param force", "name=value")),
+        (("--backend", "havok"), ("--backend havok", "mujoco")),
+    ],
+)
+def test_bad_command_line_values_fail_in_one_line(args, fragments):
+    assert_one_line_error(btmg("run", "baseline", *args), *fragments)
+
+
+def test_unknown_scenario_names_the_choices():
+    assert_one_line_error(btmg("run", "nosuch"), "unknown scenario", "baseline")
+
+
+def test_bad_scenario_file_fails_in_one_line(tmp_path):
+    path = tmp_path / "scenarios.toml"
+    path.write_text(SCENARIOS_FILE.read_text().replace("force = 8.0", "force = 80.0"))
+    assert_one_line_error(
+        btmg("run", "baseline", "--scenarios", str(path)), "scenarios.toml", "baseline.parameters.force"
+    )
+    path.write_text(SCENARIOS_FILE.read_text().replace("tree_rate = 10.0", "tree_rate = 10.0\nspeed = 2"))
+    assert_one_line_error(btmg("list", "--scenarios", str(path)), "baseline.timing.speed", "unknown key")
+
+
+def test_list_shows_scenarios_backends_and_parameters():
+    result = btmg("list")
+    assert result.returncode == 0, result.stderr
+    for text in ("baseline", "mujoco", "force", "path_velocity", "path_distance", "radius"):
+        assert text in result.stdout
+
+
+@pytest.mark.parametrize("command", [(), ("run",), ("list",)])
+def test_every_command_has_help(command):
+    result = btmg(*command, "--help")
+    assert result.returncode == 0
+    assert "Usage" in result.stdout

@@ -1,0 +1,52 @@
+"""Episodes on MuJoCo: the baseline inserts, doing nothing does not, and seeds reproduce exactly."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from btmg_cli.episode import draw_setup
+
+
+def test_default_parameters_insert_the_peg(mujoco_runner, baseline):
+    result = mujoco_runner.run(seed=2)
+    assert result.success, result.failure_reason
+    assert result.time_to_success is not None and result.time_to_success < baseline.episode_duration
+    assert result.insertion_depth >= baseline.insertion_depth
+    assert result.failure_reason is None
+    assert result.final_goal_distance < 0.005
+    # the force objective pays for the measured contact force
+    assert result.force_objective == -baseline.objectives.force_weight * result.contact_force_integral
+    assert result.contact_force_integral > 0
+
+
+def test_without_force_the_peg_is_not_inserted(mujoco_runner, baseline):
+    params = dict(baseline.parameters, force=0.0)
+    result = mujoco_runner.run(seed=2, parameters=params)
+    assert not result.success
+    assert result.insertion_depth < baseline.insertion_depth
+    assert "not inserted" in result.failure_reason
+    assert result.commanded_force_integral == 0.0
+
+
+def test_same_seed_gives_bit_identical_episodes(mujoco_runner, baseline):
+    short = dataclasses.replace(baseline, episode_duration=2.0)
+    from btmg_cli.episode import EpisodeRunner
+
+    runner = EpisodeRunner(short, "mujoco")
+    first = runner.run(seed=7).to_json()
+    runner.run(seed=3)  # something else in between must not leak into the next episode
+    again = runner.run(seed=7).to_json()
+    fresh = EpisodeRunner(short, "mujoco").run(seed=7).to_json()
+    assert first == again == fresh
+
+
+def test_randomization_is_seeded_truncated_and_covers_the_starts(baseline):
+    setups = [draw_setup(baseline, seed) for seed in range(300)]
+    assert draw_setup(baseline, 11) == draw_setup(baseline, 11)
+    offsets = np.array([s.box_offset for s in setups])
+    limit = baseline.randomization.box_offset_truncation * baseline.randomization.box_offset_sigma
+    assert np.abs(offsets).max() <= limit
+    assert 0.006 < offsets.std() < 0.010  # sigma 8 mm, slightly narrowed by the truncation
+    assert {s.start_configuration for s in setups} == set(baseline.randomization.start_configurations)

@@ -1,0 +1,47 @@
+"""The scene as described: start configurations, box geometry and hole clearance."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from backends.scene import EpisodeSetup, HoleBox, SceneDescription
+
+
+@pytest.fixture(scope="module")
+def robot():
+    from backends.mujoco_backend import MujocoBackend
+
+    return MujocoBackend(SceneDescription(), physics_dt=0.001)
+
+
+@pytest.mark.parametrize("index", range(5))
+def test_start_configurations_hold_the_peg_above_the_box_pointing_down(robot, index):
+    scene = robot.scene
+    robot.reset(EpisodeSetup(box_offset=(0.0, 0.0), start_configuration=index))
+    tip = robot.state.tcp_position
+    above_top = tip[2] - scene.box.height
+    off_axis = np.hypot(tip[0] - scene.box.nominal_position[0], tip[1] - scene.box.nominal_position[1])
+    assert above_top == pytest.approx(0.30, abs=0.01)
+    assert off_axis <= 0.09
+    assert robot.state.tcp_rotation[:, 2] @ np.array([0.0, 0.0, -1.0]) > 0.999  # peg axis down
+
+
+def test_hole_is_a_polygon_whose_inscribed_diameter_is_the_hole():
+    box = HoleBox()
+    ring = box.primitives()[5:]
+    assert len(ring) == box.ring_segments
+    for part in ring:
+        radial = np.hypot(part.center[0], part.center[1])
+        assert radial - part.half_size[0] == pytest.approx(box.hole_diameter / 2)
+    # 3 mm diametral clearance for the 47 mm peg
+    assert box.hole_diameter - SceneDescription().peg.diameter == pytest.approx(0.003)
+
+
+def test_box_moves_with_the_episode_offset(robot):
+    setup = EpisodeSetup(box_offset=(0.01, -0.02), start_configuration=0)
+    robot.reset(setup)
+    position = robot.object_pose("box").position
+    np.testing.assert_allclose(position, setup.box_position(robot.scene))
+    with pytest.raises(KeyError, match="no object named"):
+        robot.object_pose("teapot")
