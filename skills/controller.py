@@ -101,6 +101,8 @@ class CartesianImpedanceController:
     def set_goal(self, position: np.ndarray, rotation: np.ndarray | None = None) -> None:
         """Move the setpoint linearly to `position` (m, world); keep or set the orientation."""
         self.command[kernel.C_GOAL_POS : kernel.C_GOAL_POS + 3] = position
+        # known at once, so a node that set a goal never sees the previous motion as arrived
+        self.internal[kernel.I_REMAINING] = np.linalg.norm(self.goal - self.setpoint)
         if rotation is not None:
             self.command[kernel.C_GOAL_ROT : kernel.C_GOAL_ROT + 9] = np.asarray(rotation).ravel()
 
@@ -116,6 +118,8 @@ class CartesianImpedanceController:
         self.command[kernel.C_WRENCH : kernel.C_WRENCH + 6] = wrench
 
     def set_spiral(self, path_velocity: float, path_distance: float, radius: float) -> None:
+        """Start a fresh spiral (radius 0) about the current setpoint."""
+        self._clear_spiral()
         c = self.command
         c[kernel.C_SPIRAL_VEL] = path_velocity
         c[kernel.C_SPIRAL_PITCH] = path_distance
@@ -123,7 +127,20 @@ class CartesianImpedanceController:
         c[kernel.C_SPIRAL_ON] = 1.0
 
     def stop_spiral(self) -> None:
+        """Stop the spiral where it is: its offset becomes part of the setpoint, from which the
+        linear motion generator returns to the goal within its limits (no step in the setpoint)."""
         self.command[kernel.C_SPIRAL_ON] = 0.0
+        i = self.internal
+        i[kernel.I_SETPOINT : kernel.I_SETPOINT + 3] += i[kernel.I_OFFSET : kernel.I_OFFSET + 3]
+        self._clear_spiral()
+        self.internal[kernel.I_REMAINING] = np.linalg.norm(self.goal - self.setpoint)
+
+    def _clear_spiral(self) -> None:
+        i = self.internal
+        i[kernel.I_OFFSET : kernel.I_OFFSET + 3] = 0.0
+        i[kernel.I_SPIRAL_ANGLE] = 0.0
+        i[kernel.I_SPIRAL_R] = 0.0
+        i[kernel.I_SPIRAL_DIR] = 1.0
 
     # --- what the nodes read back
     @property

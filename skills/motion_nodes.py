@@ -92,7 +92,7 @@ class ChangeStiffness(Action):
         hold: bool = False,
     ) -> None:
         super().__init__(name)
-        if len(stiffness) != 6 or min(stiffness) < 0:
+        if len(stiffness) != 6 or not np.all(np.isfinite(stiffness)) or min(stiffness) < 0:
             raise ValueError(f"{name}: stiffness must be 6 values >= 0, got {stiffness}")
         self.controller = controller
         self.stiffness = np.asarray(stiffness, dtype=float)
@@ -123,8 +123,8 @@ class ApplyForce(Action):
         hold: bool = False,
     ) -> None:
         super().__init__(name)
-        if len(wrench) != 6:
-            raise ValueError(f"{name}: a wrench has 6 components, got {len(wrench)}")
+        if len(wrench) != 6 or not np.all(np.isfinite(wrench)):
+            raise ValueError(f"{name}: a wrench has 6 finite components, got {wrench}")
         self.controller = controller
         self.wrench = np.asarray(wrench, dtype=float)
         self.hold = hold

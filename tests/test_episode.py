@@ -50,3 +50,10 @@ def test_randomization_is_seeded_truncated_and_covers_the_starts(baseline):
     assert np.abs(offsets).max() <= limit
     assert 0.006 < offsets.std() < 0.010  # sigma 8 mm, slightly narrowed by the truncation
     assert {s.start_configuration for s in setups} == set(baseline.randomization.start_configurations)
+
+
+def test_default_parameters_insert_in_at_least_four_of_the_first_five_seeds(mujoco_runner):
+    results = [mujoco_runner.run(seed=seed) for seed in range(5)]
+    assert sum(r.success for r in results) >= 4, [r.failure_reason for r in results]
+    # different seeds really are different episodes
+    assert len({(r.box_offset, r.start_configuration) for r in results}) == 5
