@@ -44,7 +44,7 @@ class MujocoBackend(RobotBackend):
         self._jac_angular = self.state.jacobian[3:]
         self._jac_scratch = np.zeros((6, m.nv)) if m.nv != 7 else None
         self._contact_force = np.zeros(6)
-        self._arm_dofs = slice(0, 7)
+        self._arm_dofs = slice(0, 7)  # the arm's joints come first in the model (URDF loaded first)
 
     @staticmethod
     def engine_version() -> str:
@@ -155,6 +155,18 @@ def build_model(scene: SceneDescription, physics_dt: float) -> mujoco.MjModel:
             contype=WORLD_COLLISION[0],
             conaffinity=WORLD_COLLISION[1],
             rgba=(0.9, 0.5, 0.1, 1.0),
+        )
+    for obstacle in scene.obstacles:
+        body = world.add_body(name=obstacle.name, pos=obstacle.position)
+        body.add_freejoint(name=f"{obstacle.name}_free")
+        body.add_geom(
+            name=obstacle.name,
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=obstacle.half_size,
+            mass=obstacle.mass,
+            friction=(obstacle.friction, 0.005, 0.0001),
+            contype=WORLD_COLLISION[0],
+            conaffinity=WORLD_COLLISION[1],
         )
     flange = spec.body("lbr_iiwa_link_7")
     peg = scene.peg

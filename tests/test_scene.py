@@ -45,3 +45,21 @@ def test_box_moves_with_the_episode_offset(robot):
     np.testing.assert_allclose(position, setup.box_position(robot.scene))
     with pytest.raises(KeyError, match="no object named"):
         robot.object_pose("teapot")
+
+
+def test_obstacle_slots_become_free_bodies_that_rest_on_the_table():
+    from backends.mujoco_backend import MujocoBackend
+    from backends.scene import Obstacle
+
+    scene = SceneDescription(obstacles=(Obstacle("block", (0.03, 0.03, 0.03), 0.5, (0.3, 0.4, 0.05)),))
+    robot = MujocoBackend(scene, physics_dt=0.001)
+    robot.reset(EpisodeSetup(box_offset=(0.0, 0.0), start_configuration=0))
+    start_q = robot.state.q.copy()
+    for _ in range(500):
+        robot.advance(robot.state.bias.copy(), 2)
+    block = robot.object_pose("block").position
+    assert block[2] == pytest.approx(0.03, abs=0.002)  # fell 2 cm and rests on the table
+    assert block[:2] == pytest.approx((0.3, 0.4), abs=0.002)
+    # the arm's state is still the arm's, with the obstacle's free joint in the model
+    assert robot.state.jacobian.shape == (6, 7)
+    np.testing.assert_allclose(robot.state.q, start_q, atol=1e-3)
