@@ -16,7 +16,9 @@ DEFAULT_BACKEND = "mujoco"
 
 #: name -> "module:Class"
 BACKENDS: dict[str, str] = {
+    "dart": "backends.dart_backend:DartBackend",
     "mujoco": "backends.mujoco_backend:MujocoBackend",
+    "pybullet": "backends.pybullet_backend:PybulletBackend",
 }
 
 

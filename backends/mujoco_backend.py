@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 
 from backends.robot_interface import Pose, RobotBackend
+from backends.robot_model import peg_inertia
 from backends.scene import EpisodeSetup, SceneDescription
 
 ROBOT_COLLISION = (2, 0)  # contype, conaffinity: touches the world, never itself
@@ -55,6 +56,13 @@ class MujocoBackend(RobotBackend):
         mujoco.mj_resetData(m, d)
         d.qpos[self._arm_dofs] = self.scene.start_configurations[setup.start_configuration]
         d.mocap_pos[self._box_mocap] = setup.box_position(self.scene)
+        mujoco.mj_step1(m, d)
+        self._refresh_state()
+
+    def set_arm_state(self, q: np.ndarray, dq: np.ndarray) -> None:
+        m, d = self.model, self.data
+        d.qpos[self._arm_dofs] = q
+        d.qvel[self._arm_dofs] = dq
         mujoco.mj_step1(m, d)
         self._refresh_state()
 
@@ -175,8 +183,7 @@ def build_model(scene: SceneDescription, physics_dt: float) -> mujoco.MjModel:
     # a welded child body: MuJoCo fuses it into the flange link, keeping its inertia
     peg_body = flange.add_body(name="peg", pos=(0.0, 0.0, peg.flange_offset + half_length))
     peg_body.mass = peg.mass
-    lateral = peg.mass * (3 * radius**2 + peg.length**2) / 12
-    peg_body.inertia = (lateral, lateral, peg.mass * radius**2 / 2)
+    peg_body.inertia = peg_inertia(scene)
     peg_body.explicitinertial = True
     peg_body.add_geom(
         name="peg",

@@ -100,6 +100,13 @@ class RobotBackend(ABC):
         """Place the box and the arm as `setup` says, zero velocities and time, fill `state`."""
 
     @abstractmethod
+    def set_arm_state(self, q: np.ndarray, dq: np.ndarray) -> None:
+        """Put the arm at joint positions `q` (rad) and velocities `dq` (rad/s), fill `state`.
+
+        For tests and tools (e.g. comparing engines at the same state); time does not change.
+        """
+
+    @abstractmethod
     def advance(self, joint_torques: np.ndarray, physics_steps: int) -> None:
         """Hold `joint_torques` (N m) for `physics_steps` physics steps, then refresh `state`."""
 

@@ -111,6 +111,10 @@ class CartesianImpedanceController:
         self.command[kernel.C_GOAL_POS : kernel.C_GOAL_POS + 3] = self.setpoint
         self.internal[kernel.I_SPEED] = 0.0
 
+    def set_max_velocity(self, velocity: float) -> None:
+        """Speed limit (m/s) of the linear motion; the settings' value is restored by `reset`."""
+        self.command[kernel.C_MAX_VEL] = velocity
+
     def set_stiffness(self, stiffness: np.ndarray) -> None:
         self.command[kernel.C_STIFFNESS : kernel.C_STIFFNESS + 6] = stiffness
 
