@@ -5,7 +5,7 @@ Physics alone: the same backend replays the joint torques the closed loop record
 period, with no controller, no tree and no state refresh. The ratio of the two is what the
 Python/compiled control path costs; 1.0 would mean it is free.
 
-    python benchmarks/episode_speed.py [--backend mujoco] [--seeds 0 1 2] [--repeats 3]
+    python benchmarks/episode_speed.py [--backend all|dart|mujoco|pybullet] [--seeds 0 1 2] [--repeats 3]
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from backends import BACKENDS
+from backends import BACKENDS, backend_info
 from btmg_cli.episode import EpisodeRunner, draw_setup
 from btmg_cli.scenarios import load_scenarios
 from skills.registry import skill_parameters
@@ -60,26 +60,33 @@ def measure(backend: str, seed: int) -> tuple[float, float, float]:
 def main() -> None:
     formatter = argparse.RawDescriptionHelpFormatter
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=formatter)
-    parser.add_argument("--backend", default="mujoco", choices=sorted(BACKENDS))
+    parser.add_argument(
+        "--backend", default="all", choices=["all", *sorted(BACKENDS)], help="engine, or all of them"
+    )
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--repeats", type=int, default=3, help="runs per seed; the median is reported")
     args = parser.parse_args()
-    print(f"baseline episode on {args.backend}, seeds {args.seeds}, {args.repeats} repeats each")
-    print(f"{'seed':>4} {'sim s':>6} {'closed x':>9} {'physics x':>10} {'ratio':>6}")
-    ratios = []
-    for seed in args.seeds:
-        runs = [measure(args.backend, seed) for _ in range(args.repeats)]
-        sim = runs[0][0]
-        closed = statistics.median(r[1] for r in runs)
-        physics = statistics.median(r[2] for r in runs)
-        # the ratio is taken within each run (same machine load), then the median
-        ratio = statistics.median(r[2] / r[1] for r in runs)
-        ratios.append(ratio)
-        print(f"{seed:>4} {sim:>6.1f} {sim / closed:>9.1f} {sim / physics:>10.1f} {ratio:>6.2f}")
-    print(
-        f"closed-loop speed / physics-only speed: median {statistics.median(ratios):.2f} "
-        "(simulated seconds per wall second; goal >= 0.5)"
-    )
+    backends = sorted(BACKENDS) if args.backend == "all" else [args.backend]
+    print(f"baseline episode, seeds {args.seeds}, {args.repeats} repeats each")
+    print("speeds in simulated seconds per wall second; ratio = closed loop / physics alone")
+    print(f"{'engine':>8} {'seed':>4} {'sim s':>6} {'closed x':>9} {'physics x':>10} {'ratio':>6}")
+    for backend in backends:
+        info = backend_info(backend)
+        if not info.available:
+            print(f"{backend:>8} unavailable: {info.version}")
+            continue
+        ratios = []
+        for seed in args.seeds:
+            runs = [measure(backend, seed) for _ in range(args.repeats)]
+            sim = runs[0][0]
+            closed = statistics.median(r[1] for r in runs)
+            physics = statistics.median(r[2] for r in runs)
+            # the ratio is taken within each run (same machine load), then the median
+            ratio = statistics.median(r[2] / r[1] for r in runs)
+            ratios.append(ratio)
+            speeds = f"{sim / closed:>9.1f} {sim / physics:>10.1f} {ratio:>6.2f}"
+            print(f"{backend:>8} {seed:>4} {sim:>6.1f} {speeds}")
+        print(f"{backend:>8} median ratio {statistics.median(ratios):.2f}")
 
 
 if __name__ == "__main__":

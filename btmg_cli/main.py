@@ -16,6 +16,7 @@ from rich.console import Console
 from rich.table import Table
 
 from backends import BACKENDS, DEFAULT_BACKEND, BackendUnavailable, backend_info
+from btmg_cli.compare import METRICS, Comparison, compare, write
 from btmg_cli.episode import EpisodeResult, EpisodeRunner
 from btmg_cli.scenarios import Scenario, ScenarioError, get_scenario, load_scenarios, parse_param_overrides
 from skills.behavior_tree import render
@@ -134,6 +135,84 @@ def print_results(results: list[EpisodeResult]) -> None:
     for r in results:
         if r.failure_reason:
             console.print(f"seed {r.seed}: {r.failure_reason}")
+
+
+@app.command("compare-backends")
+def compare_backends(
+    scenario: Annotated[str, typer.Argument(help="Scenario name from the scenario file, e.g. baseline.")],
+    backends: Annotated[str, typer.Option(help="Comma-separated engines to compare.")] = ",".join(
+        sorted(BACKENDS)
+    ),
+    episodes: Annotated[int, typer.Option(min=1, help="Episodes per engine (seeds seed .. seed+N-1).")] = 10,
+    seed: Annotated[int, typer.Option(min=0, help="Seed of the first episode.")] = 0,
+    param: Annotated[
+        list[str] | None, typer.Option(help="Override a parameter: name=value (SI units). Repeatable.")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the comparison as JSON only.")] = False,
+    out: Annotated[
+        Path | None, typer.Option(help="Folder for episodes.csv, episodes.jsonl and summary.json.")
+    ] = None,
+    scenarios: ScenariosOption = BUNDLED_SCENARIOS,
+) -> None:
+    """Run the same parameters and seeds on several engines and show how far they agree."""
+    chosen = load_scenario(scenarios, scenario, param or [])
+    names = [name.strip() for name in backends.split(",") if name.strip()]
+    unknown = [name for name in names if name not in BACKENDS]
+    if unknown or not names:
+        fail(f"--backends {backends}: expected a comma-separated subset of {', '.join(sorted(BACKENDS))}")
+    seeds = list(range(seed, seed + episodes))
+    if not as_json:
+        console.print(
+            f"[bold]{chosen.name}[/]: {len(seeds)} episodes per engine, seeds {seeds[0]}..{seeds[-1]}"
+        )
+    comparison = compare(chosen, names, seeds)
+    written = write(comparison, out) if out is not None else []
+    if as_json:
+        sys.stdout.write(json.dumps(comparison.to_json(), indent=2) + "\n")
+        return
+    for name, reason in comparison.unavailable.items():
+        console.print(f"[yellow]{name} unavailable:[/] {reason}")
+    if comparison.summaries:
+        console.print(comparison_table(comparison))
+    if len(comparison.summaries) > 1:
+        console.print(differences_table(comparison))
+    for path in written:
+        console.print(f"wrote {path}")
+
+
+def comparison_table(comparison: Comparison) -> Table:
+    table = Table(title=f"{comparison.scenario} on each engine (same parameters, same seeds)")
+    table.add_column("metric")
+    for summary in comparison.summaries:
+        table.add_column(f"{summary.backend} {summary.engine_version}", justify="right")
+    for metric, label in METRICS.items():
+        cells = []
+        for summary in comparison.summaries:
+            value = getattr(summary, metric)
+            cells.append("-" if value is None else format_metric(metric, value))
+        table.add_row(label, *cells)
+    return table
+
+
+def differences_table(comparison: Comparison) -> Table:
+    table = Table(title="largest pairwise differences")
+    for column in ("metric", "engines", "difference"):
+        table.add_column(column, justify="right" if column == "difference" else "left")
+    for difference in comparison.largest_differences():
+        table.add_row(
+            METRICS[difference.metric],
+            f"{difference.first} vs {difference.second}",
+            format_metric(difference.metric, difference.difference),
+        )
+    return table
+
+
+def format_metric(metric: str, value: float) -> str:
+    if metric == "success_rate":
+        return f"{value * 100:.0f}%"
+    if metric == "mean_insertion_depth":
+        return f"{value * 1000:.1f} mm"
+    return f"{value:.2f}"
 
 
 @app.command("list")

@@ -94,8 +94,38 @@ def test_list_shows_scenarios_backends_and_parameters():
         assert text in result.stdout
 
 
-@pytest.mark.parametrize("command", [(), ("run",), ("list",)])
+@pytest.mark.parametrize("command", [(), ("run",), ("list",), ("compare-backends",)])
 def test_every_command_has_help(command):
     result = btmg(*command, "--help")
     assert result.returncode == 0
     assert "Usage" in result.stdout
+
+
+def test_compare_backends_writes_every_episode_and_reports_unavailable_engines(tmp_path):
+    out = tmp_path / "comparison"
+    result = btmg(
+        "compare-backends",
+        "baseline",
+        "--backends",
+        "mujoco",
+        "--episodes",
+        "2",
+        "--out",
+        str(out),
+        "--scenarios",
+        str(short_scenarios(tmp_path)),
+    )
+    assert result.returncode == 0, result.stderr
+    assert "success rate" in result.stdout and "mujoco" in result.stdout
+    lines = (out / "episodes.jsonl").read_text().splitlines()
+    assert [json.loads(line)["seed"] for line in lines] == [0, 1]
+    csv_lines = (out / "episodes.csv").read_text().splitlines()
+    assert csv_lines[0].startswith("scenario,backend,seed") and "parameter.force" in csv_lines[0]
+    assert len(csv_lines) == 3
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["engines"][0]["backend"] == "mujoco"
+    assert summary["engines"][0]["episodes"] == 2
+
+
+def test_compare_backends_rejects_unknown_engines():
+    assert_one_line_error(btmg("compare-backends", "baseline", "--backends", "mujoco,ode"), "--backends")

@@ -1,0 +1,29 @@
+"""The cross-engine summary: which pair of engines disagrees most, per metric."""
+
+from __future__ import annotations
+
+from btmg_cli.compare import METRICS, Comparison, EngineSummary
+
+
+def summary(backend: str, success_rate: float, force: float, time: float | None) -> EngineSummary:
+    return EngineSummary(backend, "1.0", 10, success_rate, time, 0.04, force, 2 * force, 5000.0, -900.0, 15.0)
+
+
+def test_largest_differences_name_the_pair_that_disagrees_most():
+    comparison = Comparison(
+        "baseline",
+        {},
+        list(range(10)),
+        [summary("a", 0.9, 5.0, 4.0), summary("b", 0.6, 5.5, None), summary("c", 0.8, 7.0, 6.0)],
+        {},
+        {},
+    )
+    by_metric = {d.metric: d for d in comparison.largest_differences()}
+    assert set(by_metric) == set(METRICS)
+    rate = by_metric["success_rate"]
+    assert (rate.first, rate.second) == ("a", "b") and abs(rate.difference - 0.3) < 1e-12
+    force = by_metric["mean_contact_force"]
+    assert (force.first, force.second) == ("a", "c") and abs(force.difference - 2.0) < 1e-12
+    # an engine without any success has no time to success: it is left out of that comparison
+    timing = by_metric["median_time_to_success"]
+    assert (timing.first, timing.second, timing.difference) == ("a", "c", 2.0)
