@@ -119,6 +119,20 @@ class ObjectiveWeights:
     force_weight: float = 10.0
 
 
+OPTIMIZERS = ("bo", "random")
+
+
+@dataclass(frozen=True)
+class Learning:
+    """Defaults of `btmg learn` for this scenario (the command line may override them)."""
+
+    iterations: int = 40  # parameter sets evaluated per repetition
+    initial_points: int = 10  # of them drawn at random before the optimizer takes over
+    repetitions: int = 1
+    held_out_episodes: int = 20  # fresh episodes per Pareto candidate after learning
+    optimizer: str = "bo"
+
+
 @dataclass(frozen=True)
 class Scenario:
     """One validated scenario; `parameters` holds every declared parameter of the skill."""
@@ -134,6 +148,7 @@ class Scenario:
     randomization: Randomization = field(default_factory=Randomization)
     objectives: ObjectiveWeights = field(default_factory=ObjectiveWeights)
     timing: Timing = field(default_factory=Timing)
+    learning: Learning = field(default_factory=Learning)
     source: str = ""
 
     def with_parameters(self, overrides: Mapping[str, float]) -> Scenario:
@@ -249,7 +264,7 @@ _REQUIRED_KEYS = (
     "min_inserts_for_success",
     "evaluations",
 )
-_SECTIONS = ("parameters", "randomization", "objectives", "timing")
+_SECTIONS = ("parameters", "randomization", "objectives", "timing", "learning")
 _SCENARIO_KEYS = _REQUIRED_KEYS + _SECTIONS
 
 _EPISODE_DURATION = _Range(0.0, 600.0, low_open=True, unit="s")
@@ -264,6 +279,7 @@ _START_CONFIGURATION = _Range(*START_CONFIGURATION_RANGE, integer=True)
 _RANDOMIZATION_KEYS = tuple(f.name for f in dataclasses.fields(Randomization))
 _OBJECTIVE_KEYS = tuple(f.name for f in dataclasses.fields(ObjectiveWeights))
 _TIMING_KEYS = tuple(f.name for f in dataclasses.fields(Timing))
+_LEARNING_KEYS = tuple(f.name for f in dataclasses.fields(Learning))
 
 _MISSING = object()
 
@@ -379,6 +395,7 @@ def _parse_scenario(
     randomization = _parse_randomization(check, name, table)
     objectives = _parse_objectives(check, name, table)
     timing = _parse_timing(check, name, table)
+    learning = _parse_learning(check, name, table)
 
     return Scenario(
         name=name,
@@ -392,6 +409,7 @@ def _parse_scenario(
         randomization=randomization,
         objectives=objectives,
         timing=timing,
+        learning=learning,
         source=check.source,
     )
 
@@ -458,6 +476,27 @@ def _parse_objectives(check: _Checker, name: str, table: dict[str, Any]) -> Obje
             for key in _OBJECTIVE_KEYS
         }
     )
+
+
+def _parse_learning(check: _Checker, name: str, table: dict[str, Any]) -> Learning:
+    path = (name, "learning")
+    given = check.section(table, "learning", name)
+    check.check_keys(given, _LEARNING_KEYS, *path)
+    default = Learning()
+    counts = {
+        key: check.number(given, key, _COUNT, *path, default=getattr(default, key))
+        for key in ("iterations", "initial_points", "repetitions", "held_out_episodes")
+    }
+    if counts["initial_points"] > counts["iterations"]:
+        raise check.wrong(
+            _dotted(*path, "initial_points"),
+            f"an integer in [1, {counts['iterations']}] (at most iterations)",
+            counts["initial_points"],
+        )
+    optimizer = given.get("optimizer", default.optimizer)
+    if optimizer not in OPTIMIZERS:
+        raise check.wrong(_dotted(*path, "optimizer"), f"one of {_names(OPTIMIZERS)}", optimizer)
+    return Learning(optimizer=optimizer, **counts)
 
 
 def _parse_timing(check: _Checker, name: str, table: dict[str, Any]) -> Timing:

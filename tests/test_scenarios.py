@@ -244,7 +244,7 @@ def test_section_must_be_a_table(tmp_path: Path) -> None:
             (
                 "description, skill, episode_duration, insertion_depth, "
                 "min_inserts_for_success, evaluations, parameters, randomization, "
-                "objectives, timing"
+                "objectives, timing, learning"
             ),
         ),
         ("parameters", "foo", "force, radius, path_velocity"),
@@ -583,3 +583,28 @@ def test_with_parameters_rejects_undeclared_name(tmp_path: Path) -> None:
     base = load(tmp_path, MINIMAL)["baseline"]
     with pytest.raises(ScenarioError, match="unknown parameter foo"):
         base.with_parameters({"foo": 1.0})
+
+
+def test_learning_defaults_and_validation(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    base = (
+        '[s]\ndescription = "d"\nskill = "peg"\nepisode_duration = 1.0\ninsertion_depth = 0.02\n'
+        "min_inserts_for_success = 1\nevaluations = 1\n"
+    )
+    registry = {"peg": (ParameterSpec("force", "N", 0.0, 20.0, 4.0, "push"),)}
+    Path("scenarios.toml").write_text(base)
+    learning = load_scenarios("scenarios.toml", registry)["s"].learning
+    assert (learning.iterations, learning.initial_points, learning.optimizer) == (40, 10, "bo")
+    Path("scenarios.toml").write_text(base + '[s.learning]\niterations = 12\noptimizer = "random"\n')
+    learning = load_scenarios("scenarios.toml", registry)["s"].learning
+    assert (learning.iterations, learning.optimizer) == (12, "random")
+    for extra, fragment in [
+        ('optimizer = "cma"', "s.learning.optimizer: expected one of bo, random"),
+        ("iterations = 5\ninitial_points = 6", "s.learning.initial_points: expected an integer in [1, 5]"),
+        ("repetitions = 0", "s.learning.repetitions"),
+        ("budget = 3", "s.learning.budget: unknown key"),
+    ]:
+        Path("scenarios.toml").write_text(base + "[s.learning]\n" + extra + "\n")
+        with pytest.raises(ScenarioError) as error:
+            load_scenarios("scenarios.toml", registry)
+        assert fragment in str(error.value)
