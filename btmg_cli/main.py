@@ -12,17 +12,23 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
 from backends import BACKENDS, DEFAULT_BACKEND, BackendUnavailable, backend_info
+from btmg_cli.cli_common import (
+    BUNDLED_SCENARIOS,
+    ScenariosOption,
+    check_backend,
+    console,
+    fail,
+    load_scenario,
+)
 from btmg_cli.compare import METRICS, Comparison, compare, write
 from btmg_cli.episode import EpisodeResult, EpisodeRunner
-from btmg_cli.scenarios import Scenario, ScenarioError, get_scenario, load_scenarios, parse_param_overrides
+from btmg_cli.learn_command import learn_command, read_learned_parameters
+from btmg_cli.scenarios import ScenarioError, load_scenarios, parse_param_overrides
 from skills.behavior_tree import render
 from skills.registry import SKILLS, skill_parameters
-
-BUNDLED_SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios.toml"
 
 app = typer.Typer(
     help="Behavior Trees and Motion Generators: robot skills and recoveries on physics engines.",
@@ -30,37 +36,6 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-# piped output (files, CI logs) gets a width that fits the results table
-console = Console() if sys.stdout.isatty() else Console(width=130)
-errors = Console(stderr=True, width=1000)
-
-ScenariosOption = Annotated[
-    Path, typer.Option("--scenarios", help="Scenario file (TOML).", show_default="the bundled scenarios.toml")
-]
-
-
-def fail(message: str) -> None:
-    """Report bad input in one line and exit with code 2."""
-    errors.print(f"error: {message}", markup=False, highlight=False, soft_wrap=True)
-    raise typer.Exit(code=2)
-
-
-def load_scenario(path: Path, name: str, overrides: list[str]) -> Scenario:
-    try:
-        scenarios = load_scenarios(path, skill_parameters())
-        scenario = get_scenario(scenarios, name, str(path))
-        values = parse_param_overrides(overrides, SKILLS[scenario.skill].parameters)
-    except ScenarioError as error:
-        fail(str(error))
-    return scenario.with_parameters(values)
-
-
-def check_backend(name: str) -> None:
-    if name not in BACKENDS:
-        fail(f"--backend {name}: unknown backend; expected one of {', '.join(BACKENDS)}")
-    info = backend_info(name)
-    if not info.available:
-        fail(f"--backend {name}: {info.version}")
 
 
 @app.command()
@@ -72,11 +47,27 @@ def run(
     param: Annotated[
         list[str] | None, typer.Option(help="Override a parameter: name=value (SI units). Repeatable.")
     ] = None,
+    params: Annotated[
+        Path | None, typer.Option(help="A learned pareto.json to take the parameters from.")
+    ] = None,
+    pick: Annotated[
+        str, typer.Option(help="With --params: the candidate's index in the file, or best.")
+    ] = "best",
     as_json: Annotated[bool, typer.Option("--json", help="Print the results as JSON only.")] = False,
     scenarios: ScenariosOption = BUNDLED_SCENARIOS,
 ) -> None:
     """Run episodes of a scenario and show the tree's final statuses and the results."""
-    chosen = load_scenario(scenarios, scenario, param or [])
+    chosen = load_scenario(scenarios, scenario, [])
+    if params is not None:
+        try:
+            learned = read_learned_parameters(params, pick, SKILLS[chosen.skill].parameters)
+        except ScenarioError as error:
+            fail(str(error))
+        chosen = chosen.with_parameters(learned)
+    try:
+        chosen = chosen.with_parameters(parse_param_overrides(param or [], SKILLS[chosen.skill].parameters))
+    except ScenarioError as error:
+        fail(str(error))
     check_backend(backend)
     try:
         runner = EpisodeRunner(chosen, backend)
@@ -135,6 +126,9 @@ def print_results(results: list[EpisodeResult]) -> None:
     for r in results:
         if r.failure_reason:
             console.print(f"seed {r.seed}: {r.failure_reason}")
+
+
+app.command("learn")(learn_command)
 
 
 @app.command("compare-backends")

@@ -1,0 +1,48 @@
+"""What every `btmg` command shares: consoles, the one-line error exit, scenario and backend checks."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated, NoReturn
+
+import typer
+from rich.console import Console
+
+from backends import BACKENDS, backend_info
+from btmg_cli.scenarios import Scenario, ScenarioError, get_scenario, load_scenarios, parse_param_overrides
+from skills.registry import SKILLS, skill_parameters
+
+BUNDLED_SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios.toml"
+
+# piped output (files, CI logs) gets a width that fits the results table
+console = Console() if sys.stdout.isatty() else Console(width=130)
+errors = Console(stderr=True, width=1000)
+
+ScenariosOption = Annotated[
+    Path, typer.Option("--scenarios", help="Scenario file (TOML).", show_default="the bundled scenarios.toml")
+]
+
+
+def fail(message: str) -> NoReturn:
+    """Report bad input in one line and exit with code 2."""
+    errors.print(f"error: {message}", markup=False, highlight=False, soft_wrap=True)
+    raise typer.Exit(code=2)
+
+
+def load_scenario(path: Path, name: str, overrides: list[str]) -> Scenario:
+    try:
+        scenarios = load_scenarios(path, skill_parameters())
+        scenario = get_scenario(scenarios, name, str(path))
+        values = parse_param_overrides(overrides, SKILLS[scenario.skill].parameters)
+    except ScenarioError as error:
+        fail(str(error))
+    return scenario.with_parameters(values)
+
+
+def check_backend(name: str) -> None:
+    if name not in BACKENDS:
+        fail(f"--backend {name}: unknown backend; expected one of {', '.join(BACKENDS)}")
+    info = backend_info(name)
+    if not info.available:
+        fail(f"--backend {name}: {info.version}")
