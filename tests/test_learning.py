@@ -1,0 +1,185 @@
+"""Learning: the optimizer works with the installed scikit-learn, runs are reproducible, resumable
+after SIGKILL, identical with 1 or 2 workers, and their results replay with `btmg run --params`."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from btmg_cli.learning import SEED_EPISODE, SEED_HELD_OUT, derived_seed
+from btmg_cli.optimizers import Observation, ParEgoGaussianProcess, RandomSearch, tchebyshev
+from skills.peg_insertion import PARAMETERS
+from tests.conftest import SCENARIOS_FILE
+
+ROOT = Path(__file__).resolve().parent.parent
+TIMING_KEYS = {"optimizer_seconds", "evaluation_seconds"}
+
+
+def history(count: int) -> list[Observation]:
+    rng = np.random.default_rng(0)
+    observations = []
+    for _ in range(count):
+        values = {spec.name: float(rng.uniform(spec.low, spec.high)) for spec in PARAMETERS}
+        reward = 4000 + 200 * values["force"] - 5000 * abs(values["radius"] - 0.03)
+        observations.append(Observation(values, reward, 60.0 * values["force"]))
+    return observations
+
+
+def test_pareto_gp_proposes_inside_the_bounds_reproducibly():
+    proposer = ParEgoGaussianProcess(PARAMETERS)
+    past = history(12)
+    first = proposer.propose(past, seed=3)
+    assert first == proposer.propose(past, seed=3)
+    assert first != proposer.propose(past, seed=4)
+    for spec in PARAMETERS:
+        assert spec.low <= first[spec.name] <= spec.high
+        assert type(first[spec.name]) is float  # not a numpy scalar: it goes into JSON
+    assert RandomSearch(PARAMETERS).propose(past, seed=3) == RandomSearch(PARAMETERS).propose([], seed=3)
+
+
+def test_tchebyshev_prefers_points_good_in_the_weighted_objective():
+    rewards = np.array([10.0, 5.0, 0.0])
+    costs = np.array([10.0, 5.0, 0.0])
+    reward_first = tchebyshev(rewards, costs, np.array([1.0, 0.0]))
+    cost_first = tchebyshev(rewards, costs, np.array([0.0, 1.0]))
+    assert reward_first.argmin() == 0 and cost_first.argmin() == 2
+
+
+def test_held_out_seeds_are_never_learning_seeds():
+    learning = {derived_seed(0, SEED_EPISODE, r, e) for r in range(10) for e in range(5)}
+    held_out = {derived_seed(0, SEED_HELD_OUT, j) for j in range(20)}
+    assert len(learning) == 50 and len(held_out) == 20 and not learning & held_out
+
+
+def short_scenarios(tmp_path: Path) -> Path:
+    text = SCENARIOS_FILE.read_text()
+    text = text.replace("episode_duration = 18.0", "episode_duration = 4.0")
+    text = text.replace("min_inserts_for_success = 3", "min_inserts_for_success = 1")
+    text = text.replace("held_out_episodes = 20", "held_out_episodes = 2")
+    path = tmp_path / "scenarios.toml"
+    path.write_text(text)
+    return path
+
+
+def learn(scenarios: Path, out: Path, *extra: str, background: bool = False):
+    args = [sys.executable, "-m", "btmg_cli.main", "learn", "baseline", "--scenarios", str(scenarios)]
+    args += ["--iterations", "5", "--initial", "3", "--evals", "2", "--seed", "1", "--out", str(out), *extra]
+    if background:
+        return subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    return subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=600)
+
+
+def results(out: Path) -> tuple[list[dict], dict]:
+    lines = (out / "evaluations.jsonl").read_text().splitlines()
+    records = [{k: v for k, v in json.loads(line).items() if k not in TIMING_KEYS} for line in lines]
+    return records, json.loads((out / "pareto.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def reference_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("learn")
+    scenarios = short_scenarios(tmp)
+    done = learn(scenarios, tmp / "run")
+    assert done.returncode == 0, done.stderr
+    return scenarios, tmp / "run"
+
+
+def test_a_learning_run_writes_its_files(reference_run):
+    _, out = reference_run
+    files = ("config.json", "evaluations.jsonl", "heldout.jsonl", "pareto.json", "pareto.png", "summary.json")
+    for name in files:
+        assert (out / name).exists(), name
+    records, pareto = results(out)
+    assert [r["iteration"] for r in records] == list(range(5))
+    assert [r["proposed_by"] for r in records] == ["initial"] * 3 + ["bo"] * 2
+    # every candidate of a repetition meets the same boxes and starts
+    seeds = [[e["seed"] for e in r["episodes"]] for r in records]
+    assert all(s == seeds[0] for s in seeds) and len(set(seeds[0])) == 2
+    costs = [c["force_cost"] for c in pareto["candidates"]]
+    assert costs == sorted(costs)
+    assert all(c["held_out"]["evaluations"] == 2 for c in pareto["candidates"])
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["versions"]["scikit-optimize"] == "0.10.2"
+    assert summary["timings"]["mean_optimizer_seconds_per_iteration"] > 0
+
+
+def test_sigkill_then_resume_ends_with_the_uninterrupted_results(reference_run, tmp_path):
+    scenarios, reference = reference_run
+    out = tmp_path / "killed"
+    process = learn(scenarios, out, background=True)
+    checkpoint = out / "evaluations.jsonl"
+    deadline = time.time() + 300
+    while time.time() < deadline and process.poll() is None:
+        if checkpoint.exists() and len(checkpoint.read_text().splitlines()) >= 2:
+            break
+        time.sleep(0.05)
+    assert process.poll() is None, "the run ended before it could be killed"
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    kept = len(checkpoint.read_text().splitlines())
+    assert 2 <= kept < 5
+    resumed = subprocess.run(
+        [sys.executable, "-m", "btmg_cli.main", "learn", "baseline", "--out", str(out), "--resume"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"{kept} evaluations done" in resumed.stdout
+    assert results(out) == results(reference)
+
+
+def test_one_and_two_workers_give_identical_results(reference_run, tmp_path):
+    scenarios, reference = reference_run
+    parallel = learn(scenarios, tmp_path / "parallel", "--workers", "2")
+    assert parallel.returncode == 0, parallel.stderr
+    assert results(tmp_path / "parallel") == results(reference)
+
+
+def test_learned_policy_replays_with_run_params(reference_run):
+    scenarios, out = reference_run
+    _, pareto = results(out)
+    index = pareto["best"] if pareto["best"] is not None else 0
+    candidate = pareto["candidates"][index]
+    replay = subprocess.run(
+        [sys.executable, "-m", "btmg_cli.main", "run", "baseline", "--scenarios", str(scenarios),
+         "--params", str(out / "pareto.json"), "--pick", str(index), "--json"],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert replay.returncode == 0, replay.stderr
+    assert json.loads(replay.stdout)["parameters"] == candidate["parameters"]
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (("--pick", "99"), "--pick 99: expected best or an index"),
+        (("--pick", "first"), "--pick first"),
+    ],
+)
+def test_bad_pick_fails_in_one_line(reference_run, args, fragment):
+    scenarios, out = reference_run
+    result = subprocess.run(
+        [sys.executable, "-m", "btmg_cli.main", "run", "baseline", "--params", str(out / "pareto.json"),
+         *args],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert fragment in result.stderr
+
+
+def test_learn_refuses_to_overwrite_an_earlier_run(reference_run):
+    scenarios, out = reference_run
+    before = (out / "evaluations.jsonl").read_text()
+    result = learn(scenarios, out)
+    assert result.returncode == 2 and "--resume" in result.stderr and "Traceback" not in result.stderr
+    assert (out / "evaluations.jsonl").read_text() == before
