@@ -39,6 +39,12 @@ def learn_command(
     ] = None,
     repetitions: Annotated[int | None, typer.Option(min=1, help="Independent repetitions.")] = None,
     initial: Annotated[int | None, typer.Option(min=1, help="Random parameter sets first.")] = None,
+    held_out: Annotated[
+        int | None,
+        typer.Option(
+            min=0, help="Fresh episodes per Pareto candidate at the end, 0: none (default: scenario's)."
+        ),
+    ] = None,
     workers: Annotated[int, typer.Option(min=1, help="Processes running episodes in parallel.")] = 1,
     seed: Annotated[int, typer.Option(min=0, help="Seed of the whole run.")] = 0,
     optimizer: Annotated[str | None, typer.Option(help="bo (ParEGO Gaussian process) or random.")] = None,
@@ -75,7 +81,7 @@ def learn_command(
             initial=initial or learning.initial_points,
             evals=evals or chosen.evaluations,
             repetitions=repetitions or learning.repetitions,
-            held_out=learning.held_out_episodes,
+            held_out=learning.held_out_episodes if held_out is None else held_out,
             min_inserts=chosen.min_inserts_for_success,
             seed=seed,
             parameters=dict(chosen.parameters),
@@ -163,8 +169,8 @@ def pareto_table(pareto: dict[str, Any]) -> Table:
             f"{c['insertion_reward']:.0f}",
             f"{c['force_objective']:.0f}",
             f"{c['successes']}/{c['evaluations']}" + ("" if c["successful"] else " (unsuccessful)"),
-            f"{held['successes']}/{held['evaluations']}",
-            f"{-held['force_cost']:.0f}",
+            "-" if held is None else f"{held['successes']}/{held['evaluations']}",
+            "-" if held is None else f"{-held['force_cost']:.0f}",
             style=style,
         )
     hv = ", ".join(f"{v:.4g}" for v in pareto["hypervolume_of_successful"].values())

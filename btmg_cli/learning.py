@@ -37,6 +37,7 @@ from skills.parameters import ParameterSpec
 
 # what the seed is split into: each kind of randomness has its own stream
 SEED_EPISODE, SEED_PROPOSAL, SEED_HELD_OUT = 0, 1, 2
+HELD_OUT_KEYS = ("evaluations", "successes", "success_rate", "insertion_reward", "force_cost")
 # hypervolume reference: no reward, and the force cost of pressing 20 N for the whole episode
 REFERENCE_FORCE = 20.0  # N
 
@@ -244,6 +245,8 @@ class Learner:
         """Every Pareto candidate on `held_out` fresh episodes (seeds never used in learning)."""
         done = {(r["repetition"], r["iteration"]): r for r in RunFolder.read(self.folder.held_out)}
         seeds = self.config.held_out_seeds()
+        if not seeds:
+            return done
         todo = [c for c in self.pareto_candidates() if (c["repetition"], c["iteration"]) not in done]
         results: Iterator[dict[str, Any]] = self.executor.map(
             [EpisodeJob(c["parameters"], seed) for c in todo for seed in seeds]
@@ -271,7 +274,7 @@ class Learner:
         reference = self.config.reference_point(self.scenario)
         candidates = []
         for c in self.pareto_candidates():
-            h = held_out[(c["repetition"], c["iteration"])]
+            h = held_out.get((c["repetition"], c["iteration"]))
             candidates.append(
                 {
                     key: c[key]
@@ -288,18 +291,7 @@ class Learner:
                         "successful",
                     )
                 }
-                | {
-                    "held_out": {
-                        key: h[key]
-                        for key in (
-                            "evaluations",
-                            "successes",
-                            "success_rate",
-                            "insertion_reward",
-                            "force_cost",
-                        )
-                    }
-                }
+                | {"held_out": None if h is None else {key: h[key] for key in HELD_OUT_KEYS}}
             )
         candidates.sort(key=lambda c: (c["force_cost"], -c["insertion_reward"], c["repetition"]))
         hypervolumes = {}
@@ -366,10 +358,16 @@ class Learner:
 
 
 def best_index(candidates: list[dict[str, Any]]) -> int | None:
-    """The successful candidate with the highest held-out success rate, then the lowest force."""
-    ranked = [
-        (-c["held_out"]["success_rate"], c["held_out"]["force_cost"], index)
-        for index, c in enumerate(candidates)
-        if c["successful"]
-    ]
+    """The successful candidate with the highest held-out success rate, then the lowest force.
+
+    Without a held-out check (held_out = 0) the learning estimates rank them instead.
+    """
+    ranked = []
+    for index, c in enumerate(candidates):
+        if c["successful"]:
+            check = c["held_out"] or {
+                "success_rate": c["successes"] / c["evaluations"],
+                "force_cost": c["force_cost"],
+            }
+            ranked.append((-check["success_rate"], check["force_cost"], index))
     return min(ranked)[2] if ranked else None
