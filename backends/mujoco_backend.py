@@ -184,6 +184,7 @@ def build_model(scene: SceneDescription, physics_dt: float) -> mujoco.MjModel:
     peg_body = flange.add_body(name="peg", pos=(0.0, 0.0, peg.flange_offset + half_length))
     peg_body.mass = peg.mass
     peg_body.inertia = peg_inertia(scene)
+    peg_body.ipos = (0.0, 0.0, 0.0)  # centre of mass at the body origin (left unset, MuJoCo misplaces it)
     peg_body.explicitinertial = True
     peg_body.add_geom(
         name="peg",
