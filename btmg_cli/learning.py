@@ -321,7 +321,6 @@ class Learner:
         return f"{c.scenario} on {c.backend}: {c.optimizer}, {c.iterations} x {c.evals} episodes"
 
     def summary(self, pareto: dict[str, Any], seconds: float) -> dict[str, Any]:
-        import mujoco
         import sklearn
         import skopt
 
@@ -335,8 +334,7 @@ class Learner:
                 "numpy": np.__version__,
                 "scikit-optimize": skopt.__version__,
                 "scikit-learn": sklearn.__version__,
-                "mujoco": mujoco.__version__,
-                "engine": backend_info(self.config.backend).version,
+                f"engine ({self.config.backend})": backend_info(self.config.backend).version,
             },
             "seeds": {
                 "run": self.config.seed,
