@@ -202,7 +202,8 @@ class Learner:
 
     def observation(self, record: dict[str, Any]) -> Observation:
         learnable = {name: record["parameters"][name] for name in self.config.learnable}
-        return Observation(learnable, record["insertion_reward"], record["force_cost"])
+        success_fraction = record["successes"] / record["evaluations"]
+        return Observation(learnable, record["insertion_reward"], record["force_cost"], success_fraction)
 
     def evaluate(self, repetition: int, batch: list[tuple[int, tuple[dict[str, float], str, float]]]) -> None:
         if not batch:

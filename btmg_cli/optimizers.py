@@ -9,6 +9,11 @@ ParEGO (Knowles 2006), as HyperMapper does it: every iteration draws scalarizati
 from a Dirichlet distribution, normalizes both objectives over the history, scalarizes them
 with the augmented Tchebyshev function, fits a Gaussian process (Matern 5/2, one length scale
 per parameter) to the scalarized values and proposes the maximizer of expected improvement.
+
+Doing nothing (no force, no insertion) costs no force and is trivially Pareto-optimal; a plain
+ParEGO spends up to a third of its budget there (measured: 8 of 30 iterations). The goal is
+the front of policies that insert, so each failed episode's share adds a penalty to the
+scalarized value: a policy that never inserts scores worse than any that always does.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ import numpy as np
 from skills.parameters import ParameterSpec
 
 TCHEBYSHEV_AUGMENTATION = 0.05
+FAILURE_PENALTY = 1.1  # per unit of failed-episode share: above the largest Tchebyshev value (1.05)
 
 
 @dataclass(frozen=True)
@@ -28,6 +34,7 @@ class Observation:
     parameters: dict[str, float]  # the learnable ones
     reward: float  # insertion reward, higher is better
     cost: float  # force cost (minus the force objective), lower is better
+    success_fraction: float  # share of its episodes that inserted
 
 
 class Proposer(Protocol):
@@ -64,6 +71,14 @@ def tchebyshev(rewards: np.ndarray, costs: np.ndarray, weights: np.ndarray) -> n
     return weighted.max(axis=1) + TCHEBYSHEV_AUGMENTATION * weighted.sum(axis=1)
 
 
+def scalarize(history: list[Observation], weights: np.ndarray) -> np.ndarray:
+    """What the GP models (lower is better): Tchebyshev value plus the failure penalty."""
+    rewards = np.array([obs.reward for obs in history])
+    costs = np.array([obs.cost for obs in history])
+    failed = 1.0 - np.array([obs.success_fraction for obs in history])
+    return tchebyshev(rewards, costs, weights) + FAILURE_PENALTY * failed
+
+
 class ParEgoGaussianProcess:
     name = "bo"
 
@@ -77,9 +92,7 @@ class ParEgoGaussianProcess:
         rng = np.random.default_rng(seed)
         weights = rng.dirichlet(np.ones(2))
         points = [[obs.parameters[spec.name] for spec in self.specs] for obs in history]
-        scores = tchebyshev(
-            np.array([obs.reward for obs in history]), np.array([obs.cost for obs in history]), weights
-        )
+        scores = scalarize(history, weights)
         optimizer = Optimizer(
             [Real(spec.low, spec.high, name=spec.name) for spec in self.specs],
             base_estimator="GP",

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from btmg_cli.learning import SEED_EPISODE, SEED_HELD_OUT, derived_seed
-from btmg_cli.optimizers import Observation, ParEgoGaussianProcess, RandomSearch, tchebyshev
+from btmg_cli.optimizers import Observation, ParEgoGaussianProcess, RandomSearch, scalarize, tchebyshev
 from skills.peg_insertion import PARAMETERS
 from tests.conftest import SCENARIOS_FILE
 
@@ -29,7 +29,7 @@ def history(count: int) -> list[Observation]:
     for _ in range(count):
         values = {spec.name: float(rng.uniform(spec.low, spec.high)) for spec in PARAMETERS}
         reward = 4000 + 200 * values["force"] - 5000 * abs(values["radius"] - 0.03)
-        observations.append(Observation(values, reward, 60.0 * values["force"]))
+        observations.append(Observation(values, reward, 60.0 * values["force"], min(1.0, values["force"] / 10)))
     return observations
 
 
@@ -43,6 +43,18 @@ def test_pareto_gp_proposes_inside_the_bounds_reproducibly():
         assert spec.low <= first[spec.name] <= spec.high
         assert type(first[spec.name]) is float  # not a numpy scalar: it goes into JSON
     assert RandomSearch(PARAMETERS).propose(past, seed=3) == RandomSearch(PARAMETERS).propose([], seed=3)
+
+
+def test_doing_nothing_scores_worse_than_any_policy_that_inserts_whatever_the_weights():
+    # doing nothing: no force, no cost, no insertion; the others insert at a price
+    nothing = Observation({}, 4100.0, 0.0, 0.0)
+    inserting = [Observation({}, 5000.0 + 300 * i, 200.0 + 400 * i, 1.0) for i in range(5)]
+    for w in np.linspace(0.0, 1.0, 11):
+        scores = scalarize([nothing, *inserting], np.array([w, 1.0 - w]))
+        assert scores[0] > scores[1:].max()
+    # without the penalty, a weight on force alone would prefer doing nothing
+    plain = tchebyshev(np.array([4100.0, 5000.0]), np.array([0.0, 200.0]), np.array([0.0, 1.0]))
+    assert plain[0] < plain[1]
 
 
 def test_tchebyshev_prefers_points_good_in_the_weighted_objective():
