@@ -202,8 +202,9 @@ class Learner:
 
     def observation(self, record: dict[str, Any]) -> Observation:
         learnable = {name: record["parameters"][name] for name in self.config.learnable}
-        success_fraction = record["successes"] / record["evaluations"]
-        return Observation(learnable, record["insertion_reward"], record["force_cost"], success_fraction)
+        needed = self.config.min_inserts
+        shortfall = max(0, needed - record["successes"]) / needed
+        return Observation(learnable, record["insertion_reward"], record["force_cost"], shortfall)
 
     def evaluate(self, repetition: int, batch: list[tuple[int, tuple[dict[str, float], str, float]]]) -> None:
         if not batch:

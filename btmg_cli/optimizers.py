@@ -12,8 +12,10 @@ per parameter) to the scalarized values and proposes the maximizer of expected i
 
 Doing nothing (no force, no insertion) costs no force and is trivially Pareto-optimal; a plain
 ParEGO spends up to a third of its budget there (measured: 8 of 30 iterations). The goal is
-the front of policies that insert, so each failed episode's share adds a penalty to the
-scalarized value: a policy that never inserts scores worse than any that always does.
+the front of *successful* policies, so a policy that falls short of the inserts it needs gets a
+penalty in proportion to the shortfall: one that never inserts scores worse than any
+successful one, whatever the weights. As in HyperMapper, one iteration in ten (drawn from the
+iteration's seed) is a uniform random pick, which keeps the GP from settling on one corner.
 """
 
 from __future__ import annotations
@@ -26,7 +28,8 @@ import numpy as np
 from skills.parameters import ParameterSpec
 
 TCHEBYSHEV_AUGMENTATION = 0.05
-FAILURE_PENALTY = 1.1  # per unit of failed-episode share: above the largest Tchebyshev value (1.05)
+FAILURE_PENALTY = 1.1  # per unit of shortfall: above the largest Tchebyshev value (1.05)
+RANDOM_PICK_PROBABILITY = 0.1
 
 
 @dataclass(frozen=True)
@@ -34,7 +37,7 @@ class Observation:
     parameters: dict[str, float]  # the learnable ones
     reward: float  # insertion reward, higher is better
     cost: float  # force cost (minus the force objective), lower is better
-    success_fraction: float  # share of its episodes that inserted
+    shortfall: float  # inserts missing to count as successful, as a share of those needed (0 if successful)
 
 
 class Proposer(Protocol):
@@ -75,8 +78,8 @@ def scalarize(history: list[Observation], weights: np.ndarray) -> np.ndarray:
     """What the GP models (lower is better): Tchebyshev value plus the failure penalty."""
     rewards = np.array([obs.reward for obs in history])
     costs = np.array([obs.cost for obs in history])
-    failed = 1.0 - np.array([obs.success_fraction for obs in history])
-    return tchebyshev(rewards, costs, weights) + FAILURE_PENALTY * failed
+    shortfall = np.array([obs.shortfall for obs in history])
+    return tchebyshev(rewards, costs, weights) + FAILURE_PENALTY * shortfall
 
 
 class ParEgoGaussianProcess:
@@ -90,6 +93,8 @@ class ParEgoGaussianProcess:
         from skopt.space import Real
 
         rng = np.random.default_rng(seed)
+        if rng.random() < RANDOM_PICK_PROBABILITY:
+            return random_parameters(self.specs, int(rng.integers(2**31 - 1)))
         weights = rng.dirichlet(np.ones(2))
         points = [[obs.parameters[spec.name] for spec in self.specs] for obs in history]
         scores = scalarize(history, weights)

@@ -29,7 +29,7 @@ def history(count: int) -> list[Observation]:
     for _ in range(count):
         values = {spec.name: float(rng.uniform(spec.low, spec.high)) for spec in PARAMETERS}
         reward = 4000 + 200 * values["force"] - 5000 * abs(values["radius"] - 0.03)
-        observations.append(Observation(values, reward, 60.0 * values["force"], min(1.0, values["force"] / 10)))
+        observations.append(Observation(values, reward, 60.0 * values["force"], max(0.0, 1 - values["force"] / 10)))
     return observations
 
 
@@ -45,10 +45,10 @@ def test_pareto_gp_proposes_inside_the_bounds_reproducibly():
     assert RandomSearch(PARAMETERS).propose(past, seed=3) == RandomSearch(PARAMETERS).propose([], seed=3)
 
 
-def test_doing_nothing_scores_worse_than_any_policy_that_inserts_whatever_the_weights():
+def test_doing_nothing_scores_worse_than_any_successful_policy_whatever_the_weights():
     # doing nothing: no force, no cost, no insertion; the others insert at a price
-    nothing = Observation({}, 4100.0, 0.0, 0.0)
-    inserting = [Observation({}, 5000.0 + 300 * i, 200.0 + 400 * i, 1.0) for i in range(5)]
+    nothing = Observation({}, 4100.0, 0.0, 1.0)
+    inserting = [Observation({}, 5000.0 + 300 * i, 200.0 + 400 * i, 0.0) for i in range(5)]
     for w in np.linspace(0.0, 1.0, 11):
         scores = scalarize([nothing, *inserting], np.array([w, 1.0 - w]))
         assert scores[0] > scores[1:].max()
