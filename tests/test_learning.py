@@ -162,13 +162,20 @@ def test_learned_policy_replays_with_run_params(reference_run):
     _, pareto = results(out)
     index = pareto["best"] if pareto["best"] is not None else 0
     candidate = pareto["candidates"][index]
+    records, _ = results(out)
+    key = (candidate["repetition"], candidate["iteration"])
+    learned = next(r for r in records if (r["repetition"], r["iteration"]) == key)
+    episode = learned["episodes"][0]
     replay = subprocess.run(
         [sys.executable, "-m", "btmg_cli.main", "run", "baseline", "--scenarios", str(scenarios),
-         "--params", str(out / "pareto.json"), "--pick", str(index), "--json"],
+         "--params", str(out / "pareto.json"), "--pick", str(index), "--seed", str(episode["seed"]), "--json"],
         cwd=ROOT, capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert replay.returncode == 0, replay.stderr
-    assert json.loads(replay.stdout)["parameters"] == candidate["parameters"]
+    payload = json.loads(replay.stdout)
+    assert payload["parameters"] == candidate["parameters"]
+    # the replayed episode is the one learning saw, to the bit
+    assert payload["episodes"][0] == episode
 
 
 @pytest.mark.parametrize(
