@@ -13,6 +13,7 @@ from typing import Annotated
 
 import typer
 from rich.table import Table
+from typer.exceptions import TyperException
 
 from backends import BACKENDS, DEFAULT_BACKEND, BackendUnavailable, backend_info
 from btmg_cli.cli_common import (
@@ -20,6 +21,7 @@ from btmg_cli.cli_common import (
     ScenariosOption,
     check_backend,
     console,
+    errors,
     fail,
     load_scenario,
 )
@@ -250,5 +252,22 @@ def list_registries(scenarios: ScenariosOption = BUNDLED_SCENARIOS) -> None:
     console.print(table)
 
 
+def main() -> None:
+    """The `btmg` entry point: command-line mistakes end in one line and exit code 2, like bad files."""
+    try:
+        code = app(standalone_mode=False, prog_name="btmg")
+    except TyperException as error:  # unknown command, missing argument, value out of an option's range
+        context = getattr(error, "ctx", None)
+        where = f"{context.command_path}: " if context is not None else ""
+        message = error.format_message() if hasattr(error, "format_message") else str(error)
+        if message:  # empty when the help was shown instead (no arguments at all)
+            errors.print(f"error: {where}{message}", markup=False, highlight=False, soft_wrap=True)
+        sys.exit(getattr(error, "exit_code", 2))
+    except (KeyboardInterrupt, typer.Abort):
+        errors.print("interrupted", markup=False)
+        sys.exit(130)
+    sys.exit(code or 0)
+
+
 if __name__ == "__main__":
-    app()
+    main()

@@ -67,10 +67,17 @@ def test_run_shows_tree_and_table(tmp_path):
         (("--param", "stiffness=3"), ("--param stiffness=3", "unknown parameter", "path_velocity")),
         (("--param", "force"), ("--param force", "name=value")),
         (("--backend", "havok"), ("--backend havok", "mujoco")),
+        (("--episodes", "0"), ("btmg run", "--episodes", "greater than or equal to 1")),
+        (("--seed", "many"), ("btmg run", "--seed")),
     ],
 )
 def test_bad_command_line_values_fail_in_one_line(args, fragments):
     assert_one_line_error(btmg("run", "baseline", *args), *fragments)
+
+
+def test_unknown_command_and_missing_argument_fail_in_one_line():
+    assert_one_line_error(btmg("teach", "baseline"), "No such command 'teach'")
+    assert_one_line_error(btmg("run"), "btmg run", "Missing argument")
 
 
 def test_unknown_scenario_names_the_choices():
