@@ -108,7 +108,7 @@ def test_every_command_has_help(command):
     assert "Usage" in result.stdout
 
 
-def test_compare_backends_writes_every_episode_and_reports_unavailable_engines(tmp_path):
+def test_compare_backends_writes_every_episode(tmp_path):
     out = tmp_path / "comparison"
     result = btmg(
         "compare-backends",

@@ -27,3 +27,17 @@ def test_largest_differences_name_the_pair_that_disagrees_most():
     # an engine without any success has no time to success: it is left out of that comparison
     timing = by_metric["median_time_to_success"]
     assert (timing.first, timing.second, timing.difference) == ("a", "c", 2.0)
+
+
+def test_an_engine_that_cannot_be_imported_is_reported_and_the_others_still_run(monkeypatch, baseline):
+    import dataclasses
+
+    import backends
+    from btmg_cli.compare import compare
+
+    monkeypatch.setitem(backends.BACKENDS, "ode", "backends.ode_backend:OdeBackend")  # no such module
+    short = dataclasses.replace(baseline, episode_duration=1.0)
+    comparison = compare(short, ["ode", "mujoco"], [0, 1])
+    assert "ode_backend" in comparison.unavailable["ode"]
+    assert [s.backend for s in comparison.summaries] == ["mujoco"]
+    assert [r.seed for r in comparison.episodes["mujoco"]] == [0, 1]
