@@ -311,6 +311,20 @@ class _Checker:
             raise self.wrong(_dotted(*path, key), "a table", value)
         return value
 
+    def open_section(
+        self, table: Mapping[str, Any], name: str, section: str, allowed: Iterable[str]
+    ) -> tuple[tuple[str, str], dict[str, Any]]:
+        """The optional sub-table `name.section`, its unknown keys rejected, and its dotted path."""
+        given = self.section(table, section, name)
+        self.check_keys(given, allowed, name, section)
+        return (name, section), given
+
+    def numbers(
+        self, given: Mapping[str, Any], keys: Iterable[str], rule: _Range, path: tuple[str, ...], defaults: Any
+    ) -> dict[str, Any]:
+        """Each of `keys` checked against `rule`, the attribute of `defaults` where it is absent."""
+        return {key: self.number(given, key, rule, *path, default=getattr(defaults, key)) for key in keys}
+
     def number(
         self,
         table: Mapping[str, Any],
@@ -435,14 +449,10 @@ def _parse_parameters(
 
 
 def _parse_randomization(check: _Checker, name: str, table: dict[str, Any]) -> Randomization:
-    path = (name, "randomization")
-    given = check.section(table, "randomization", name)
-    check.check_keys(given, _RANDOMIZATION_KEYS, *path)
+    path, given = check.open_section(table, name, "randomization", _RANDOMIZATION_KEYS)
     default = Randomization()
     sigma = check.number(given, "box_offset_sigma", _SIGMA, *path, default=default.box_offset_sigma)
-    truncation = check.number(
-        given, "box_offset_truncation", _TRUNCATION, *path, default=default.box_offset_truncation
-    )
+    truncation = check.number(given, "box_offset_truncation", _TRUNCATION, *path, default=default.box_offset_truncation)
     configurations = default.start_configurations
     if "start_configurations" in given:
         configurations = _parse_start_configurations(
@@ -466,27 +476,16 @@ def _parse_start_configurations(check: _Checker, value: Any, dotted: str) -> tup
 
 
 def _parse_objectives(check: _Checker, name: str, table: dict[str, Any]) -> ObjectiveWeights:
-    path = (name, "objectives")
-    given = check.section(table, "objectives", name)
-    check.check_keys(given, _OBJECTIVE_KEYS, *path)
-    default = ObjectiveWeights()
-    return ObjectiveWeights(
-        **{
-            key: check.number(given, key, _WEIGHT, *path, default=getattr(default, key))
-            for key in _OBJECTIVE_KEYS
-        }
-    )
+    path, given = check.open_section(table, name, "objectives", _OBJECTIVE_KEYS)
+    return ObjectiveWeights(**check.numbers(given, _OBJECTIVE_KEYS, _WEIGHT, path, ObjectiveWeights()))
 
 
 def _parse_learning(check: _Checker, name: str, table: dict[str, Any]) -> Learning:
-    path = (name, "learning")
-    given = check.section(table, "learning", name)
-    check.check_keys(given, _LEARNING_KEYS, *path)
+    path, given = check.open_section(table, name, "learning", _LEARNING_KEYS)
     default = Learning()
-    counts = {
-        key: check.number(given, key, _COUNT, *path, default=getattr(default, key))
-        for key in ("iterations", "initial_points", "repetitions", "held_out_episodes")
-    }
+    counts = check.numbers(
+        given, ("iterations", "initial_points", "repetitions", "held_out_episodes"), _COUNT, path, default
+    )
     if counts["initial_points"] > counts["iterations"]:
         raise check.wrong(
             _dotted(*path, "initial_points"),
@@ -500,13 +499,8 @@ def _parse_learning(check: _Checker, name: str, table: dict[str, Any]) -> Learni
 
 
 def _parse_timing(check: _Checker, name: str, table: dict[str, Any]) -> Timing:
-    path = (name, "timing")
-    given = check.section(table, "timing", name)
-    check.check_keys(given, _TIMING_KEYS, *path)
-    default = Timing()
-    rates = {
-        key: check.number(given, key, _RATE, *path, default=getattr(default, key)) for key in _TIMING_KEYS
-    }
+    path, given = check.open_section(table, name, "timing", _TIMING_KEYS)
+    rates = check.numbers(given, _TIMING_KEYS, _RATE, path, Timing())
     physics, controller, tree = (rates[key] for key in _TIMING_KEYS)
     if _integer_ratio(physics, controller) is None:
         raise check.fail(
@@ -527,9 +521,7 @@ def _parse_timing(check: _Checker, name: str, table: dict[str, Any]) -> Timing:
 # Public API
 
 
-def load_scenarios(
-    path: str | Path, skill_parameters: Mapping[str, tuple[ParameterSpec, ...]]
-) -> dict[str, Scenario]:
+def load_scenarios(path: str | Path, skill_parameters: Mapping[str, tuple[ParameterSpec, ...]]) -> dict[str, Scenario]:
     """Read and validate every scenario in `path`, in file order.
 
     `skill_parameters` maps each known skill name to its declared parameters. Raises
