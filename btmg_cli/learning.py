@@ -154,7 +154,7 @@ class Learner:
         self.folder = folder
         self.executor = executor
         self.on_record = on_record
-        self.proposer = PROPOSERS[config.optimizer](self.specs)
+        self.proposer = PROPOSERS[config.optimizer](self.specs, config.reference_point(scenario))
         self.records = RunFolder.read(folder.evaluations)
         self.optimizer_seconds: list[float] = []
 
@@ -196,7 +196,7 @@ class Learner:
         else:
             values, source = self.proposer.propose(history, seed), self.proposer.name
         seconds = time.perf_counter() - start
-        if source == "bo":
+        if source not in ("initial", "random"):
             self.optimizer_seconds.append(seconds)
         return values, source, seconds
 

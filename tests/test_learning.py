@@ -15,7 +15,16 @@ import numpy as np
 import pytest
 
 from btmg_cli.learning import SEED_EPISODE, SEED_HELD_OUT, derived_seed
-from btmg_cli.optimizers import Observation, ParEgoGaussianProcess, RandomSearch, scalarize, tchebyshev
+from btmg_cli.optimizers import (
+    ExpectedHypervolumeImprovement,
+    Observation,
+    ParEgoGaussianProcess,
+    RandomSearch,
+    hypervolume_improvement,
+    scalarize,
+    tchebyshev,
+)
+from btmg_cli.pareto import hypervolume
 from skills.peg_insertion import PARAMETERS
 from tests.conftest import SCENARIOS_FILE
 
@@ -33,8 +42,12 @@ def history(count: int) -> list[Observation]:
     return observations
 
 
-def test_pareto_gp_proposes_inside_the_bounds_reproducibly():
-    proposer = ParEgoGaussianProcess(PARAMETERS)
+REFERENCE = (0.0, 3600.0)
+
+
+@pytest.mark.parametrize("proposer_type", [ExpectedHypervolumeImprovement, ParEgoGaussianProcess])
+def test_gp_optimizers_propose_inside_the_bounds_reproducibly(proposer_type):
+    proposer = proposer_type(PARAMETERS, REFERENCE)
     past = history(12)
     first = proposer.propose(past, seed=3)
     assert first == proposer.propose(past, seed=3)
@@ -42,7 +55,20 @@ def test_pareto_gp_proposes_inside_the_bounds_reproducibly():
     for spec in PARAMETERS:
         assert spec.low <= first[spec.name] <= spec.high
         assert type(first[spec.name]) is float  # not a numpy scalar: it goes into JSON
-    assert RandomSearch(PARAMETERS).propose(past, seed=3) == RandomSearch(PARAMETERS).propose([], seed=3)
+    random = RandomSearch(PARAMETERS, REFERENCE)
+    assert random.propose(past, seed=3) == random.propose([], seed=3)
+
+
+def test_hypervolume_improvement_is_what_the_point_adds_to_the_front():
+    front = np.array([[6000.0, 1000.0], [5000.0, 500.0]])
+    rewards = np.array([6500.0, 5500.0, 4000.0, 7000.0])
+    costs = np.array([1200.0, 600.0, 800.0, 100.0])
+    before = hypervolume(front[:, 0], front[:, 1], REFERENCE)
+    gains = hypervolume_improvement(rewards, costs, front, REFERENCE)
+    for reward, cost, gain in zip(rewards, costs, gains, strict=True):
+        after = hypervolume([*front[:, 0], reward], [*front[:, 1], cost], REFERENCE)
+        assert gain == pytest.approx(after - before)
+    assert hypervolume_improvement(np.array([4000.0]), np.array([800.0]), front, REFERENCE)[0] == 0.0  # dominated
 
 
 def test_doing_nothing_scores_worse_than_any_successful_policy_whatever_the_weights():
