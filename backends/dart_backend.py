@@ -1,39 +1,87 @@
-"""DART (dartpy) adapter: builds the scene from the URDF-with-peg and serves the robot interface.
+"""DART (dartpy) adapter: builds the scene from the arm URDF and serves the robot interface.
 
-Engine facts this module handles:
+Engine facts this module handles (both scenes):
 - The URDF loader gives the arm a FreeJoint root; it is loaded with a fixed root (WeldJoint),
-  placed at the scene's robot base. The peg and TCP links are fixed joints, so they stay body
-  nodes of the arm: mass matrix and bias include the peg, as in MuJoCo's model. The massless
-  TCP link would get DART's default inertia (1 kg), so it is removed and the TCP is served as a
-  fixed offset on the peg body. The arm's 7 DOFs are joints 1..7 in order.
+  placed at the scene's robot base. The peg (single-arm scene), palm and fingers (dual-arm
+  scene) and TCP links are children of the flange, so they stay body nodes of the arm: mass
+  matrix and bias include them, as in MuJoCo's model. The massless TCP link would get DART's
+  default inertia (1 kg), so it is removed and the TCP is served as a fixed offset on its parent.
+  The arm's 7 DOFs are the skeleton's DOFs 0..6 in order (the fingers, if any, are 7 and 8).
 - The URDF's base link has zero mass, which DART warns about at every load; it is welded to the
   world (no DOF depends on it), so it is given 1 kg before loading, with no effect on the arm.
-- Joint damping is 0 on every joint (damping is the controller's job); joint position limits
-  are enforced (DART does not unless asked).
+- Joint damping is 0 on every arm joint (damping is the controller's job); joint position
+  limits are enforced (DART does not unless asked).
 - Collision detection is ODE's (`OdeCollisionDetector`): it handles cylinder-box contacts and
-  gives bit-identical rollouts. Arm links never collide with each other or with the peg (one
-  skeleton, self-collision off), only with the world, as in MuJoCo; the welded base link is not
-  checked against the table it stands on (in MuJoCo both belong to the world body).
+  gives bit-identical rollouts. Arm links never collide with their own arm (self-collision
+  off), only with the world, the objects and the other arm; a welded base link is not checked
+  against the table it stands on (in MuJoCo both belong to the world body).
 - The arm links' collision meshes are replaced by their convex hulls, which is what MuJoCo
   collides. ODE collides meshes triangle by triangle: the raw flange mesh resting on the box top
   (the end stop of a full insertion) gave ~300 contacts and made those steps ~20x slower; the
   hull has fewer, larger triangles, so fewer contacts.
 - Friction: DART combines the two surfaces' coefficients by the MINIMUM, with a pyramid (box)
-  cone of two tangent directions. Every scene surface declares its coefficient (0.3 for all of
-  them: peg, box, table, obstacles), so the effective pair coefficient is that value.
-  Restitution is 0 everywhere. Arm links keep DART's default 1.0, so a link touching the world
-  slides at the world's 0.3 (MuJoCo's maximum rule gives 1.0 there; no choice matches both).
+  cone of two tangent directions. Restitution is 0 everywhere. Single-arm scene: every scene
+  surface declares its coefficient (0.3 for all of them: peg, box, table, obstacles), so the
+  pair coefficient is that value; arm links keep DART's default 1.0, so a link touching the
+  world slides at the world's 0.3 (MuJoCo's maximum rule gives 1.0 there; no choice matches both).
 - Sleeping of resting bodies ("deactivation", on by default in this DART) is switched off: no
   other engine freezes bodies, and the arm must never sleep under a changing torque.
 - Jacobians come angular rows first from DART; they are reordered to linear rows first.
-- Torques are held by setting the skeleton's joint forces once per control period and stepping
+- Torques are held by setting the skeletons' joint forces once per control period and stepping
   with `step(resetCommand=False)`, which keeps them for the period's physics steps.
-- `reset` builds a new world (the arm is cloned from the skeleton loaded once): DART's worlds
+- `reset` builds a new world (the arms are cloned from the skeletons loaded once): DART's worlds
   and collision detectors keep caches across steps, and a new world makes every episode start
   from exactly the same engine state.
 - Contact forces: after a step, each contact of the last collision result holds the force on
   its first collision object (normal from the second object to the first); the peg's wrench
   flips the sign where the peg is the second object.
+
+Dual-arm scene (scene.gripper set):
+- Both arms come from `urdf_with_gripper` (the helper's base turned by its yaw about z): DOFs
+  0..6 the arm, 7 the left finger, 8 the right. The peg is a free skeleton (one body, a solid
+  cylinder, frame at its centre, z along its axis); obstacles are free boxes.
+- Finger coupling: DartLoader does read the right finger's <mimic> tag (it makes that joint a
+  MIMIC actuator; dartpy 6.20 has no setMimicJoint, only setUseCouplerConstraint to choose the
+  bilateral "coupler" variant over the default one-way "motor"). Both were measured and
+  rejected: the follower is driven to where the leader was at the start of the step (desired
+  velocity = position error / dt, the leader's own velocity ignored), so it lags one step,
+  v dt = 0.5 mm at the fingers' 0.5 m/s (0.7-1.2 mm measured in the open/close check); the
+  coupler variant also rings against a held peg (2.7 mm), and a MIMIC joint ignores its joint
+  force. So the right finger is made a FORCE joint again and the two are coupled by a stiff
+  spring-damper on s_left - s_right (5e4 N/m, 40 N s/m at 1 ms; the gains follow physics_dt),
+  applied as equal and opposite joint forces at every physics step. Identical fingers under
+  identical forces move identically (|s_left - s_right| < 1e-9 m measured through open and
+  close), and under a sideways load f on a held object the difference is f / 5e4 m (20 um per
+  newton); the load moves both fingers and the squeeze is shared, as with a gear. Explicit and
+  stable: per step k dt^2 / m = 1 and (c + c_coupling) dt / m = 1.2 (stability needs the first
+  below 4 - 2x the second); the difference decays ~2x per step.
+- Finger damping (20 N s/m per joint) is applied explicitly with the actuation, not as DART joint
+  damping: DART's joint damping and springs are implicit in its forward dynamics but its contact
+  impulses do not see them, so a finger pressing an object with F transmits only
+  F m / (m + c dt + k dt^2) (measured 11.1 N of 20 N with the damping and a 2e4 N/m coupling
+  spring as joint properties, exactly that formula; 0.71 F with the damping alone). Explicit, the
+  contact force is the commanded force (20.0 N measured); c dt / m = 0.4 is well inside stability.
+- Actuation at every physics step: joint force -F per finger when closing with F, +max_force
+  when opening (until the enforced upper limit), plus damping and coupling. The URDF's finger
+  velocity limit (0.5 m/s) is enforced by DART with the position limits.
+- Friction (minimum rule): fingers, palms, other arm links, peg and obstacles 1.0, table and
+  box 0.3. So finger/palm against the peg or an obstacle is 1.0 and peg or obstacle against the
+  table or the box 0.3, as specified. Deviating: peg-obstacle and obstacle-obstacle pairs come out
+  1.0 (specified 0.3: under the minimum rule an object carrying 1.0 for the fingers carries it for
+  every partner, and DART's per-pair hook, ContactSurfaceHandler, is not in dartpy), arm links
+  against the peg or an obstacle 1.0 (unspecified), and a finger against the table or box 0.3.
+- Contact solving: split impulse (DART's position-level penetration correction, separate from
+  the velocity solve) is on in the dual-arm world. DART pushes penetration out with ERP 0.01 and
+  no allowance, so a resting contact sits at zero depth and ODE drops it now and then for one
+  step; a finger pushed with 20 N then jumps ~0.4 mm into the object. With the velocity-level
+  (Baumgarte) correction such events made the cylinder pivot between the fingers (3-12 mm of
+  slip in fast motions from four of five start configurations, measured); with split impulse the
+  held peg stays within 0.29-0.32 mm of its place in the hand through the same motions and a
+  20 N push on the box, at ~25% more time per step. (Faceted grip geometry, boxes against boxes,
+  was tried too: ODE drops box-box contacts at zero depth the same way, and it slipped worse.)
+- `peg_contact_wrench`: contacts of the peg with anything but the fingers and palms of either
+  arm, about the peg's tip (centre of its tip face).
+- `set_arm_state` moves only the arm (a held peg is not carried along, as in MuJoCo's backend).
 """
 
 from __future__ import annotations
@@ -48,12 +96,29 @@ import numpy as np
 from scipy.spatial import ConvexHull
 
 from backends.robot_interface import Pose, RobotBackend, rotation_to_quaternion
-from backends.robot_model import FLANGE_LINK, PEG_LINK, TCP_LINK, urdf_with_peg
+from backends.robot_model import (
+    FINGER_JOINTS,
+    FINGER_LINKS,
+    FLANGE_LINK,
+    PALM_LINK,
+    PEG_LINK,
+    TCP_LINK,
+    peg_inertia,
+    urdf_with_gripper,
+    urdf_with_peg,
+)
 from backends.scene import EpisodeSetup, Obstacle, SceneDescription
 
 ARM_JOINTS = 7
 _LINEAR_FIRST = np.array([3, 4, 5, 0, 1, 2])
 ROOT_LINK_MASS = 1.0  # kg, given to a massless root link (welded: no effect on the dynamics)
+PEG_NAME = "peg"  # skeleton, body and shape name of the free peg (dual-arm scene)
+FINGER_DAMPING = 20.0  # N s/m per finger joint, applied explicitly (see the module docstring)
+# finger coupling gains per physics step, k dt^2 / m and (c_finger + c) dt / m: 5e4 N/m and 40 N s/m
+# at 1 ms; explicit and stable (needs the first below 4 - 2x the second), the difference decays ~2x per step
+COUPLING_STEP_STIFFNESS = 1.0
+COUPLING_STEP_DAMPING = 1.2
+ARM_LINK_FRICTION = 1.0  # DART's default, made explicit
 
 
 class DartBackend(RobotBackend):
@@ -61,11 +126,27 @@ class DartBackend(RobotBackend):
 
     def __init__(self, scene: SceneDescription, physics_dt: float) -> None:
         super().__init__(scene, physics_dt)
-        self._arm_template = load_arm(scene)
-        self._tcp_offset = np.array([0.0, 0.0, scene.peg.length / 2])  # in the peg body frame
-        self._tcp_point = np.append(self._tcp_offset, 1.0)  # homogeneous
-        self._build(EpisodeSetup(box_offset=(0.0, 0.0), start_configuration=0))
-        self._refresh_state()
+        self._dual = scene.gripper is not None
+        if self._dual:
+            if scene.helper is None:
+                raise ValueError("the gripper scene needs the helper arm")
+            arms = range(len(self.arm_names))
+            self._arm_templates = [load_gripper_arm(scene, arm) for arm in arms]
+            self._tcp_points = [np.array([0.0, 0.0, scene.tcp_offset(arm), 1.0]) for arm in arms]
+            self._tcp_offsets = [point[:3].copy() for point in self._tcp_points]
+            self._forces = [np.zeros(template.getNumDofs()) for template in self._arm_templates]
+            self._finger_command = [0.0 for _ in arms]
+            self._jacobian = np.zeros((6, ARM_JOINTS))
+            self._arm_dofs = list(range(ARM_JOINTS))
+            self._peg_tip = np.array([0.0, 0.0, scene.peg.length / 2, 1.0])  # in the peg body frame
+            mass = scene.gripper.finger_mass
+            self._coupling_stiffness = COUPLING_STEP_STIFFNESS * mass / physics_dt**2
+            self._coupling_damping = max(COUPLING_STEP_DAMPING * mass / physics_dt - FINGER_DAMPING, 0.0)
+        else:
+            self._arm_template = load_arm(scene)
+            self._tcp_offset = np.array([0.0, 0.0, scene.peg.length / 2])  # in the peg body frame
+            self._tcp_point = np.append(self._tcp_offset, 1.0)  # homogeneous
+        self.reset(EpisodeSetup(box_offset=(0.0, 0.0), start_configuration=0))
 
     @staticmethod
     def engine_version() -> str:
@@ -73,8 +154,7 @@ class DartBackend(RobotBackend):
 
     # ------------------------------------------------------------------ world
 
-    def _build(self, setup: EpisodeSetup) -> None:
-        """A new world for `setup`: handles to everything the interface reads are cached here."""
+    def _new_world(self) -> dart.simulation.World:
         scene = self.scene
         world = dart.simulation.World()
         world.setTimeStep(self.physics_dt)
@@ -83,13 +163,22 @@ class DartBackend(RobotBackend):
         options = world.getDeactivationOptions()
         options.mEnabled = False
         world.setDeactivationOptions(options)
+        return world
+
+    def _build(self, setup: EpisodeSetup) -> None:
+        """A new world for `setup`: handles to everything the interface reads are cached here."""
+        scene = self.scene
+        world = self._new_world()
 
         arm = self._arm_template.clone()
         arm.setName("arm")
         configure_arm(arm, scene)
         table = build_table(scene)
         box = build_box(scene, setup.box_position(scene))
-        obstacles = {obstacle.name: build_obstacle(obstacle) for obstacle in scene.obstacles}
+        obstacles = {
+            obstacle.name: build_obstacle(obstacle, np.asarray(obstacle.position, dtype=float), obstacle.friction)
+            for obstacle in scene.obstacles
+        }
         world.addSkeleton(arm)
         world.addSkeleton(table)
         world.addSkeleton(box)
@@ -108,11 +197,89 @@ class DartBackend(RobotBackend):
         self._bodies = {"box": box.getRootBodyNode()}
         self._bodies.update({name: skeleton.getRootBodyNode() for name, skeleton in obstacles.items()})
 
-    def reset(self, setup: EpisodeSetup) -> None:
-        self._build(setup)
-        self._refresh_state()
+    def _build_dual(self, setup: EpisodeSetup) -> None:
+        """The dual-arm world for `setup`: two gripper arms, the free peg, table, box, obstacles."""
+        scene = self.scene
+        gripper, helper, peg_spec = scene.gripper, scene.helper, scene.peg
+        world = self._new_world()
+        world.getConstraintSolver().setSplitImpulseEnabled(True)
 
-    def set_arm_state(self, q: np.ndarray, dq: np.ndarray) -> None:
+        bases = ((scene.robot_base, 0.0), (helper.base_position, helper.base_yaw))
+        arms = []
+        for name, template, (base, yaw) in zip(self.arm_names, self._arm_templates, bases, strict=True):
+            arm = template.clone()
+            arm.setName(name)
+            configure_gripper_arm(arm, scene, np.asarray(base, dtype=float), yaw)
+            arms.append(arm)
+        peg = build_peg(scene)
+        table = build_table(scene)
+        box = build_box(scene, setup.box_position(scene))
+        obstacles = {
+            obstacle.name: build_obstacle(obstacle, setup.obstacle_position(scene, obstacle), gripper.friction)
+            for obstacle in scene.obstacles
+        }
+        for skeleton in (*arms, peg, table, box, *obstacles.values()):
+            world.addSkeleton(skeleton)
+        collision_filter = world.getConstraintSolver().getCollisionOption().collisionFilter
+        for arm in arms:
+            collision_filter.addBodyNodePairToBlackList(arm.getRootBodyNode(), table.getRootBodyNode())
+
+        # arms at their start configurations, fingers open, everything at rest
+        starts = (scene.start_configurations[setup.start_configuration], helper.start_configuration)
+        for arm, start in zip(arms, starts, strict=True):
+            q = np.full(arm.getNumDofs(), gripper.max_opening / 2)
+            q[:ARM_JOINTS] = start
+            arm.setPositions(q)
+            arm.setVelocities(np.zeros(arm.getNumDofs()))
+        self.gripper_force[:] = 0.0
+        centre = np.eye(4)
+        if scene.peg_on_table is None:  # in the peg arm's hand, nominal grasp, fingers touching it, holding
+            centre[2, 3] = peg_spec.flange_offset + peg_spec.length / 2
+            centre = arms[0].getBodyNode(FLANGE_LINK).getTransform().matrix() @ centre
+            for joint in FINGER_JOINTS:
+                arms[0].getJoint(joint).setPosition(0, peg_spec.diameter / 2)
+            self.gripper_force[0] = gripper.max_force
+        else:  # upright on its tip on the table: tip face down, so its z axis (out of the tip) down
+            centre[:3, :3] = np.diag([1.0, -1.0, -1.0])
+            centre[:3, 3] = (*scene.peg_on_table, peg_spec.length / 2)
+        peg.setPositions(dart.dynamics.FreeJoint.convertToPositions(dart.math.Isometry3(centre)))
+        peg.setVelocities(np.zeros(6))
+
+        self.world = world
+        self.arms = arms
+        self.arm = arms[0]
+        self._flanges = [arm.getBodyNode(FLANGE_LINK) for arm in arms]
+        # the fingers' DegreeOfFreedom handles: ~20x faster to call from Python than their Joints
+        self._finger_dofs = [
+            tuple(arm.getDof(arm.getJoint(name).getIndexInSkeleton(0)) for name in FINGER_JOINTS) for arm in arms
+        ]
+        self._peg = peg.getRootBodyNode()
+        self._gripper_shapes = {
+            (arm.getName(), node.getName())
+            for arm in arms
+            for link in (PALM_LINK, *FINGER_LINKS)
+            for node in shape_nodes(arm.getBodyNode(link))
+        }
+        self._bodies = {"box": box.getRootBodyNode()}
+        self._bodies.update({name: skeleton.getRootBodyNode() for name, skeleton in obstacles.items()})
+
+    def reset(self, setup: EpisodeSetup) -> None:
+        if self._dual:
+            self._build_dual(setup)
+            self._refresh_states()
+        else:
+            self._build(setup)
+            self._refresh_state()
+
+    def set_arm_state(self, q: np.ndarray, dq: np.ndarray, arm: int = 0) -> None:
+        if self._dual:
+            skeleton = self.arms[arm]
+            skeleton.setPositions(self._arm_dofs, np.asarray(q, dtype=float))
+            skeleton.setVelocities(self._arm_dofs, np.asarray(dq, dtype=float))
+            self._refresh_states()
+            return
+        if arm != 0:
+            raise IndexError(f"arm {arm}: this scene has only the peg arm")
         self.arm.setPositions(np.asarray(q, dtype=float))
         self.arm.setVelocities(np.asarray(dq, dtype=float))
         self._refresh_state()
@@ -121,13 +288,43 @@ class DartBackend(RobotBackend):
 
     def advance(self, joint_torques: np.ndarray, physics_steps: int) -> None:
         self.replay(joint_torques, physics_steps)
-        self._refresh_state()
+        if self._dual:
+            self._refresh_states()
+        else:
+            self._refresh_state()
 
     def replay(self, joint_torques: np.ndarray, physics_steps: int) -> None:
-        self.arm.setForces(joint_torques)
         step = self.world.step
+        if self._dual:
+            self._hold_torques(joint_torques)
+            actuate = self._actuate_fingers
+            for _ in range(physics_steps):
+                actuate()
+                step(False)
+            return
+        self.arm.setForces(np.reshape(joint_torques, ARM_JOINTS))  # (7,) or (1, 7): a view
         for _ in range(physics_steps):
             step(False)
+
+    def _hold_torques(self, joint_torques: np.ndarray) -> None:
+        """Both arms' joint torques for the period, and each gripper's commanded finger force."""
+        torques = np.reshape(joint_torques, (len(self.arms), ARM_JOINTS))
+        max_force = self.scene.gripper.max_force
+        for arm, (skeleton, forces) in enumerate(zip(self.arms, self._forces, strict=True)):
+            forces[:ARM_JOINTS] = torques[arm]
+            skeleton.setForces(forces)  # the finger entries are set at every physics step
+            force = self.gripper_force[arm]
+            self._finger_command[arm] = -force if force > 0.0 else max_force
+
+    def _actuate_fingers(self) -> None:
+        """This physics step's finger forces: command, viscous damping, symmetric coupling."""
+        stiffness, damping = self._coupling_stiffness, self._coupling_damping
+        for (left, right), command in zip(self._finger_dofs, self._finger_command, strict=True):
+            v_left = left.getVelocity()
+            v_right = right.getVelocity()
+            coupling = 0.5 * (stiffness * (left.getPosition() - right.getPosition()) + damping * (v_left - v_right))
+            left.setForce(command - FINGER_DAMPING * v_left - coupling)
+            right.setForce(command - FINGER_DAMPING * v_right + coupling)
 
     def _refresh_state(self) -> None:
         s, arm, peg = self.state, self.arm, self._peg
@@ -142,6 +339,29 @@ class DartBackend(RobotBackend):
         np.dot(transform[:3], self._tcp_point, out=s.tcp_position)
         np.dot(s.jacobian, s.dq, out=s.tcp_twist)
 
+    def _refresh_states(self) -> None:
+        """Both arms' states; the finger DOFs (7, 8) are not part of them."""
+        n, jacobian = ARM_JOINTS, self._jacobian
+        for s, arm, flange, offset, point in zip(
+            self.states, self.arms, self._flanges, self._tcp_offsets, self._tcp_points, strict=True
+        ):
+            s.q[:] = arm.getPositions()[:n]
+            s.dq[:] = arm.getVelocities()[:n]
+            jacobian[:] = flange.getWorldJacobian(offset)[:, :n]
+            np.take(jacobian, _LINEAR_FIRST, axis=0, out=s.jacobian)
+            s.mass_matrix[:] = arm.getMassMatrix()[:n, :n]
+            s.bias[:] = arm.getCoriolisAndGravityForces()[:n]
+            transform = flange.getTransform().matrix()
+            s.tcp_rotation[:] = transform[:3, :3]
+            np.dot(transform[:3], point, out=s.tcp_position)
+            np.dot(s.jacobian, s.dq, out=s.tcp_twist)
+
+    def finger_positions(self, arm: int) -> tuple[float, float]:
+        if not self._dual:
+            return super().finger_positions(arm)
+        left, right = self._finger_dofs[arm]
+        return float(left.getPosition()), float(right.getPosition())
+
     @property
     def time(self) -> float:
         return float(self.world.getTime())
@@ -150,7 +370,10 @@ class DartBackend(RobotBackend):
 
     def object_pose(self, name: str) -> Pose:
         if name == "peg":
-            return Pose(self.state.tcp_position.copy(), self.state.tcp_quaternion())
+            if not self._dual:
+                return Pose(self.state.tcp_position.copy(), self.state.tcp_quaternion())
+            transform = self._peg.getTransform().matrix()
+            return Pose(transform[:3] @ self._peg_tip, rotation_to_quaternion(transform[:3, :3]))
         body = self._bodies.get(name)
         if body is None:
             raise KeyError(f"no object named {name!r} in the scene")
@@ -161,6 +384,8 @@ class DartBackend(RobotBackend):
         # The contacts of the last physics step (found at the state it started from) with the
         # forces the solver applied in it, under the torques being held. Zero before the first
         # step after a reset.
+        if self._dual:
+            return self._free_peg_wrench()
         wrench = np.zeros(6)
         tcp = self.state.tcp_position
         peg_name = self._peg_shape_name
@@ -178,6 +403,40 @@ class DartBackend(RobotBackend):
             wrench[:3] += force
             wrench[3:] += np.cross(np.asarray(contact.point) - tcp, force)
         return wrench
+
+    def _free_peg_wrench(self) -> np.ndarray:
+        """What everything but the grippers (fingers and palms of both arms) exerts on the free peg, about its tip."""
+        wrench = np.zeros(6)
+        tip = self._peg.getTransform().matrix()[:3] @ self._peg_tip
+        result = self.world.getLastCollisionResult()
+        for i in range(result.getNumContacts()):
+            contact = result.getContact(i)
+            first, second = shape_key(contact.collisionObject1), shape_key(contact.collisionObject2)
+            if first[0] == PEG_NAME:
+                sign, other = 1.0, second  # the stored force acts on the first object
+            elif second[0] == PEG_NAME:
+                sign, other = -1.0, first
+            else:
+                continue
+            if other in self._gripper_shapes:
+                continue
+            force = sign * np.asarray(contact.force)
+            wrench[:3] += force
+            wrench[3:] += np.cross(np.asarray(contact.point) - tip, force)
+        return wrench
+
+
+def shape_key(collision_object: dart.collision.CollisionObject) -> tuple[str, str]:
+    """(skeleton name, shape node name) of a collision object's shape."""
+    frame = collision_object.getShapeFrame()
+    node = frame.asShapeNode()
+    if node is None:
+        return ("", frame.getName())
+    return (node.getSkeleton().getName(), node.getName())
+
+
+def shape_nodes(body: dart.dynamics.BodyNode) -> list[dart.dynamics.ShapeNode]:
+    return [body.getShapeNode(index) for index in range(body.getNumShapeNodes())]
 
 
 def is_shape(collision_object: dart.collision.CollisionObject, name: str, skeleton: str) -> bool:
@@ -211,6 +470,84 @@ def load_arm(scene: SceneDescription) -> dart.dynamics.Skeleton:
     if arm.getBodyNode(FLANGE_LINK) is None or arm.getBodyNode(PEG_LINK) is None:
         raise RuntimeError("the arm's URDF lacks the flange or the peg link")
     return arm
+
+
+def load_gripper_arm(scene: SceneDescription, arm: int) -> dart.dynamics.Skeleton:
+    """Arm `arm` with its parallel gripper from the URDF text, fixed root, TCP link removed.
+
+    DOFs: the 7 arm joints, then the left and the right finger.
+    """
+    text = urdf_with_gripper(scene, arm, joint_damping=0.0)
+    with tempfile.TemporaryDirectory(prefix="btmg_dart_") as hull_dir:
+        text = _prepare_urdf(text, Path(hull_dir))
+        loader = dart.utils.DartLoader()
+        options = dart.utils.DartLoader.Options()
+        options.mDefaultRootJointType = dart.utils.DartLoaderRootJointType.FIXED
+        loader.setOptions(options)
+        skeleton = loader.parseSkeletonString(text, "")
+    if skeleton is None:
+        raise RuntimeError("DART could not load the gripper arm's URDF")
+    tcp = skeleton.getBodyNode(TCP_LINK)
+    if tcp is not None:
+        tcp.remove()
+    if skeleton.getNumDofs() != ARM_JOINTS + len(FINGER_JOINTS):
+        raise RuntimeError(f"expected {ARM_JOINTS} arm and 2 finger DOFs, DART made {skeleton.getNumDofs()}")
+    for index, name in enumerate(FINGER_JOINTS):
+        if skeleton.getJoint(name).getIndexInSkeleton(0) != ARM_JOINTS + index:
+            raise RuntimeError(f"finger joint {name} is not DOF {ARM_JOINTS + index}")
+    return skeleton
+
+
+def configure_gripper_arm(arm: dart.dynamics.Skeleton, scene: SceneDescription, base: np.ndarray, yaw: float) -> None:
+    """Fixed base at `base` turned by `yaw` about z; no DART damping (the fingers' is explicit);
+    every limit enforced; both fingers force-driven; restitution 0 and the friction of the module
+    docstring on every surface."""
+    placement = dart.math.Isometry3()
+    c, s = math.cos(yaw), math.sin(yaw)
+    placement.set_rotation(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]))
+    placement.set_translation(base)
+    arm.getRootJoint().setTransformFromParentBodyNode(placement)
+    for index in range(arm.getNumJoints()):
+        joint = arm.getJoint(index)
+        for dof in range(joint.getNumDofs()):
+            joint.setDampingCoefficient(dof, 0.0)
+        if joint.getNumDofs() > 0:
+            joint.setLimitEnforcement(True)
+    # DartLoader made the right finger a MIMIC of the left; the coupling is explicit instead
+    for name in FINGER_JOINTS:
+        arm.getJoint(name).setActuatorType(dart.dynamics.ActuatorType.FORCE)
+    arm.disableSelfCollisionCheck()
+    gripper_links = {PALM_LINK, *FINGER_LINKS}
+    for index in range(arm.getNumBodyNodes()):
+        body = arm.getBodyNode(index)
+        friction = scene.gripper.friction if body.getName() in gripper_links else ARM_LINK_FRICTION
+        for node in shape_nodes(body):
+            if node.hasDynamicsAspect():
+                aspect = node.getDynamicsAspect()
+                aspect.setRestitutionCoeff(0.0)
+                aspect.setFrictionCoeff(friction)
+
+
+def build_peg(scene: SceneDescription) -> dart.dynamics.Skeleton:
+    """The free peg of the dual-arm scene: a solid cylinder, body frame at its centre, z along its axis.
+
+    Its surface carries the gripper's friction (the minimum rule then gives 1.0 against the
+    fingers and the environment's 0.3 against table and box).
+    """
+    peg = scene.peg
+    skeleton = dart.dynamics.Skeleton(PEG_NAME)
+    joint, body = skeleton.createFreeJointAndBodyNodePair()
+    joint.setName(f"{PEG_NAME}_free")
+    body.setName(PEG_NAME)
+    body.setInertia(dart.dynamics.Inertia(peg.mass, np.zeros(3), np.diag(peg_inertia(scene))))
+    node = body.createShapeNode(dart.dynamics.CylinderShape(peg.diameter / 2, peg.length))
+    node.setName(PEG_NAME)
+    node.createVisualAspect()
+    node.createCollisionAspect()
+    aspect = node.createDynamicsAspect()
+    aspect.setFrictionCoeff(scene.gripper.friction)
+    aspect.setRestitutionCoeff(0.0)
+    return skeleton
 
 
 def _prepare_urdf(text: str, hull_dir: Path) -> str:
@@ -351,7 +688,8 @@ def build_box(scene: SceneDescription, position: np.ndarray) -> dart.dynamics.Sk
     return skeleton
 
 
-def build_obstacle(obstacle: Obstacle) -> dart.dynamics.Skeleton:
+def build_obstacle(obstacle: Obstacle, position: np.ndarray, friction: float) -> dart.dynamics.Skeleton:
+    """A free box centred at `position`, axis-aligned and at rest, with the given surface friction."""
     skeleton = dart.dynamics.Skeleton(obstacle.name)
     joint, body = skeleton.createFreeJointAndBodyNodePair()
     joint.setName(f"{obstacle.name}_free")
@@ -360,8 +698,8 @@ def build_obstacle(obstacle: Obstacle) -> dart.dynamics.Skeleton:
     m = obstacle.mass
     moments = np.diag([m * (hy**2 + hz**2) / 3, m * (hx**2 + hz**2) / 3, m * (hx**2 + hy**2) / 3])
     body.setInertia(dart.dynamics.Inertia(m, np.zeros(3), moments))
-    _add_box_shape(body, obstacle.name, obstacle.half_size, (0.0, 0.0, 0.0), 0.0, obstacle.friction)
+    _add_box_shape(body, obstacle.name, obstacle.half_size, (0.0, 0.0, 0.0), 0.0, friction)
     positions = np.zeros(6)
-    positions[3:] = obstacle.position
+    positions[3:] = position
     skeleton.setPositions(positions)
     return skeleton

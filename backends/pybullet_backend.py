@@ -1,4 +1,4 @@
-"""PyBullet adapter: loads the arm (peg included) from the URDF text and serves the robot interface.
+"""PyBullet adapter: loads the arm(s) from the URDF text and serves the robot interface.
 
 Engine facts this module handles:
 - Each backend owns its own physics server (`p.DIRECT`) and passes its client id to every
@@ -46,6 +46,62 @@ Engine facts this module handles:
 - Determinism: `reset` calls resetSimulation and rebuilds the world (the arm from the cached
   URDF file), so no solver warm start, contact manifold or broadphase order survives from an
   earlier episode; the same setup then gives a bit-identical episode.
+
+Dual-arm scene (`scene.gripper` set; the single-arm scene above is built exactly as before):
+- Two fixed-base bodies from `urdf_with_gripper(scene, 0)` and `(scene, 1)`, the helper's base
+  turned by `helper.base_yaw`. Without URDF_USE_SELF_COLLISION an arm's links never touch
+  each other; different bodies (the other arm, the peg, obstacles, table, box) do collide.
+- calculateJacobian answers in the BASE frame of a fixed-base body (checked against finite
+  differences): the helper's Jacobian is turned into the world frame with its base rotation.
+  Mass matrix and bias do not depend on a yaw of the base. All model calls take every
+  movable joint (7 arm joints, then the two fingers); the state keeps the arm's block, the
+  fingers where they are (their masses move with the hand).
+- Fingers: prismatic URDF joints with their limits [0, max_opening / 2] (PyBullet enforces
+  URDF limits as unilateral constraints); the <mimic> tag is ignored by PyBullet. The
+  coupling is a JOINT_GEAR constraint between the two finger links: its row is
+  v_left + ratio * v_right = 0 on the joint velocities, and its erp term corrects
+  q_left + ratio * q_right. Both axes point away from the hand axis (+y, -y), so s_left =
+  s_right is ratio -1. The gear starts with erp 0 (drift never corrected) and a 500 N force
+  cap: here erp GEAR_ERP (full correction per step), GEAR_MAX_FORCE, and the solver makes
+  NON_CONTACT_INNER_ITERATIONS passes over joint rows per iteration (an off-centre finger
+  sliding off a 5 kg block keeps |s_left - s_right| below 0.5 mm).
+- Finger damping: PyBullet's jointDamping is an explicit force -d * v applied in C++ before
+  every step (there is no implicit joint damping; linearDamping would damp the links'
+  absolute velocities, i.e. the arm's motion too). Explicit is stable here: d dt / m = 20 *
+  0.001 / 0.05 = 0.4 (< 2); terminal closing speed F / d is 1 m/s at 20 N, reached in ~3 ms.
+- Actuation: the finger forces (-F towards the axis, or +max_force outwards to the upper
+  limit when the command is 0) go with the arm torques in one TORQUE_CONTROL call per arm
+  and physics step (they last one step, like the torques); the arm's 7 torques and the two
+  finger forces are one preallocated (arms, 9) array, turned into lists once per `advance`.
+- The free peg is a GEOM_CYLINDER collision shape, which PyBullet makes an implicit
+  btCylinderShapeZ (exact radius at every roll angle, checked): the 1 mm collision margin
+  lies inside it and inside the box fingers, so a closed grasp measures the peg's 47 mm
+  (46.98 mm, 10 um contact penetration per side) instead of 49 mm with a padded hull. Its
+  frame is its centre with z towards the tip; its inertia is set to the solid cylinder's.
+  Maximal-coordinate (btRigidBody) free bodies were tried: the grasped peg diverged to NaN,
+  and they were not faster; the peg and obstacles are one-link multibodies.
+- Friction with the product rule, per surface: peg sqrt(peg), table, box and obstacles
+  sqrt(their own), gripper palm and fingers gripper / sqrt(peg) = 1.826, other arm links
+  1.0 / sqrt(box) as in the single-arm scene. Effective pairs: finger or palm with the peg
+  1.0 and with an obstacle gripper * sqrt(obstacle / peg) = 1.0 (all declare 0.3); peg or
+  obstacle with the table, the box or another obstacle 0.3 (the declared geometric mean).
+  Pairs that deviate (no product of per-surface values can make all pairs right, and
+  PyBullet has no per-pair friction): finger or palm with the table or box 1.0 (MuJoCo
+  max 1.0, DART min 0.3); hand with the other hand 3.33; hand or arm link with the other
+  arm 3.33; an obstacle declaring mu != peg's meets the fingers at gripper * sqrt(mu / peg).
+- Grasp stability: the default rigid contacts (ERP-corrected, ~10 um penetration at 20 N)
+  with friction anchors (frictionAnchor=1 on palm, fingers and peg: static friction keeps
+  the contact point instead of re-anchoring each step; without anchors the peg slipped
+  0.28 mm under the 20 N tip push, with them 0.18 mm) and cone friction; the box finger on
+  the cylinder gives a line contact whose manifold holds 2 to 4 points, so the peg does not
+  pivot about the grasp line (< 0.13 degree through the test's motions and push).
+- `peg_contact_wrench` sums the free peg's contacts with everything but the palms and
+  fingers of both arms, in the solver's own (A, B) order as above, torques about the tip.
+- Speed: two 9-DOF multibodies with mesh hulls whose bounding boxes overlap near the helper's
+  idle pose, the grasp contacts and the resting obstacles make a physics step ~5-10x the
+  single-arm one (solver iterations and contact breaking threshold do not change that); the
+  states of both arms are gathered per arm into one list and written into the state buffer
+  at once.
 """
 
 from __future__ import annotations
@@ -59,8 +115,17 @@ import weakref
 import numpy as np
 
 from backends.quiet_import import import_quietly
-from backends.robot_interface import Pose, RobotBackend
-from backends.robot_model import PEG_LINK, TCP_LINK, urdf_with_peg
+from backends.robot_interface import Pose, RobotBackend, RobotState
+from backends.robot_model import (
+    FINGER_JOINTS,
+    FLANGE_LINK,
+    PALM_LINK,
+    PEG_LINK,
+    TCP_LINK,
+    peg_inertia,
+    urdf_with_gripper,
+    urdf_with_peg,
+)
 from backends.scene import EpisodeSetup, SceneDescription
 
 p = import_quietly("pybullet")  # it prints a build-time banner when imported
@@ -72,15 +137,30 @@ ZERO_INERTIAL = (
     '<inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0"/>'
     '<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial>'
 )
+# dual-arm scene (see the module notes)
+FINGER_DAMPING = 20.0  # N s/m per finger joint
+GEAR_MAX_FORCE = 1000.0  # N the finger coupling may exert
+FRICTION_ANCHOR = 1  # finger, palm and peg contacts keep their friction anchors
+NON_CONTACT_INNER_ITERATIONS = 4  # solver passes over joint rows (finger gears, limits) per iteration
+GEAR_ERP = 5.0  # the finger gear removes drift GEAR_ERP times as fast as the global ERP (0.2 per step): at once
+NOMINAL = EpisodeSetup(box_offset=(0.0, 0.0), start_configuration=0)
 
 
-def _arm_urdf(scene: SceneDescription) -> str:
-    """`urdf_with_peg` with an explicit zero inertial on the massless TCP link (see the module notes)."""
-    text = urdf_with_peg(scene, joint_damping=0.0)
+def _with_zero_tcp_inertial(text: str) -> str:
     empty = f'<link name="{TCP_LINK}"/>'
     if empty not in text:
         raise ValueError(f"unexpected URDF: no empty {TCP_LINK!r} link")
     return text.replace(empty, f'<link name="{TCP_LINK}">{ZERO_INERTIAL}</link>')
+
+
+def _arm_urdf(scene: SceneDescription) -> str:
+    """`urdf_with_peg` with an explicit zero inertial on the massless TCP link (see the module notes)."""
+    return _with_zero_tcp_inertial(urdf_with_peg(scene, joint_damping=0.0))
+
+
+def _gripper_arm_urdf(scene: SceneDescription, arm: int) -> str:
+    """`urdf_with_gripper` for arm `arm`, with an explicit zero inertial on its TCP link."""
+    return _with_zero_tcp_inertial(urdf_with_gripper(scene, arm, joint_damping=0.0))
 
 
 def _write_urdf(text: str) -> str:
@@ -90,15 +170,16 @@ def _write_urdf(text: str) -> str:
     return path
 
 
-def _close(client: int, urdf_path: str, owner_pid: int) -> None:
-    if os.getpid() != owner_pid:  # a forked child owns neither the server nor the file
+def _close(client: int, urdf_paths: list[str], owner_pid: int) -> None:
+    if os.getpid() != owner_pid:  # a forked child owns neither the server nor the files
         return
     try:
         if p.isConnected(physicsClientId=client):
             p.disconnect(physicsClientId=client)
     finally:
-        if os.path.exists(urdf_path):
-            os.remove(urdf_path)
+        for path in urdf_paths:
+            if os.path.exists(path):
+                os.remove(path)
 
 
 def _yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
@@ -111,20 +192,87 @@ def _wxyz(quaternion: tuple[float, float, float, float]) -> np.ndarray:
     return np.array([w, x, y, z])
 
 
+def _check_state_layout(state: RobotState) -> None:
+    """`_refresh_states` writes q, dq, jacobian, mass matrix, bias, TCP position and rotation as one run."""
+    offset = 0
+    for view in (
+        state.q,
+        state.dq,
+        state.jacobian,
+        state.mass_matrix,
+        state.bias,
+        state.tcp_position,
+        state.tcp_rotation,
+    ):
+        if not (np.shares_memory(view, state.buffer) and view.flags.c_contiguous):
+            raise ValueError("unexpected RobotState layout")
+        start = (view.__array_interface__["data"][0] - state.buffer.__array_interface__["data"][0]) // 8
+        if start != offset:
+            raise ValueError("unexpected RobotState layout")
+        offset += view.size
+
+
+class _Arm:
+    """One arm of the dual-arm scene: its multibody and the indices the hot path needs."""
+
+    def __init__(self, client: int, body: int, base_orientation: tuple[float, float, float, float]) -> None:
+        links = {
+            p.getJointInfo(body, j, physicsClientId=client)[12].decode(): j
+            for j in range(p.getNumJoints(body, physicsClientId=client))
+        }
+        joints = {
+            p.getJointInfo(body, j, physicsClientId=client)[1].decode(): j
+            for j in range(p.getNumJoints(body, physicsClientId=client))
+        }
+        self.body = body
+        self.links = links
+        self.tcp_link = links[TCP_LINK]
+        self.flange_link = links[FLANGE_LINK]
+        self.fingers = [joints[name] for name in FINGER_JOINTS]
+        self.gripper_links = frozenset([links[PALM_LINK], *self.fingers])
+        # every movable joint in index order: the arm's 7, then the fingers (the palm and tcp are fixed)
+        self.dofs = [*range(N_ARM_JOINTS), *self.fingers]
+        if self.dofs != sorted(self.dofs) or self.fingers[0] < N_ARM_JOINTS:
+            raise ValueError("unexpected URDF: the finger joints do not follow the arm's")
+        self.n_dofs = len(self.dofs)
+        self.zeros = [0.0] * self.n_dofs
+        # PyBullet's calculateJacobian answers in the base frame; None: the base frame is the world's
+        rotation = np.array(p.getMatrixFromQuaternion(base_orientation, physicsClientId=client)).reshape(3, 3)
+        self.base_rotation = None if np.array_equal(rotation, np.eye(3)) else rotation
+        self.rotated_jacobian = np.zeros((2, 3, N_ARM_JOINTS))
+
+
 class PybulletBackend(RobotBackend):
     name = "pybullet"
 
     def __init__(self, scene: SceneDescription, physics_dt: float) -> None:
         super().__init__(scene, physics_dt)
         self._client = p.connect(p.DIRECT)
-        self._urdf_path = _write_urdf(_arm_urdf(scene))
-        self._finalizer = weakref.finalize(self, _close, self._client, self._urdf_path, os.getpid())
+        self._dual = scene.gripper is not None
+        if self._dual:
+            if scene.helper is None:
+                raise ValueError("a scene with a gripper needs the helper arm")
+            texts = [_gripper_arm_urdf(scene, arm) for arm in range(len(self.arm_names))]
+        else:
+            texts = [_arm_urdf(scene)]
+        self._urdf_paths = [_write_urdf(text) for text in texts]
+        self._urdf_path = self._urdf_paths[0]
+        self._finalizer = weakref.finalize(self, _close, self._client, self._urdf_paths, os.getpid())
         self._joints = list(range(N_ARM_JOINTS))
         self._zeros = [0.0] * N_ARM_JOINTS
         self._steps = 0
         self._bodies: dict[str, int] = {}
-        self._build_world(np.array([*scene.box.nominal_position, 0.0]))
-        self._refresh_state()
+        if self._dual:
+            n_arms = len(self.arm_names)
+            # per control period: each arm's 7 joint torques followed by its two finger forces
+            self._commands = np.zeros((n_arms, N_ARM_JOINTS + 2))
+            self._arm_commands = self._commands[:, :N_ARM_JOINTS]
+            for state in self.states:
+                _check_state_layout(state)
+            self.reset(NOMINAL)
+        else:
+            self._build_world(np.array([*scene.box.nominal_position, 0.0]))
+            self._refresh_state()
 
     @staticmethod
     def engine_version() -> str:
@@ -132,7 +280,7 @@ class PybulletBackend(RobotBackend):
 
     # ------------------------------------------------------------------ world
 
-    def _build_world(self, box_position: np.ndarray) -> None:
+    def _build_world(self, box_position: np.ndarray, setup: EpisodeSetup = NOMINAL) -> None:
         """Empty the physics server and build the scene, the box at `box_position`."""
         scene, c = self.scene, self._client
         p.resetSimulation(physicsClientId=c)
@@ -145,35 +293,11 @@ class PybulletBackend(RobotBackend):
             deterministicOverlappingPairs=1,
             physicsClientId=c,
         )
-        robot = p.loadURDF(
-            self._urdf_path,
-            basePosition=scene.robot_base,
-            useFixedBase=True,
-            flags=p.URDF_USE_INERTIA_FROM_FILE | p.URDF_USE_IMPLICIT_CYLINDER,
-            physicsClientId=c,
-        )
-        links = {
-            p.getJointInfo(robot, j, physicsClientId=c)[12].decode(): j
-            for j in range(p.getNumJoints(robot, physicsClientId=c))
-        }
-        self._robot, self._peg_link, self._tcp_link = robot, links[PEG_LINK], links[TCP_LINK]
-        arm_friction = ARM_LINK_FRICTION / math.sqrt(scene.box.friction)
-        for link in [-1, *links.values()]:
-            p.changeDynamics(
-                robot,
-                link,
-                linearDamping=0.0,
-                angularDamping=0.0,
-                jointDamping=0.0,
-                lateralFriction=math.sqrt(scene.peg.friction) if link == self._peg_link else arm_friction,
-                rollingFriction=0.0,
-                spinningFriction=0.0,
-                restitution=0.0,
-                physicsClientId=c,
-            )
-        p.setJointMotorControlArray(
-            robot, self._joints, p.VELOCITY_CONTROL, forces=self._zeros, physicsClientId=c
-        )
+        if self._dual:
+            p.setPhysicsEngineParameter(numNonContactInnerIterations=NON_CONTACT_INNER_ITERATIONS, physicsClientId=c)
+            self._build_arms()
+        else:
+            self._build_arm()
 
         table = p.createCollisionShape(p.GEOM_BOX, halfExtents=scene.table_half_size, physicsClientId=c)
         table_body = p.createMultiBody(
@@ -201,18 +325,127 @@ class PybulletBackend(RobotBackend):
         self._set_surface(box_body, scene.box.friction)
         self._bodies = {"box": box_body}
 
+        if self._dual:
+            self._build_peg()
+
         for obstacle in scene.obstacles:
             shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=obstacle.half_size, physicsClientId=c)
             body = p.createMultiBody(
                 baseMass=obstacle.mass,
                 baseCollisionShapeIndex=shape,
-                basePosition=obstacle.position,
+                basePosition=setup.obstacle_position(scene, obstacle).tolist(),
                 physicsClientId=c,
             )
             self._set_surface(body, obstacle.friction)
             p.changeDynamics(body, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
             self._bodies[obstacle.name] = body
         self._steps = 0
+
+    def _build_arm(self) -> None:
+        """The single-arm scene's arm, the peg a fixed link of it."""
+        scene, c = self.scene, self._client
+        robot = p.loadURDF(
+            self._urdf_path,
+            basePosition=scene.robot_base,
+            useFixedBase=True,
+            flags=p.URDF_USE_INERTIA_FROM_FILE | p.URDF_USE_IMPLICIT_CYLINDER,
+            physicsClientId=c,
+        )
+        links = {
+            p.getJointInfo(robot, j, physicsClientId=c)[12].decode(): j
+            for j in range(p.getNumJoints(robot, physicsClientId=c))
+        }
+        self._robot, self._peg_link, self._tcp_link = robot, links[PEG_LINK], links[TCP_LINK]
+        arm_friction = ARM_LINK_FRICTION / math.sqrt(scene.box.friction)
+        for link in [-1, *links.values()]:
+            p.changeDynamics(
+                robot,
+                link,
+                linearDamping=0.0,
+                angularDamping=0.0,
+                jointDamping=0.0,
+                lateralFriction=math.sqrt(scene.peg.friction) if link == self._peg_link else arm_friction,
+                rollingFriction=0.0,
+                spinningFriction=0.0,
+                restitution=0.0,
+                physicsClientId=c,
+            )
+        p.setJointMotorControlArray(robot, self._joints, p.VELOCITY_CONTROL, forces=self._zeros, physicsClientId=c)
+
+    def _build_arms(self) -> None:
+        """Both arms of the dual-arm scene, each with its gripper; the fingers coupled by a gear constraint."""
+        scene, c = self.scene, self._client
+        gripper, helper = scene.gripper, scene.helper
+        bases = [(scene.robot_base, (0.0, 0.0, 0.0, 1.0)), (helper.base_position, _yaw_quaternion(helper.base_yaw))]
+        arm_friction = ARM_LINK_FRICTION / math.sqrt(scene.box.friction)
+        hand_friction = gripper.friction / math.sqrt(scene.peg.friction)
+        self._arms = []
+        for path, (position, orientation) in zip(self._urdf_paths, bases, strict=True):
+            body = p.loadURDF(
+                path,
+                basePosition=position,
+                baseOrientation=orientation,
+                useFixedBase=True,
+                flags=p.URDF_USE_INERTIA_FROM_FILE,
+                physicsClientId=c,
+            )
+            arm = _Arm(c, body, orientation)
+            for link in [-1, *arm.links.values()]:
+                hand = link in arm.gripper_links
+                p.changeDynamics(
+                    body,
+                    link,
+                    linearDamping=0.0,
+                    angularDamping=0.0,
+                    jointDamping=FINGER_DAMPING if link in arm.fingers else 0.0,
+                    lateralFriction=hand_friction if hand else arm_friction,
+                    rollingFriction=0.0,
+                    spinningFriction=0.0,
+                    restitution=0.0,
+                    physicsClientId=c,
+                )
+                if hand:
+                    p.changeDynamics(body, link, frictionAnchor=FRICTION_ANCHOR, physicsClientId=c)
+            p.setJointMotorControlArray(body, arm.dofs, p.VELOCITY_CONTROL, forces=arm.zeros, physicsClientId=c)
+            # q_left + ratio * q_right = 0 at the velocity level (and, with erp, in position):
+            # both coordinates are distances from the axis (mirrored axes), so ratio = -1
+            left, right = arm.fingers
+            gear = p.createConstraint(
+                body,
+                left,
+                body,
+                right,
+                jointType=p.JOINT_GEAR,
+                jointAxis=(0.0, 1.0, 0.0),
+                parentFramePosition=(0.0, 0.0, 0.0),
+                childFramePosition=(0.0, 0.0, 0.0),
+                physicsClientId=c,
+            )
+            p.changeConstraint(gear, gearRatio=-1.0, maxForce=GEAR_MAX_FORCE, erp=GEAR_ERP, physicsClientId=c)
+            self._arms.append(arm)
+        self._robot = self._arms[0].body
+
+    def _build_peg(self) -> None:
+        """The dual-arm scene's free peg: a true (implicit) cylinder, its frame at its centre, z to the tip."""
+        scene, c = self.scene, self._client
+        peg = scene.peg
+        shape = p.createCollisionShape(p.GEOM_CYLINDER, radius=peg.diameter / 2, height=peg.length, physicsClientId=c)
+        body = p.createMultiBody(
+            baseMass=peg.mass,
+            baseCollisionShapeIndex=shape,
+            physicsClientId=c,
+        )
+        self._set_surface(body, peg.friction)
+        p.changeDynamics(
+            body,
+            -1,
+            linearDamping=0.0,
+            angularDamping=0.0,
+            localInertiaDiagonal=peg_inertia(scene),
+            frictionAnchor=FRICTION_ANCHOR,
+            physicsClientId=c,
+        )
+        self._peg = body
 
     def _set_surface(self, body: int, friction: float) -> None:
         p.changeDynamics(
@@ -228,14 +461,56 @@ class PybulletBackend(RobotBackend):
     # ------------------------------------------------------------------ interface
 
     def reset(self, setup: EpisodeSetup) -> None:
-        self._build_world(setup.box_position(self.scene))
+        if self._dual:
+            self._reset_dual(setup)
+            return
+        self._build_world(setup.box_position(self.scene), setup)
         q = self.scene.start_configurations[setup.start_configuration]
         self._set_joints(np.asarray(q, dtype=float), np.zeros(N_ARM_JOINTS))
         self._refresh_state()
 
-    def set_arm_state(self, q: np.ndarray, dq: np.ndarray) -> None:
-        self._set_joints(np.asarray(q, dtype=float), np.asarray(dq, dtype=float))
-        self._refresh_state()
+    def _reset_dual(self, setup: EpisodeSetup) -> None:
+        scene, c = self.scene, self._client
+        gripper, peg = scene.gripper, scene.peg
+        self._build_world(setup.box_position(scene), setup)
+        in_hand = scene.peg_on_table is None
+        opened = gripper.max_opening / 2
+        starts = (scene.start_configurations[setup.start_configuration], scene.helper.start_configuration)
+        fingers = (peg.diameter / 2 if in_hand else opened, opened)
+        for arm, q, s in zip(self._arms, starts, fingers, strict=True):
+            values = [[float(v)] for v in q] + [[s], [s]]
+            p.resetJointStatesMultiDof(
+                arm.body, arm.dofs, targetValues=values, targetVelocities=[[0.0]] * arm.n_dofs, physicsClientId=c
+            )
+        if in_hand:
+            arm = self._arms[0]
+            flange = p.getLinkState(arm.body, arm.flange_link, computeForwardKinematics=True, physicsClientId=c)
+            centre, orientation = p.multiplyTransforms(
+                flange[4], flange[5], (0.0, 0.0, peg.flange_offset + peg.length / 2), (0.0, 0.0, 0.0, 1.0)
+            )
+        else:
+            # upright on its tip: the peg's z axis (out of the tip) points down
+            centre, orientation = (*scene.peg_on_table, peg.length / 2), (1.0, 0.0, 0.0, 0.0)
+        p.resetBasePositionAndOrientation(self._peg, centre, orientation, physicsClientId=c)
+        self.gripper_force[:] = 0.0
+        self.gripper_force[0] = gripper.max_force if in_hand else 0.0
+        self._refresh_states()
+
+    def set_arm_state(self, q: np.ndarray, dq: np.ndarray, arm: int = 0) -> None:
+        if not self._dual:
+            if arm != 0:
+                raise IndexError(f"arm {arm}: this scene has only the peg arm")
+            self._set_joints(np.asarray(q, dtype=float), np.asarray(dq, dtype=float))
+            self._refresh_state()
+            return
+        p.resetJointStatesMultiDof(
+            self._arms[arm].body,
+            self._joints,
+            targetValues=[[float(v)] for v in q],
+            targetVelocities=[[float(v)] for v in dq],
+            physicsClientId=self._client,
+        )
+        self._refresh_states()
 
     def _set_joints(self, q: np.ndarray, dq: np.ndarray) -> None:
         p.resetJointStatesMultiDof(
@@ -248,13 +523,36 @@ class PybulletBackend(RobotBackend):
 
     def advance(self, joint_torques: np.ndarray, physics_steps: int) -> None:
         self.replay(joint_torques, physics_steps)
-        self._refresh_state()
+        if self._dual:
+            self._refresh_states()
+        else:
+            self._refresh_state()
 
     def replay(self, joint_torques: np.ndarray, physics_steps: int) -> None:
+        if self._dual:
+            self._replay_dual(joint_torques, physics_steps)
+            return
         c, robot, joints = self._client, self._robot, self._joints
-        torques = joint_torques.tolist()
+        torques = np.ravel(joint_torques).tolist()  # (7,) or (1, 7)
         for _ in range(physics_steps):
             p.setJointMotorControlArray(robot, joints, p.TORQUE_CONTROL, forces=torques, physicsClientId=c)
+            p.stepSimulation(physicsClientId=c)
+        self._steps += physics_steps
+
+    def _replay_dual(self, joint_torques: np.ndarray, physics_steps: int) -> None:
+        commands, forces = self._commands, self.gripper_force
+        self._arm_commands[:] = np.reshape(joint_torques, self._arm_commands.shape)
+        # closing: each finger towards the axis with the commanded force; open: outwards to the limit
+        open_force = self.scene.gripper.max_force
+        for arm in range(len(forces)):
+            force = forces[arm]
+            commands[arm, N_ARM_JOINTS:] = -force if force > 0.0 else open_force
+        c, torque_control = self._client, p.TORQUE_CONTROL
+        first, second = self._arms
+        rows = commands.tolist()  # TORQUE_CONTROL lasts one step: re-applied before each
+        for _ in range(physics_steps):
+            p.setJointMotorControlArray(first.body, first.dofs, torque_control, forces=rows[0], physicsClientId=c)
+            p.setJointMotorControlArray(second.body, second.dofs, torque_control, forces=rows[1], physicsClientId=c)
             p.stepSimulation(physicsClientId=c)
         self._steps += physics_steps
 
@@ -277,21 +575,74 @@ class PybulletBackend(RobotBackend):
         s.tcp_rotation.flat[:] = p.getMatrixFromQuaternion(link[5], physicsClientId=c)
         np.dot(s.jacobian, s.dq, out=s.tcp_twist)
 
+    def _refresh_states(self) -> None:
+        """Both arms' states (dual-arm scene): the 7 arm joints' block of the model with the fingers where they are.
+
+        PyBullet answers with tuples over all movable joints (the fingers last); the arm's part of
+        every answer is gathered into one list and written into the state buffer at once (its
+        layout is RobotState's: q, dq, jacobian, mass matrix, bias, TCP position, TCP rotation).
+        """
+        c, n = self._client, N_ARM_JOINTS
+        for arm, s in zip(self._arms, self.states, strict=True):
+            robot = arm.body
+            joint_states = p.getJointStates(robot, arm.dofs, physicsClientId=c)
+            q = [js[0] for js in joint_states]
+            dq = [js[1] for js in joint_states]
+            linear, angular = p.calculateJacobian(
+                robot, arm.tcp_link, (0.0, 0.0, 0.0), q, dq, arm.zeros, physicsClientId=c
+            )
+            mass_matrix = p.calculateMassMatrix(robot, q, physicsClientId=c)
+            bias = p.calculateInverseDynamics(robot, q, dq, arm.zeros, physicsClientId=c)
+            link = p.getLinkState(robot, arm.tcp_link, computeForwardKinematics=True, physicsClientId=c)
+            values = q[:n] + dq[:n]
+            for row in linear:
+                values += row[:n]
+            for row in angular:
+                values += row[:n]
+            for row in mass_matrix[:n]:
+                values += row[:n]
+            values += bias[:n]
+            values += link[4]
+            values += p.getMatrixFromQuaternion(link[5], physicsClientId=c)
+            s.buffer[: len(values)] = values  # all but the twist
+            if arm.base_rotation is not None:  # calculateJacobian answers in the base frame: turn it to the world's
+                np.matmul(arm.base_rotation, s.jacobian.reshape(2, 3, n), out=arm.rotated_jacobian)
+                s.jacobian[:] = arm.rotated_jacobian.reshape(6, n)
+            np.dot(s.jacobian, s.dq, out=s.tcp_twist)
+
     @property
     def time(self) -> float:
         return self._steps * self.physics_dt
 
+    def finger_positions(self, arm: int) -> tuple[float, float]:
+        if not self._dual:
+            return super().finger_positions(arm)
+        fingers = self._arms[arm]
+        left, right = p.getJointStates(fingers.body, fingers.fingers, physicsClientId=self._client)
+        return left[0], right[0]
+
+    def _peg_tip(self) -> tuple[np.ndarray, np.ndarray, tuple[float, float, float, float]]:
+        """The free peg's tip face centre, its rotation and its (x, y, z, w) quaternion."""
+        c = self._client
+        centre, quaternion = p.getBasePositionAndOrientation(self._peg, physicsClientId=c)
+        rotation = np.array(p.getMatrixFromQuaternion(quaternion, physicsClientId=c)).reshape(3, 3)
+        tip = np.array(centre) + rotation[:, 2] * (self.scene.peg.length / 2)
+        return tip, rotation, quaternion
+
     def object_pose(self, name: str) -> Pose:
         if name == "peg":
+            if self._dual:
+                tip, _, quaternion = self._peg_tip()
+                return Pose(tip, _wxyz(quaternion))
             return Pose(self.state.tcp_position.copy(), self.state.tcp_quaternion())
         if name not in self._bodies:
             raise KeyError(f"no object named {name!r} in the scene")
-        position, quaternion = p.getBasePositionAndOrientation(
-            self._bodies[name], physicsClientId=self._client
-        )
+        position, quaternion = p.getBasePositionAndOrientation(self._bodies[name], physicsClientId=self._client)
         return Pose(np.array(position), _wxyz(quaternion))
 
     def peg_contact_wrench(self) -> np.ndarray:
+        if self._dual:
+            return self._free_peg_contact_wrench()
         # Read the contacts unfiltered, in the solver's own (A, B) order: filtering by body makes
         # PyBullet swap A and B and flip the normal, but not the friction directions.
         robot, peg = self._robot, self._peg_link
@@ -310,4 +661,26 @@ class PybulletBackend(RobotBackend):
             force *= sign
             wrench[:3] += force
             wrench[3:] += np.cross(np.array(position) - tcp, force)
+        return wrench
+
+    def _free_peg_contact_wrench(self) -> np.ndarray:
+        """As for the welded peg, about the free peg's tip, leaving out the grippers' palms and fingers."""
+        peg = self._peg
+        hands = {arm.body: arm.gripper_links for arm in self._arms}
+        tip = self._peg_tip()[0]
+        wrench = np.zeros(6)
+        for contact in p.getContactPoints(physicsClientId=self._client):
+            if contact[1] == peg:
+                sign, position, other, other_link = 1.0, contact[5], contact[2], contact[4]
+            elif contact[2] == peg:
+                sign, position, other, other_link = -1.0, contact[6], contact[1], contact[3]
+            else:
+                continue
+            if other_link in hands.get(other, ()):
+                continue
+            force = contact[9] * np.array(contact[7])
+            force += contact[10] * np.array(contact[11]) + contact[12] * np.array(contact[13])
+            force *= sign
+            wrench[:3] += force
+            wrench[3:] += np.cross(np.array(position) - tip, force)
         return wrench

@@ -7,6 +7,14 @@ Conventions (the same on every engine):
   moved along the flange z axis, so z points out of the peg.
 - Twists and Jacobians are [linear; angular] (linear rows first), in the world frame, at the TCP.
 - Wrenches are [force; torque] in the world frame, torques about the TCP.
+- Arms are numbered: 0 is the peg arm, 1 the helper arm of the dual-arm scene. Each arm has its
+  own `RobotState`; `state` is the peg arm's. Joint torques for a control period are one array
+  of shape (arms, 7) (or (7,) in the single-arm scene).
+- Grippers (dual-arm scene): `command_gripper(arm, force)` closes the arm's gripper with `force`
+  newtons per finger, or opens it with force 0; the backend applies the command at every
+  physics step until it changes. `gripper_opening(arm)` is the distance between the fingers.
+- Object poses: the peg's pose is that of its tip face (centre, z out of the tip), wherever the
+  peg is; a box obstacle's is its centre.
 
 Why a state buffer: the controller runs at 500 Hz and must not allocate or call back into the
 engine piecemeal. A backend fills one preallocated `RobotState` in place after every control
@@ -88,7 +96,11 @@ class RobotBackend(ABC):
     def __init__(self, scene: SceneDescription, physics_dt: float) -> None:
         self.scene = scene
         self.physics_dt = physics_dt
-        self.state = RobotState(n_joints=7)
+        self.arm_names = scene.arm_names
+        self.states = tuple(RobotState(n_joints=7) for _ in self.arm_names)
+        self.state = self.states[0]
+        # closing force per finger (N) commanded to each arm's gripper; 0 means open
+        self.gripper_force = np.zeros(len(self.arm_names))
 
     @staticmethod
     @abstractmethod
@@ -100,15 +112,15 @@ class RobotBackend(ABC):
         """Place the box and the arm as `setup` says, zero velocities and time, fill `state`."""
 
     @abstractmethod
-    def set_arm_state(self, q: np.ndarray, dq: np.ndarray) -> None:
-        """Put the arm at joint positions `q` (rad) and velocities `dq` (rad/s), fill `state`.
+    def set_arm_state(self, q: np.ndarray, dq: np.ndarray, arm: int = 0) -> None:
+        """Put an arm at joint positions `q` (rad) and velocities `dq` (rad/s), fill its state.
 
         For tests and tools (e.g. comparing engines at the same state); time does not change.
         """
 
     @abstractmethod
     def advance(self, joint_torques: np.ndarray, physics_steps: int) -> None:
-        """Hold `joint_torques` (N m) for `physics_steps` physics steps, then refresh `state`."""
+        """Hold `joint_torques` (N m, shape (arms, 7) or (7,)) for `physics_steps` steps, then refresh the states."""
 
     @abstractmethod
     def replay(self, joint_torques: np.ndarray, physics_steps: int) -> None:
@@ -125,7 +137,29 @@ class RobotBackend(ABC):
 
     @abstractmethod
     def peg_contact_wrench(self) -> np.ndarray:
-        """Wrench [force; torque] (N, N m) the environment exerts on the peg now, about the TCP."""
+        """Wrench [force; torque] (N, N m) the environment exerts on the peg now, about its tip.
+
+        The environment is everything but the hand holding it: contacts with gripper fingers
+        and palms do not count.
+        """
+
+    def command_gripper(self, arm: int, force: float) -> None:
+        """Close arm `arm`'s gripper with `force` N per finger, or open it (force 0)."""
+        gripper = self.scene.gripper
+        if gripper is None:
+            raise ValueError("this scene has no gripper (the peg is welded to the flange)")
+        if not 0.0 <= force <= gripper.max_force:
+            raise ValueError(f"gripper force {force} N: expected 0 (open) to {gripper.max_force} N")
+        self.gripper_force[arm] = force
+
+    def finger_positions(self, arm: int) -> tuple[float, float]:
+        """Distance (m) of each finger's inner face (left, right) from arm `arm`'s hand axis."""
+        raise ValueError(f"{self.name}: this scene has no gripper")
+
+    def gripper_opening(self, arm: int) -> float:
+        """Distance (m) between the inner faces of arm `arm`'s fingers."""
+        left, right = self.finger_positions(arm)
+        return left + right
 
     @property
     def joint_positions(self) -> np.ndarray:

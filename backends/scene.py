@@ -106,15 +106,84 @@ class Peg:
         return self.flange_offset + self.length
 
 
+# The peg of the dual-arm scene: the same 47 mm shaft, long enough to be held by the gripper
+# and handed over. Held nominally its top is 5 mm below the palm, the fingers cover the upper
+# 55 mm and the lower 65 mm stick out (room for the other hand below them in a handover); its
+# tip (the peg arm's TCP) is 0.195 m from the last link's frame.
+GRIPPED_PEG = Peg(length=0.120, flange_offset=0.075, mass=0.2)
+
+
 @dataclass(frozen=True)
 class Obstacle:
-    """A free box that may lie on the table or on the box (slots used by recovery scenarios)."""
+    """A free box on the table or on the box, for the recovery scenarios.
+
+    `position` is the centre of the obstacle: in the world frame, or (with `on_hole`) relative
+    to the centre of the hole's opening, so the obstacle follows the randomized box.
+    `friction` is its coefficient against the environment; against gripper fingers the pair
+    coefficient is the gripper's (see `ParallelGripper.friction`).
+    """
 
     name: str
     half_size: tuple[float, float, float]
     mass: float
     position: tuple[float, float, float]
     friction: float = 0.3
+    on_hole: bool = False
+
+
+@dataclass(frozen=True)
+class ParallelGripper:
+    """A parallel gripper on the flange: a palm and two prismatic fingers closing symmetrically.
+
+    Hand frame = the last link's frame (z out of the flange). The palm is a box whose bottom
+    face is on the flange plane (`mount_offset` along z); the fingers hang below it, closing
+    along the hand's y axis. One coordinate per finger, `s` in [0, max_opening / 2], is the
+    distance of its inner face from the hand's z axis; the two are coupled (s_left = s_right)
+    by each engine's own mechanism (equality, mimic joint or gear constraint).
+
+    Actuation, the same on every engine: closing, each finger pushes towards the axis with the
+    commanded force (N, at most `max_force`) until it is blocked; opening, the fingers are
+    driven to `max_opening` by a force-limited servo.
+    """
+
+    mount_offset: float = 0.045  # m, last link frame to the flange plane (the palm's top face)
+    palm_half_size: tuple[float, float, float] = (0.02, 0.06, 0.0125)
+    finger_half_size: tuple[float, float, float] = (0.01, 0.005, 0.03)  # hand x, y (thickness), z (length)
+    max_opening: float = 0.10  # m between the inner faces
+    palm_mass: float = 0.4
+    finger_mass: float = 0.05
+    max_force: float = 20.0  # N per finger: 2 x 20 N x friction 1.0 lifts 4 kg, not the 5 kg push obstacle
+    friction: float = 1.0  # pair coefficient between a finger and a held object
+
+    @property
+    def finger_top(self) -> float:
+        """z (hand frame) of the fingers' top faces: the palm's bottom face."""
+        return self.mount_offset + 2 * self.palm_half_size[2]
+
+    @property
+    def finger_tip(self) -> float:
+        """z (hand frame) of the fingertips."""
+        return self.finger_top + 2 * self.finger_half_size[2]
+
+    @property
+    def grasp_center(self) -> float:
+        """z (hand frame) of the middle of the fingers: the free arm's TCP."""
+        return self.finger_top + self.finger_half_size[2]
+
+
+@dataclass(frozen=True)
+class HelperArm:
+    """The second iiwa, facing the peg arm across the box; it runs the recoveries.
+
+    Its base is turned by `base_yaw` about z; its TCP is the gripper's grasp centre. It waits out
+    of the peg arm's way: the start configuration puts its TCP at `idle_position`, pointing down,
+    fingers closing along world y (solved once by damped least-squares IK on the model).
+    """
+
+    base_position: tuple[float, float, float] = (1.10, 0.0, 0.0)
+    base_yaw: float = math.pi
+    idle_position: tuple[float, float, float] = (0.70, -0.30, 0.35)
+    start_configuration: tuple[float, ...] = (0.0157, 0.5294, 0.8407, -1.7417, -0.443, 1.0716, -2.1354)
 
 
 # Five arm start configurations (rad). Each puts the peg tip about 0.30 m above the top of the
@@ -142,6 +211,47 @@ class SceneDescription:
     start_configurations: tuple[tuple[float, ...], ...] = START_CONFIGURATIONS
     obstacles: tuple[Obstacle, ...] = ()
     gravity: float = 9.81
+    # dual-arm scene: the peg arm has a gripper holding a free peg, and a helper arm is added
+    gripper: ParallelGripper | None = None
+    helper: HelperArm | None = None
+    # where the peg starts standing upright on the table (x, y), dropped; None: in the peg arm's hand
+    peg_on_table: tuple[float, float] | None = None
+
+    @property
+    def arm_names(self) -> tuple[str, ...]:
+        return ("peg_arm", "helper_arm") if self.helper is not None else ("peg_arm",)
+
+    @property
+    def insertable_length(self) -> float:
+        """How deep the peg can go into the hole before the hand (flange or fingers) meets the box."""
+        if self.gripper is None:
+            return min(self.box.hole_depth, self.peg.length)
+        exposed = self.peg.tip_offset - self.gripper.finger_tip
+        return min(self.box.hole_depth, exposed - 0.005)
+
+    def tcp_offset(self, arm: int) -> float:
+        """Distance (m) from an arm's last link frame to its TCP along the link's z axis."""
+        if arm == 0:
+            return self.peg.tip_offset
+        if self.gripper is None or self.helper is None:
+            raise IndexError(f"arm {arm}: this scene has only the peg arm")
+        return self.gripper.grasp_center
+
+
+def dual_arm_scene(
+    obstacles: tuple[Obstacle, ...] = (),
+    peg_on_table: tuple[float, float] | None = None,
+    helper: HelperArm | None = None,
+) -> SceneDescription:
+    """The recovery scenarios' world: both arms with grippers, the peg held by friction."""
+    return SceneDescription(
+        table_half_size=(1.6, 1.0, 0.02),  # under both arms' bases
+        peg=GRIPPED_PEG,
+        obstacles=obstacles,
+        gripper=ParallelGripper(),
+        helper=helper or HelperArm(),
+        peg_on_table=peg_on_table,
+    )
 
 
 @dataclass(frozen=True)
@@ -158,11 +268,41 @@ class EpisodeSetup:
     def hole_goal(self, scene: SceneDescription) -> np.ndarray:
         """Where the TCP is when the peg is fully inserted (moves with the box).
 
-        The hole (94 mm) is deeper than the peg (49 mm): fully inserted, the flange is at the top.
+        The hole (94 mm) is deeper than the peg (49 mm): fully inserted, the flange is at the top
+        (in the dual-arm scene, the fingertips are 5 mm above it).
         """
-        depth = min(scene.box.hole_depth, scene.peg.length)
+        depth = scene.insertable_length
         return self.box_position(scene) + np.array([0.0, 0.0, scene.box.height - depth])
 
     def hole_entry(self, scene: SceneDescription) -> np.ndarray:
         """Centre of the hole's opening in the box's top face."""
         return self.box_position(scene) + np.array([0.0, 0.0, scene.box.height])
+
+    def obstacle_position(self, scene: SceneDescription, obstacle: Obstacle) -> np.ndarray:
+        """World position of an obstacle's centre at the start of the episode."""
+        position = np.asarray(obstacle.position, dtype=float)
+        return self.hole_entry(scene) + position if obstacle.on_hole else position
+
+
+# Obstacles of the recovery scenarios, lying centred on the hole. The light one (70 x 70 x 40 mm,
+# 0.3 kg) covers the 50 mm hole and is lifted easily; the heavy one (80 x 80 x 50 mm, 5 kg weighs
+# 49 N) cannot be lifted by the gripper (2 fingers x 20 N x friction 1.0 = 40 N) and slides on the
+# box top once pushed with more than its friction, 0.3 x 49 N = 15 N.
+LIGHT_OBSTACLE = Obstacle("light_block", (0.035, 0.035, 0.02), 0.3, (0.0, 0.0, 0.02), on_hole=True)
+HEAVY_OBSTACLE = Obstacle("heavy_block", (0.04, 0.04, 0.025), 5.0, (0.0, 0.0, 0.025), on_hole=True)
+# where the dropped peg stands on the table: on the free arm's side, out of the peg arm's reach
+# for a grasp from above (checked by IK on the model), within the free arm's
+DROPPED_PEG_POSITION = (0.78, -0.35)
+
+
+def single_arm_scene() -> SceneDescription:
+    return SceneDescription()
+
+
+SCENES = {
+    "single-arm": single_arm_scene,  # the peg welded to the flange, no second arm (issues 2-4)
+    "dual-arm": dual_arm_scene,  # both arms with grippers, the peg held by friction, hole free
+    "light-obstacle": lambda: dual_arm_scene(obstacles=(LIGHT_OBSTACLE,)),
+    "heavy-obstacle": lambda: dual_arm_scene(obstacles=(HEAVY_OBSTACLE,)),
+    "dropped-peg": lambda: dual_arm_scene(peg_on_table=DROPPED_PEG_POSITION),
+}

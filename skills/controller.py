@@ -52,7 +52,14 @@ class ControllerSettings:
 class CartesianImpedanceController:
     """Owns the command and internal buffers of the kernel; the single writer of joint torques."""
 
-    def __init__(self, state: RobotState, control_dt: float, settings: ControllerSettings) -> None:
+    def __init__(
+        self,
+        state: RobotState,
+        control_dt: float,
+        settings: ControllerSettings,
+        torque: np.ndarray | None = None,
+    ) -> None:
+        """`torque`: where to write the joint torques (e.g. this arm's row of a two-arm array)."""
         if state.n_joints != kernel.N:
             raise ValueError(f"the impedance kernel is built for {kernel.N} joints, got {state.n_joints}")
         self.state = state
@@ -60,7 +67,9 @@ class CartesianImpedanceController:
         self.settings = settings
         self.command = np.zeros(kernel.COMMAND_SIZE)
         self.internal = np.zeros(kernel.INTERNAL_SIZE)
-        self.torque = np.zeros(kernel.N)
+        self.torque = np.zeros(kernel.N) if torque is None else torque
+        if self.torque.shape != (kernel.N,) or not self.torque.flags.c_contiguous:
+            raise ValueError(f"torque buffer must be a contiguous array of {kernel.N}")
         self._scratch = np.zeros(kernel.SCRATCH_SHAPE)
 
     def reset(self) -> None:
@@ -92,9 +101,7 @@ class CartesianImpedanceController:
 
     def step(self) -> np.ndarray:
         """Compute the joint torques for this control period (returns the controller's own buffer)."""
-        kernel.control_step(
-            self.state.buffer, self.command, self.internal, self._scratch, self.torque, self.control_dt
-        )
+        kernel.control_step(self.state.buffer, self.command, self.internal, self._scratch, self.torque, self.control_dt)
         return self.torque
 
     # --- commands, written by motion-generator nodes
