@@ -18,9 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from backends import BACKENDS, backend_info
+from btmg_cli.catalog import load_catalogued_scenarios
 from btmg_cli.episode import EpisodeRunner, draw_setup
-from btmg_cli.scenarios import load_scenarios
-from skills.registry import skill_parameters
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios.toml"
 
@@ -39,7 +38,7 @@ def record_torques(runner: EpisodeRunner) -> list[np.ndarray]:
 
 
 def measure(backend: str, seed: int) -> tuple[float, float, float]:
-    scenario = load_scenarios(SCENARIOS, skill_parameters())["baseline"]
+    scenario = load_catalogued_scenarios(SCENARIOS)["baseline"]
     runner = EpisodeRunner(scenario, backend)
     runner.run(seed)  # warm-up: compiled kernel loaded, caches warm
     torques = record_torques(runner)

@@ -10,8 +10,8 @@ import typer
 from rich.console import Console
 
 from backends import BACKENDS, backend_info
-from btmg_cli.scenarios import Scenario, ScenarioError, get_scenario, load_scenarios, parse_param_overrides
-from skills.registry import SKILLS, skill_parameters
+from btmg_cli.catalog import load_catalogued_scenarios, scenario_specs
+from btmg_cli.scenarios import Scenario, ScenarioError, get_scenario, parse_param_overrides
 
 BUNDLED_SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios.toml"
 
@@ -32,9 +32,9 @@ def fail(message: str) -> NoReturn:
 
 def load_scenario(path: Path, name: str, overrides: list[str]) -> Scenario:
     try:
-        scenarios = load_scenarios(path, skill_parameters())
+        scenarios = load_catalogued_scenarios(path)
         scenario = get_scenario(scenarios, name, str(path))
-        values = parse_param_overrides(overrides, SKILLS[scenario.skill].parameters)
+        values = parse_param_overrides(overrides, scenario_specs(scenario))
     except ScenarioError as error:
         fail(str(error))
     return scenario.with_parameters(values)

@@ -12,6 +12,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from backends import DEFAULT_BACKEND
+from btmg_cli.catalog import learnable_names, scenario_specs
 from btmg_cli.cli_common import (
     BUNDLED_SCENARIOS,
     ScenariosOption,
@@ -24,7 +25,6 @@ from btmg_cli.executors import make_executor
 from btmg_cli.learning import LearnConfig, Learner, RunFolder
 from btmg_cli.scenarios import OPTIMIZERS, ScenarioError
 from skills.parameters import ParameterSpec
-from skills.registry import SKILLS
 
 
 def learn_command(
@@ -47,7 +47,9 @@ def learn_command(
     ] = None,
     workers: Annotated[int, typer.Option(min=1, help="Processes running episodes in parallel.")] = 1,
     seed: Annotated[int, typer.Option(min=0, help="Seed of the whole run.")] = 0,
-    optimizer: Annotated[str | None, typer.Option(help="bo (ParEGO Gaussian process) or random.")] = None,
+    optimizer: Annotated[
+        str | None, typer.Option(help="bo (expected hypervolume improvement), parego (ParEGO) or random.")
+    ] = None,
     param: Annotated[
         list[str] | None, typer.Option(help="Start/fixed value of a parameter: name=value. Repeatable.")
     ] = None,
@@ -85,7 +87,7 @@ def learn_command(
             min_inserts=chosen.min_inserts_for_success,
             seed=seed,
             parameters=dict(chosen.parameters),
-            learnable=[spec.name for spec in SKILLS[chosen.skill].parameters if spec.learnable],
+            learnable=learnable_names(chosen),
         )
         check_config(config)
         if out is None:
@@ -97,7 +99,7 @@ def learn_command(
         folder.write_config(config)
         console.print(f"learning [bold]{chosen.name}[/] on {config.backend}; results in [bold]{out}[/]")
     check_backend(config.backend)
-    specs = SKILLS[chosen.skill].parameters
+    specs = scenario_specs(chosen)
     executor = make_executor(chosen, config.backend, workers)
     try:
         with Progress(

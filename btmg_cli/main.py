@@ -16,6 +16,7 @@ from rich.table import Table
 from typer.exceptions import TyperException
 
 from backends import BACKENDS, DEFAULT_BACKEND, BackendUnavailable, backend_info
+from btmg_cli.catalog import load_catalogued_scenarios, scenario_specs
 from btmg_cli.cli_common import (
     BUNDLED_SCENARIOS,
     ScenariosOption,
@@ -28,9 +29,10 @@ from btmg_cli.cli_common import (
 from btmg_cli.compare import METRICS, Comparison, compare, write
 from btmg_cli.episode import EpisodeResult, EpisodeRunner
 from btmg_cli.learn_command import learn_command, read_learned_parameters
-from btmg_cli.scenarios import ScenarioError, load_scenarios, parse_param_overrides
+from btmg_cli.scenarios import ScenarioError, parse_param_overrides
+from recovery import RECOVERIES
 from skills.behavior_tree import render
-from skills.registry import SKILLS, skill_parameters
+from skills.registry import SKILLS
 
 app = typer.Typer(
     help="Behavior Trees and Motion Generators: robot skills and recoveries on physics engines.",
@@ -56,23 +58,26 @@ def run(
         str, typer.Option(help="With --params: the candidate's index in the file, or best.")
     ] = "best",
     as_json: Annotated[bool, typer.Option("--json", help="Print the results as JSON only.")] = False,
+    without_recovery: Annotated[
+        bool, typer.Option("--without-recovery", help="Run the skill alone, without the recovery subtrees.")
+    ] = False,
     scenarios: ScenariosOption = BUNDLED_SCENARIOS,
 ) -> None:
     """Run episodes of a scenario and show the tree's final statuses and the results."""
     chosen = load_scenario(scenarios, scenario, [])
     if params is not None:
         try:
-            learned = read_learned_parameters(params, pick, SKILLS[chosen.skill].parameters)
+            learned = read_learned_parameters(params, pick, scenario_specs(chosen))
         except ScenarioError as error:
             fail(str(error))
         chosen = chosen.with_parameters(learned)
     try:
-        chosen = chosen.with_parameters(parse_param_overrides(param or [], SKILLS[chosen.skill].parameters))
+        chosen = chosen.with_parameters(parse_param_overrides(param or [], scenario_specs(chosen)))
     except ScenarioError as error:
         fail(str(error))
     check_backend(backend)
     try:
-        runner = EpisodeRunner(chosen, backend)
+        runner = EpisodeRunner(chosen, backend, with_recovery=not without_recovery)
     except BackendUnavailable as error:
         fail(str(error))
     results = [runner.run(seed + i) for i in range(episodes)]
@@ -91,7 +96,7 @@ def run(
         "parameters: " + ", ".join(f"{name} = {value:g}" for name, value in chosen.parameters.items())
     )
     if runner.tree is not None:
-        console.print(render(runner.tree.root))
+        console.print(render(runner.tree.root, show_ticks=True))
     print_results(results)
 
 
@@ -215,15 +220,15 @@ def format_metric(metric: str, value: float) -> str:
 def list_registries(scenarios: ScenariosOption = BUNDLED_SCENARIOS) -> None:
     """Show the scenarios, backends and skills with their learnable parameters."""
     try:
-        loaded = load_scenarios(scenarios, skill_parameters())
+        loaded = load_catalogued_scenarios(scenarios)
     except ScenarioError as error:
         fail(str(error))
     table = Table(title=f"scenarios ({scenarios})")
-    table.add_column("name")
-    table.add_column("skill")
+    for column in ("name", "skill", "scene", "recoveries"):
+        table.add_column(column)
     table.add_column("description", overflow="fold")
     for s in loaded.values():
-        table.add_row(s.name, s.skill, s.description)
+        table.add_row(s.name, s.skill, s.scene, ", ".join(s.recoveries) or "-", s.description)
     console.print(table)
 
     table = Table(title="backends")
@@ -235,13 +240,15 @@ def list_registries(scenarios: ScenariosOption = BUNDLED_SCENARIOS) -> None:
         table.add_row(name + default, "yes" if info.available else "no", info.version)
     console.print(table)
 
-    table = Table(title="skills and their parameters")
-    for column in ("skill", "parameter", "unit", "range", "default", "learnable", "meaning"):
+    table = Table(title="skills, recovery behaviors and their parameters")
+    for column in ("skill / recovery", "parameter", "unit", "range", "default", "learnable", "meaning"):
         table.add_column(column)
-    for skill in SKILLS.values():
-        for spec in skill.parameters:
+    owners = [(skill.name, skill.parameters) for skill in SKILLS.values()]
+    owners += [(recovery.name, recovery.parameters) for recovery in RECOVERIES.values()]
+    for owner, specs in owners:
+        for spec in specs:
             table.add_row(
-                skill.name,
+                owner,
                 spec.name,
                 spec.unit,
                 f"[{spec.low:g}, {spec.high:g}]",

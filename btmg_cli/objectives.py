@@ -8,7 +8,9 @@ with d the distance (m) from the peg tip to the bottom of the hole *where the bo
 
 force objective: -force_weight * sum(|Fx| + |Fy| + |Fz|) * tree_dt, the contact force measured
 on the peg (not the commanded wrench, which is reported separately). With the defaults
-(weight 10, 10 Hz) it equals the plain per-sample sum of the reference.
+(weight 10, 10 Hz) it equals the plain per-sample sum of the reference. In the recovery
+scenarios the force the free arm commands (a push) is added: a recovery that presses harder
+than it needs to pays for it, which is what lets the push force be learned.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ class ObjectiveAccumulator:
         self.insertion_reward = 0.0
         self.contact_force_integral = 0.0
         self.commanded_force_integral = 0.0
+        self.recovery_force_integral = 0.0
         self.max_contact_force = 0.0
 
     def sample(
@@ -35,7 +38,9 @@ class ObjectiveAccumulator:
         tip_to_goal: float,
         contact_wrench: np.ndarray,
         commanded_wrench: np.ndarray,
+        recovery_force: float = 0.0,
     ) -> None:
+        """`recovery_force`: |Fx| + |Fy| + |Fz| (N) the free arm commands now."""
         w = self.weights
         d = tip_to_goal
         reward = w.goal_proximity_weight * math.exp(-0.5 / 0.4**2 * (d * d + 0.25))
@@ -46,8 +51,9 @@ class ObjectiveAccumulator:
         force = contact_wrench[:3]
         self.contact_force_integral += float(np.abs(force).sum()) * self.sample_dt
         self.commanded_force_integral += float(np.abs(commanded_wrench[:3]).sum()) * self.sample_dt
+        self.recovery_force_integral += recovery_force * self.sample_dt
         self.max_contact_force = max(self.max_contact_force, float(np.linalg.norm(force)))
 
     @property
     def force_objective(self) -> float:
-        return -self.weights.force_weight * self.contact_force_integral
+        return -self.weights.force_weight * (self.contact_force_integral + self.recovery_force_integral)

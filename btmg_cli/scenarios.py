@@ -5,8 +5,8 @@ the file, the dotted key, what was expected and what was found, e.g.::
 
     scenarios.toml: baseline.parameters.force: expected a number in [0, 20] N, got 25.0
 
-The caller supplies the skill registry (skill name -> declared `ParameterSpec`s); this module
-imports no skills.
+The caller supplies the registries (skill name -> declared `ParameterSpec`s, the same for
+recovery behaviors, and the scene names); this module imports no skills, recoveries or scenes.
 """
 
 from __future__ import annotations
@@ -119,7 +119,7 @@ class ObjectiveWeights:
     force_weight: float = 10.0
 
 
-OPTIMIZERS = ("bo", "random")
+OPTIMIZERS = ("bo", "parego", "random")
 
 
 @dataclass(frozen=True)
@@ -131,6 +131,7 @@ class Learning:
     repetitions: int = 1
     held_out_episodes: int = 20  # fresh episodes per Pareto candidate after learning
     optimizer: str = "bo"
+    learn: tuple[str, ...] | None = None  # the parameters to learn; None: every one declared learnable
 
 
 @dataclass(frozen=True)
@@ -150,6 +151,8 @@ class Scenario:
     timing: Timing = field(default_factory=Timing)
     learning: Learning = field(default_factory=Learning)
     source: str = ""
+    scene: str = "single-arm"  # a scene name (backends/scene.py SCENES)
+    recoveries: tuple[str, ...] = ()  # recovery behaviors the production tree may run, by name
 
     def with_parameters(self, overrides: Mapping[str, float]) -> Scenario:
         """A copy whose parameters are this scenario's, updated with `overrides`.
@@ -264,8 +267,10 @@ _REQUIRED_KEYS = (
     "min_inserts_for_success",
     "evaluations",
 )
+_OPTIONAL_KEYS = ("scene", "recoveries")
 _SECTIONS = ("parameters", "randomization", "objectives", "timing", "learning")
-_SCENARIO_KEYS = _REQUIRED_KEYS + _SECTIONS
+_SCENARIO_KEYS = _REQUIRED_KEYS + _OPTIONAL_KEYS + _SECTIONS
+SINGLE_ARM_SCENE = "single-arm"
 
 _EPISODE_DURATION = _Range(0.0, 600.0, low_open=True, unit="s")
 _INSERTION_DEPTH = _Range(0.0, 0.09, low_open=True, unit="m")
@@ -380,6 +385,8 @@ def _parse_scenario(
     name: str,
     table: dict[str, Any],
     skill_parameters: Mapping[str, tuple[ParameterSpec, ...]],
+    recovery_parameters: Mapping[str, tuple[ParameterSpec, ...]],
+    scenes: tuple[str, ...],
 ) -> Scenario:
     check.check_keys(table, _SCENARIO_KEYS, name)
 
@@ -405,11 +412,16 @@ def _parse_scenario(
             min_inserts,
         )
 
-    parameters = _parse_parameters(check, name, table, skill_parameters[skill])
+    scene = table.get("scene", SINGLE_ARM_SCENE)
+    if scene not in scenes:
+        raise check.wrong(_dotted(name, "scene"), f"one of {_names(scenes)}", scene)
+    recoveries = _parse_recoveries(check, name, table, tuple(recovery_parameters), scene)
+    specs = skill_parameters[skill] + tuple(spec for r in recoveries for spec in recovery_parameters[r])
+    parameters = _parse_parameters(check, name, table, specs)
     randomization = _parse_randomization(check, name, table)
     objectives = _parse_objectives(check, name, table)
     timing = _parse_timing(check, name, table)
-    learning = _parse_learning(check, name, table)
+    learning = _parse_learning(check, name, table, specs)
 
     return Scenario(
         name=name,
@@ -425,7 +437,34 @@ def _parse_scenario(
         timing=timing,
         learning=learning,
         source=check.source,
+        scene=scene,
+        recoveries=recoveries,
     )
+
+
+def _parse_names(check: _Checker, value: Any, dotted: str, allowed: tuple[str, ...], what: str) -> tuple[str, ...]:
+    """A list of distinct names out of `allowed`."""
+    expected = f"a list of distinct {what} out of {_names(allowed)}"
+    if not isinstance(value, list):
+        raise check.wrong(dotted, expected, value)
+    for index, item in enumerate(value):
+        if item not in allowed:
+            raise check.wrong(f"{dotted}[{index}]", f"one of {_names(allowed)}", item)
+        if item in value[:index]:
+            raise check.fail(f"{dotted}[{index}]", f"expected distinct names, got {item} again")
+    return tuple(value)
+
+
+def _parse_recoveries(
+    check: _Checker, name: str, table: dict[str, Any], known: tuple[str, ...], scene: str
+) -> tuple[str, ...]:
+    if "recoveries" not in table:
+        return ()
+    dotted = _dotted(name, "recoveries")
+    recoveries = _parse_names(check, table["recoveries"], dotted, known, "recovery behaviors")
+    if recoveries and scene == SINGLE_ARM_SCENE:
+        raise check.fail(dotted, f"recoveries need the free arm of a dual-arm scene; scene is {scene}")
+    return recoveries
 
 
 def _parse_parameters(
@@ -480,7 +519,7 @@ def _parse_objectives(check: _Checker, name: str, table: dict[str, Any]) -> Obje
     return ObjectiveWeights(**check.numbers(given, _OBJECTIVE_KEYS, _WEIGHT, path, ObjectiveWeights()))
 
 
-def _parse_learning(check: _Checker, name: str, table: dict[str, Any]) -> Learning:
+def _parse_learning(check: _Checker, name: str, table: dict[str, Any], specs: tuple[ParameterSpec, ...]) -> Learning:
     path, given = check.open_section(table, name, "learning", _LEARNING_KEYS)
     default = Learning()
     counts = check.numbers(
@@ -495,7 +534,13 @@ def _parse_learning(check: _Checker, name: str, table: dict[str, Any]) -> Learni
     optimizer = given.get("optimizer", default.optimizer)
     if optimizer not in OPTIMIZERS:
         raise check.wrong(_dotted(*path, "optimizer"), f"one of {_names(OPTIMIZERS)}", optimizer)
-    return Learning(optimizer=optimizer, **counts)
+    learn = None
+    if "learn" in given:
+        dotted = _dotted(*path, "learn")
+        learn = _parse_names(check, given["learn"], dotted, tuple(spec.name for spec in specs), "parameters")
+        if not learn:
+            raise check.wrong(dotted, "at least one parameter to learn", given["learn"])
+    return Learning(optimizer=optimizer, learn=learn, **counts)
 
 
 def _parse_timing(check: _Checker, name: str, table: dict[str, Any]) -> Timing:
@@ -521,12 +566,20 @@ def _parse_timing(check: _Checker, name: str, table: dict[str, Any]) -> Timing:
 # Public API
 
 
-def load_scenarios(path: str | Path, skill_parameters: Mapping[str, tuple[ParameterSpec, ...]]) -> dict[str, Scenario]:
+def load_scenarios(
+    path: str | Path,
+    skill_parameters: Mapping[str, tuple[ParameterSpec, ...]],
+    recovery_parameters: Mapping[str, tuple[ParameterSpec, ...]] | None = None,
+    scenes: Iterable[str] = (SINGLE_ARM_SCENE,),
+) -> dict[str, Scenario]:
     """Read and validate every scenario in `path`, in file order.
 
-    `skill_parameters` maps each known skill name to its declared parameters. Raises
+    `skill_parameters` maps each known skill name to its declared parameters, and
+    `recovery_parameters` each recovery behavior's; `scenes` are the scene names. Raises
     `ScenarioError` (one line) for the first problem found.
     """
+    recovery_parameters = recovery_parameters or {}
+    scenes = tuple(scenes)
     source = str(path)
     check = _Checker(source)
     try:
@@ -552,7 +605,7 @@ def load_scenarios(path: str | Path, skill_parameters: Mapping[str, tuple[Parame
     for name, table in document.items():
         if not isinstance(table, dict):
             raise check.wrong(_dotted(name), "a table (a scenario, e.g. [name])", table)
-        scenarios[name] = _parse_scenario(check, name, table, skill_parameters)
+        scenarios[name] = _parse_scenario(check, name, table, skill_parameters, recovery_parameters, scenes)
     return scenarios
 
 

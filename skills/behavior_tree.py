@@ -138,6 +138,7 @@ class Node(ABC):
         self.name = name
         self.status = Status.IDLE
         self.halted = False
+        self.ticks = 0  # ticks since the episode started: which branches ran, and for how long
         self.children: list[Node] = list(children)
         for child in self.children:
             if not isinstance(child, Node):
@@ -178,6 +179,7 @@ class Node(ABC):
             )
         self.status = status
         self.halted = False
+        self.ticks += 1
         return status
 
     def halt(self) -> None:
@@ -195,6 +197,7 @@ class Node(ABC):
         """
         self.status = Status.IDLE
         self.halted = False
+        self.ticks = 0
         self._clear_memory()
         for child in self.children:
             child.reset()
@@ -206,6 +209,14 @@ class Node(ABC):
         The default is conservative: a leaf that is neither Action nor Condition may command.
         """
         return bool(self.children) and all(child.is_instantaneous for child in self.children)
+
+    def will_act(self) -> bool:
+        """Could ticking this node now command anything? (Asked by reactive composites.)
+
+        The default is the static answer, `not is_instantaneous`; a memory composite guarded by
+        a condition that decides it at once answers no (see `_MemoryComposite.will_act`).
+        """
+        return not self.is_instantaneous
 
     @abstractmethod
     def _evaluate(self) -> Status:
@@ -380,7 +391,7 @@ class _ReactiveComposite(Composite):
         instantaneous = self._instantaneous
         for i in range(len(children)):
             running = self._running_index
-            if running >= 0 and running != i and not instantaneous[i]:
+            if running >= 0 and running != i and not instantaneous[i] and children[i].will_act():
                 # Stop the old motion before anything else may command.
                 self._halt_running_child()
             status = children[i].tick()
@@ -427,6 +438,21 @@ class _MemoryComposite(Composite):
     def __init__(self, name: str, children: Iterable[Node]) -> None:
         super().__init__(name, children)
         self._current = 0
+
+    def will_act(self) -> bool:
+        """Not if it is idle and its first child, a condition, decides it at once.
+
+        FallbackWithMemory(condition, recovery) whose condition holds succeeds without acting:
+        the guard pattern of a production tree, ticked before the running skill by a reactive
+        parent, must not halt that skill on every tick just because the recovery could act.
+        Conditions only read the world, so peeking at one changes nothing.
+        """
+        if self.is_instantaneous:
+            return False
+        first = self.children[0]
+        if self.status is not Status.RUNNING and isinstance(first, Condition):
+            return (Status.SUCCESS if first.check() else Status.FAILURE) is self._continue_on
+        return True
 
     def _evaluate(self) -> Status:
         if self.status is not Status.RUNNING:
@@ -710,28 +736,35 @@ _STATUS_STYLE = {
 }
 
 
-def _node_label(node: Node) -> Text:
+def _node_label(node: Node, show_ticks: bool) -> Text:
     # Text, not markup: "[Type]" would otherwise be parsed as a rich style tag.
     label = f"{node.name} [{type(node).__name__}]: {node.status.name}"
     if node.halted:
         label += " (halted)"
-    return Text(label, style=_STATUS_STYLE[node.status])
+    if show_ticks:
+        label += f", ticked {node.ticks}x" if node.ticks else ", never ran"
+    style = _STATUS_STYLE[node.status] if node.ticks or not show_ticks else "dim"
+    return Text(label, style=style)
 
 
-def render(node: Node) -> Tree:
-    """Rich tree of the subtree: ``name [Type]: STATUS`` coloured by status."""
-    tree = Tree(_node_label(node))
+def render(node: Node, show_ticks: bool = False) -> Tree:
+    """Rich tree of the subtree: ``name [Type]: STATUS`` coloured by status.
+
+    With `show_ticks`, each node also says how often it was ticked, so an episode's report
+    shows which branch ran (a recovery that was never needed says "never ran").
+    """
+    tree = Tree(_node_label(node, show_ticks))
     stack = [(node, tree)]
     while stack:
         parent, branch = stack.pop()
         for child in parent.children:
-            child_branch = branch.add(_node_label(child))
+            child_branch = branch.add(_node_label(child, show_ticks))
             stack.append((child, child_branch))
     return tree
 
 
-def render_text(node: Node) -> str:
+def render_text(node: Node, show_ticks: bool = False) -> str:
     """Plain-text rendering of ``render(node)``, e.g. for logs and tests."""
     console = Console(file=io.StringIO(), width=120, color_system=None, record=True)
-    console.print(render(node))
+    console.print(render(node, show_ticks))
     return console.export_text()

@@ -6,15 +6,15 @@ from pathlib import Path
 
 import pytest
 
-from btmg_cli.scenarios import Scenario, load_scenarios
-from skills.registry import skill_parameters
+from btmg_cli.catalog import load_catalogued_scenarios
+from btmg_cli.scenarios import Scenario
 
 SCENARIOS_FILE = Path(__file__).resolve().parent.parent / "scenarios.toml"
 
 
 @pytest.fixture(scope="session")
 def baseline() -> Scenario:
-    return load_scenarios(SCENARIOS_FILE, skill_parameters())["baseline"]
+    return load_catalogued_scenarios(SCENARIOS_FILE)["baseline"]
 
 
 @pytest.fixture(scope="session")

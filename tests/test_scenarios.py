@@ -243,7 +243,7 @@ def test_section_must_be_a_table(tmp_path: Path) -> None:
             "episode_length",
             (
                 "description, skill, episode_duration, insertion_depth, "
-                "min_inserts_for_success, evaluations, parameters, randomization, "
+                "min_inserts_for_success, evaluations, scene, recoveries, parameters, randomization, "
                 "objectives, timing, learning"
             ),
         ),
@@ -296,9 +296,7 @@ def test_missing_required_key(tmp_path: Path, key: str, expectation: str) -> Non
 def test_unknown_skill(tmp_path: Path) -> None:
     text = replace_line(MINIMAL, "skill", 'skill = "pick_and_place"')
     message = error_of(tmp_path, text)
-    assert message == (
-        f'{FILE}: baseline.skill: expected one of peg_insertion, got the string "pick_and_place"'
-    )
+    assert message == (f'{FILE}: baseline.skill: expected one of peg_insertion, got the string "pick_and_place"')
 
 
 def test_unknown_skill_lists_every_registered_skill(tmp_path: Path) -> None:
@@ -599,7 +597,7 @@ def test_learning_defaults_and_validation(tmp_path, monkeypatch):
     learning = load_scenarios("scenarios.toml", registry)["s"].learning
     assert (learning.iterations, learning.optimizer) == (12, "random")
     for extra, fragment in [
-        ('optimizer = "cma"', "s.learning.optimizer: expected one of bo, random"),
+        ('optimizer = "cma"', "s.learning.optimizer: expected one of bo, parego, random"),
         ("iterations = 5\ninitial_points = 6", "s.learning.initial_points: expected an integer in [1, 5]"),
         ("repetitions = 0", "s.learning.repetitions"),
         ("budget = 3", "s.learning.budget: unknown key"),
@@ -608,3 +606,71 @@ def test_learning_defaults_and_validation(tmp_path, monkeypatch):
         with pytest.raises(ScenarioError) as error:
             load_scenarios("scenarios.toml", registry)
         assert fragment in str(error.value)
+
+
+# --------------------------------------------------------------------------- scenes and recoveries
+
+PUSH = ParameterSpec("push_force", "N", 0.0, 40.0, 25.0, "push")
+RECOVERY_REGISTRY = {"push": (PUSH,), "pick-place": ()}
+SCENE_NAMES = ("single-arm", "heavy-obstacle")
+
+
+def load_with_recoveries(tmp_path: Path, text: str) -> dict[str, Scenario]:
+    return load_scenarios(write(tmp_path, text), REGISTRY, RECOVERY_REGISTRY, SCENE_NAMES)
+
+
+def recovery_error(tmp_path: Path, text: str) -> str:
+    with pytest.raises(ScenarioError) as info:
+        load_with_recoveries(tmp_path, text)
+    return str(info.value)
+
+
+def test_a_recovery_scenario_declares_its_scene_recoveries_and_their_parameters(tmp_path: Path) -> None:
+    text = MINIMAL + 'scene = "heavy-obstacle"\nrecoveries = ["push"]\n[baseline.parameters]\npush_force = 30.0\n'
+    text += '[baseline.learning]\nlearn = ["push_force", "force"]\n'
+    scenario = load_with_recoveries(tmp_path, text)["baseline"]
+    assert (scenario.scene, scenario.recoveries) == ("heavy-obstacle", ("push",))
+    assert scenario.parameters["push_force"] == 30.0 and scenario.parameters["force"] == FORCE.default
+    assert scenario.learning.learn == ("push_force", "force")
+    assert load(tmp_path, MINIMAL)["baseline"].learning.learn is None  # every learnable one
+
+
+@pytest.mark.parametrize(
+    ("lines", "message"),
+    [
+        ('scene = "moon"', 'baseline.scene: expected one of single-arm, heavy-obstacle, got the string "moon"'),
+        (
+            'scene = "heavy-obstacle"\nrecoveries = ["fly"]',
+            'baseline.recoveries[0]: expected one of push, pick-place, got the string "fly"',
+        ),
+        (
+            'scene = "heavy-obstacle"\nrecoveries = "push"',
+            "baseline.recoveries: expected a list of distinct recovery behaviors",
+        ),
+        (
+            'scene = "heavy-obstacle"\nrecoveries = ["push", "push"]',
+            "baseline.recoveries[1]: expected distinct names, got push again",
+        ),
+        (
+            'recoveries = ["push"]',
+            "baseline.recoveries: recoveries need the free arm of a dual-arm scene; scene is single-arm",
+        ),
+        (
+            'scene = "heavy-obstacle"\nrecoveries = ["push"]\n[baseline.parameters]\npush_force = 99.0',
+            "baseline.parameters.push_force: expected a number in [0, 40] N, got 99.0",
+        ),
+        (
+            "[baseline.parameters]\npush_force = 1.0",
+            "baseline.parameters.push_force: unknown key; expected one of force, radius, path_velocity",
+        ),
+        (
+            '[baseline.learning]\nlearn = ["push_force"]',
+            'baseline.learning.learn[0]: expected one of force, radius, path_velocity, got the string "push_force"',
+        ),
+        ("[baseline.learning]\nlearn = []", "baseline.learning.learn: expected at least one parameter to learn, got"),
+    ],
+)
+def test_bad_scenes_recoveries_and_learn_lists_name_the_key(tmp_path: Path, lines: str, message: str) -> None:
+    error = recovery_error(tmp_path, MINIMAL + lines + "\n")
+    assert error.startswith(f"{FILE}: ") and message in error, error
+    assert "\n" not in error

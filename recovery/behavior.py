@@ -1,0 +1,82 @@
+"""What a recovery behavior declares: its parameters, its precondition, its postcondition, its subtree.
+
+A recovery behavior is an adaptable skill (the paper's contribution): a parameterized subtree
+built only from the five primitives (GripperOpen, GripperClose, GoToLinear with offsets,
+ChangeStiffness, ApplyForce), guarded by a precondition (when it can run) and checked by a
+postcondition (what it restores). The production tree runs it when the precondition of the
+production skill that it restores fails (see `recovery/production.py`).
+
+The built subtree is SequenceWithMemory(precondition, actions..., postcondition): it refuses to
+start where it cannot help, and it fails, rather than succeeds, if its actions did not restore
+what it promised.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from backends.robot_interface import RobotBackend
+from backends.scene import Obstacle
+from skills.behavior_tree import Condition, Node, SequenceWithMemory
+from skills.controller import CartesianImpedanceController
+from skills.motion_nodes import footprint_distance
+from skills.parameters import ParameterSpec
+
+Arms = Sequence[CartesianImpedanceController]  # one controller per arm, indexed like the robot's arms
+PEG_ARM, FREE_ARM = 0, 1
+
+# the two preconditions of PegInsertion a recovery can restore
+HOLE_CLEAR, PEG_IN_HAND = "hole_clear", "peg_in_hand"
+
+
+@dataclass(frozen=True)
+class RecoveryBehavior:
+    name: str
+    description: str
+    parameters: tuple[ParameterSpec, ...]
+    restores: str  # HOLE_CLEAR or PEG_IN_HAND
+    precondition: Callable[[RobotBackend], Condition]
+    postcondition: Callable[[RobotBackend], Condition]
+    actions: Callable[[Arms, RobotBackend, Mapping[str, float]], list[Node]]
+
+    def build(self, arms: Arms, robot: RobotBackend, parameters: Mapping[str, float]) -> Node:
+        if robot.scene.gripper is None or len(arms) < 2:
+            raise ValueError(f"recovery {self.name} needs the dual-arm scene (a free arm with a gripper)")
+        children = [self.precondition(robot), *self.actions(arms, robot, parameters), self.postcondition(robot)]
+        return SequenceWithMemory(self.label, children)
+
+    @property
+    def label(self) -> str:
+        """The subtree's node name, e.g. "PickPlace"."""
+        return "".join(part.capitalize() for part in self.name.split("-"))
+
+
+# where the peg arm waits while the free arm works over the box: back towards its base and up
+MAKE_ROOM_OFFSET = (-0.15, 0.0, 0.10)
+
+
+def current_tcp(controller: CartesianImpedanceController) -> Callable[[], np.ndarray]:
+    """A GoToLinear target that is wherever the arm's TCP is when the motion starts."""
+    return lambda: controller.state.tcp_position.copy()
+
+
+def blocking_obstacle(robot: RobotBackend) -> Obstacle:
+    """The obstacle whose footprint is nearest the hole's axis (the one a recovery must move)."""
+    obstacles = robot.scene.obstacles
+    if not obstacles:
+        raise ValueError("this scene has no obstacle to move")
+    axis = robot.object_pose("box").position[:2]
+    return min(obstacles, key=lambda o: footprint_distance(robot, o.name, o.half_size, axis))
+
+
+def grasp_point(robot: RobotBackend, obstacle: Obstacle) -> np.ndarray:
+    """Where the free arm's TCP grasps a box obstacle: over its centre, fingertips 5 mm above its support."""
+    centre = robot.object_pose(obstacle.name).position
+    finger_half_length = robot.scene.gripper.finger_half_size[2]
+    return centre + np.array([0.0, 0.0, finger_half_length + FINGERTIP_CLEARANCE - obstacle.half_size[2]])
+
+
+FINGERTIP_CLEARANCE = 0.005  # m between the fingertips and the surface an object stands on
