@@ -233,18 +233,7 @@ def build_model(scene: SceneDescription, physics_dt: float) -> mujoco.MjModel:
         geom.contype, geom.conaffinity = ROBOT_COLLISION
     world = spec.worldbody
     _add_world(world, scene, WORLD_COLLISION)
-    for obstacle in scene.obstacles:
-        body = world.add_body(name=obstacle.name, pos=obstacle.position)
-        body.add_freejoint(name=f"{obstacle.name}_free")
-        body.add_geom(
-            name=obstacle.name,
-            type=mujoco.mjtGeom.mjGEOM_BOX,
-            size=obstacle.half_size,
-            mass=obstacle.mass,
-            friction=(obstacle.friction, 0.005, 0.0001),
-            contype=WORLD_COLLISION[0],
-            conaffinity=WORLD_COLLISION[1],
-        )
+    _add_obstacles(world, scene, WORLD_COLLISION)
     flange = spec.body("lbr_iiwa_link_7")
     peg = scene.peg
     radius = peg.diameter / 2
@@ -300,18 +289,7 @@ def build_dual_arm_model(scene: SceneDescription, physics_dt: float) -> mujoco.M
             joint.solref_limit = LIMIT_SOLREF
     world = spec.worldbody
     _add_world(world, scene, DUAL_WORLD_COLLISION)
-    for obstacle in scene.obstacles:
-        body = world.add_body(name=obstacle.name)
-        body.add_freejoint(name=f"{obstacle.name}_free")
-        body.add_geom(
-            name=obstacle.name,
-            type=mujoco.mjtGeom.mjGEOM_BOX,
-            size=obstacle.half_size,
-            mass=obstacle.mass,
-            friction=(obstacle.friction, 0.005, 0.0001),
-            contype=OBJECT_COLLISION[0],
-            conaffinity=OBJECT_COLLISION[1],
-        )
+    _add_obstacles(world, scene, OBJECT_COLLISION)
     peg = scene.peg
     peg_body = world.add_body(name="peg")
     peg_body.add_freejoint(name="peg_free")
@@ -355,4 +333,20 @@ def _add_world(world, scene: SceneDescription, collision: tuple[int, int]) -> No
             contype=collision[0],
             conaffinity=collision[1],
             rgba=(0.9, 0.5, 0.1, 1.0),
+        )
+
+
+def _add_obstacles(world, scene: SceneDescription, collision: tuple[int, int]) -> None:
+    """Free box obstacles, at their world position (reset moves those placed on the hole)."""
+    for obstacle in scene.obstacles:
+        body = world.add_body(name=obstacle.name, pos=obstacle.position)
+        body.add_freejoint(name=f"{obstacle.name}_free")
+        body.add_geom(
+            name=obstacle.name,
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=obstacle.half_size,
+            mass=obstacle.mass,
+            friction=(obstacle.friction, 0.005, 0.0001),
+            contype=collision[0],
+            conaffinity=collision[1],
         )
