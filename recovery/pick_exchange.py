@@ -38,6 +38,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
 )
 EXCHANGE_SPOT = np.array([0.55, -0.25, 0.0])  # on the table, in reach of both arms
 LIFT = 0.10  # m the free arm lifts the peg to carry it
+GRASP_TOLERANCE = 0.005  # m: an empty hand arrives closely; where it grasps decides how the peg sits
 
 
 def peg_dropped(robot: RobotBackend) -> Node:
@@ -70,7 +71,7 @@ def actions(arms: Arms, robot: RobotBackend, parameters: Mapping[str, float]) ->
     return [
         GripperOpen("OpenFreeHand", robot, FREE_ARM),
         GoToLinear("AbovePeg", free, free_grasp, offset=up, tolerance=TOLERANCE),
-        GoToLinear("ToPeg", free, free_grasp, tolerance=TOLERANCE),
+        GoToLinear("ToPeg", free, free_grasp, tolerance=GRASP_TOLERANCE),
         GripperClose("PickPeg", robot, FREE_ARM),
         GoToLinear("LiftPeg", free, current_tcp(free), offset=(0.0, 0.0, LIFT), tolerance=TOLERANCE),
         GoToLinear("AboveExchange", free, set_down, offset=(0.0, 0.0, LIFT), tolerance=TOLERANCE),
@@ -80,7 +81,7 @@ def actions(arms: Arms, robot: RobotBackend, parameters: Mapping[str, float]) ->
         GoToLinear("FreeHandToIdle", free, np.asarray(scene.helper.idle_position), tolerance=TOLERANCE),
         GripperOpen("OpenPegHand", robot, PEG_ARM),
         GoToLinear("PegArmAbovePeg", peg_arm, peg_arm_grasp, offset=up, tolerance=TOLERANCE),
-        GoToLinear("PegArmToPeg", peg_arm, peg_arm_grasp, tolerance=TOLERANCE),
+        GoToLinear("PegArmToPeg", peg_arm, peg_arm_grasp, tolerance=GRASP_TOLERANCE),
         GripperClose("TakePeg", robot, PEG_ARM),
         GoToLinear("LiftTakenPeg", peg_arm, current_tcp(peg_arm), offset=(0.0, 0.0, LIFT), tolerance=TOLERANCE),
     ]
