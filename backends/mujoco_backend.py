@@ -22,10 +22,12 @@ Dual-arm scene (scene.gripper set):
 - Friction: MuJoCo takes the larger coefficient of the pair, so the fingers and palm carry the
   gripper's 1.0 and everything else 0.3: finger-object pairs are 1.0 and object-environment
   pairs 0.3, as specified (a finger touching the table also gets 1.0; nothing relies on it).
-- Grasps: impratio 10 makes friction as stiff as the normal direction, and the gripper's geoms
-  use a stiffer, less soft contact (solref 0.005 s); the finger joints have 20 N s/m damping,
-  integrated implicitly. Finger forces are constant over a control period: closing, -F on
-  each finger joint; opening, +max_force until the joint limit.
+- Grasps: impratio 100 makes friction much stiffer than the normal direction, so a soft contact
+  barely creeps under a tangential load (a held peg slips < 1 mm, tests/test_dual_arm.py); the
+  noslip post-pass would do the same at twice the step cost. The gripper's geoms use a stiffer
+  contact (solref 0.005 s) and the finger end stops solref 0.002 s; the finger joints have
+  20 N s/m damping, integrated implicitly. Finger forces are constant over a control period:
+  closing, -F on each finger joint; opening, +max_force until the joint limit.
 """
 
 from __future__ import annotations
@@ -46,8 +48,9 @@ ARM_COLLISION = ((2, 4 | 8), (4, 2 | 8))  # per arm: the other arm and the objec
 OBJECT_COLLISION = (8, 1 | 2 | 4 | 8)
 FINGER_DAMPING = 20.0  # N s/m
 GRIP_SOLREF = (0.005, 1.0)
+IMPRATIO = 100.0
 LIMIT_SOLREF = (0.002, 1.0)  # finger end stops: stiff, so the opening force does not push through them
-NOSLIP_ITERATIONS = 3  # a post-pass that removes the creep of soft friction: grasps hold still
+NOSLIP_ITERATIONS = 0  # the noslip post-pass (removes creep) doubles the step cost; impratio 100 holds grasps as well
 ARM_PREFIXES = ("", "helper_")
 
 
@@ -263,7 +266,7 @@ def build_dual_arm_model(scene: SceneDescription, physics_dt: float) -> mujoco.M
     spec.option.gravity = (0.0, 0.0, -scene.gravity)
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
-    spec.option.impratio = 10.0
+    spec.option.impratio = IMPRATIO
     spec.option.noslip_iterations = NOSLIP_ITERATIONS
     helper_spec = mujoco.MjSpec.from_string(urdf_with_gripper(scene, 1))
     helper = scene.helper
