@@ -54,9 +54,9 @@ def peg_in_hand(robot: RobotBackend) -> Node:
 def actions(arms: Arms, robot: RobotBackend, parameters: Mapping[str, float]) -> list[Node]:
     free, peg_arm = arms[FREE_ARM], arms[PEG_ARM]
     scene = robot.scene
-    # the free arm takes the top of the shaft: palm 5 mm above the peg's top face
-    below_top = FINGERTIP_CLEARANCE + scene.gripper.finger_half_size[2]
-    top_grasp_height = scene.peg.length - below_top  # TCP above the peg's tip
+    # the free arm takes the top of the shaft, its palm (a finger half-length above the TCP)
+    # 5 mm above the peg's top face
+    top_grasp_height = scene.peg.length + FINGERTIP_CLEARANCE - scene.gripper.finger_half_size[2]
 
     def free_grasp() -> np.ndarray:
         return robot.object_pose("peg").position + np.array([0.0, 0.0, top_grasp_height])
