@@ -62,8 +62,9 @@ Dual-arm scene (scene.gripper set):
   spring as joint properties, exactly that formula; 0.71 F with the damping alone). Explicit, the
   contact force is the commanded force (20.0 N measured); c dt / m = 0.4 is well inside stability.
 - Actuation at every physics step: joint force -F per finger when closing with F, +max_force
-  when opening (until the enforced upper limit), plus damping and coupling. The URDF's finger
-  velocity limit (0.5 m/s) is enforced by DART with the position limits.
+  when opening (until the enforced upper limit), plus damping and coupling; when closing, also
+  the grip layer's step and the impact settling (below). The URDF's finger velocity limit
+  (0.5 m/s) is enforced by DART with the position limits.
 - Friction (minimum rule): fingers, palms, other arm links, peg and obstacles 1.0, table and
   box 0.3. So finger/palm against the peg or an obstacle is 1.0 and peg or obstacle against the
   table or the box 0.3, as specified. Deviating: peg-obstacle and obstacle-obstacle pairs come out
@@ -71,14 +72,45 @@ Dual-arm scene (scene.gripper set):
   every partner, and DART's per-pair hook, ContactSurfaceHandler, is not in dartpy), arm links
   against the peg or an obstacle 1.0 (unspecified), and a finger against the table or box 0.3.
 - Contact solving: split impulse (DART's position-level penetration correction, separate from
-  the velocity solve) is on in the dual-arm world. DART pushes penetration out with ERP 0.01 and
-  no allowance, so a resting contact sits at zero depth and ODE drops it now and then for one
-  step; a finger pushed with 20 N then jumps ~0.4 mm into the object. With the velocity-level
-  (Baumgarte) correction such events made the cylinder pivot between the fingers (3-12 mm of
-  slip in fast motions from four of five start configurations, measured); with split impulse the
-  held peg stays within 0.29-0.32 mm of its place in the hand through the same motions and a
-  20 N push on the box, at ~25% more time per step. (Faceted grip geometry, boxes against boxes,
-  was tried too: ODE drops box-box contacts at zero depth the same way, and it slipped worse.)
+  the velocity solve) is on in the dual-arm world. DART pushes penetration out by ERP 0.01 of it
+  per step (at most 1 mm/s) and with no allowance, so a resting contact sits at zero depth and
+  ODE drops it now and then for one step (the grip layer below handles that for the fingers).
+  With the velocity-level (Baumgarte) correction such events made the cylinder pivot between
+  the fingers (3-12 mm of slip in fast motions from four of five start configurations,
+  measured); with split impulse the held peg stayed within 0.29-0.32 mm of its place in the hand
+  through the same motions and a 20 N push on the box (0.07-0.08 mm with the grip layer), at
+  ~25% more time per step. (Faceted grip geometry, boxes against boxes, was tried too: ODE drops
+  box-box contacts at zero depth the same way, and it slipped worse.)
+- Grip layer: at zero depth ODE's box-box test, which reports only points at depth >= 0, keeps a
+  changing subset of a finger pad's corners: 1 to 4 per face from step to step under the 1-2 mrad
+  by which an impedance-held hand meets an object. The squeeze then sits on one edge or corner of
+  each face; when the loaded points of the two faces line up with the grip axis nothing resists a
+  rotation about it (ODE's Dantzig LCP also bounds each contact's friction by its normal force in
+  the frictionless solution, so friction can stay at a corner the final solution leaves
+  unloaded: 9.6 N of friction at 0 N measured), and when a face loses all its points for a step
+  its finger, pushed with 20 N, jumps 0.3-0.45 mm into the object. A light block carried sideways
+  (static recovery) slid 17-20 mm and turned 45 degrees about the grip axis; a longer carry with
+  turns dropped it. So at every physics step a closing finger is moved CONTACT_ERP * GRIP_LAYER
+  (0.3 um) towards the hand axis, which the push-out (CONTACT_ERP of the depth per step) balances
+  at GRIP_LAYER = 30 um of depth: an allowance (ODE's "surface layer"), about what a pad gives
+  under the squeeze (PyBullet's contacts here rest ~10 um deep at 20 N, MuJoCo's soft ones
+  0.5-1 mm). All four corners of a face then stay in contact and share the squeeze (4.8-5.2 N
+  each), none is lost and no finger jumps: the block moves < 0.1 mm in the hand through the
+  static recovery's carry (seeds 0-4) and 0.16 mm through the longer one. Positions only: the
+  split impulse's push-out does not touch velocities, so the squeeze is still the commanded force
+  and no energy is added; a finger is never moved past its end stop (s = 0). (Rejected, measured:
+  PGS instead of the Dantzig LCP keeps each contact's friction within its own cone but not the
+  corners; the block still pivoted in the longer carry, the held peg crept ~0.7 mm/s under the
+  20 N push with PGS's 30 sweeps, and a step took twice as long.)
+- Finger impacts: a finger closing at its 0.5 m/s limit ends up to v dt = 0.5 mm inside what it
+  hits (0.66 mm measured, the object moving towards it), and the push-out, capped at
+  CONTACT_MAX_ERV = 1 mm/s, needs up to 0.66 s to remove that; at such depths ODE's box-box test
+  can give a face a single point, and a block lifted meanwhile pivoted out of the grasp. A
+  closing finger whose speed away from the hand axis rises by more than FINGER_IMPACT_SPEED in
+  one step has hit something: it is moved back out to the layer's depth at once, by the deepest
+  of the last step's contacts on its inner face (a perfectly inelastic impact of rigid bodies
+  keeps no penetration). Only those steps read the contacts. (Without the layer this settling
+  leaves the finger at zero depth, where it loses the contact again: a held peg was dropped.)
 - `peg_contact_wrench`: contacts of the peg with anything but the fingers and palms of either
   arm, about the peg's tip (centre of its tip face).
 - `set_arm_state` moves only the arm (a held peg is not carried along, as in MuJoCo's backend).
@@ -119,6 +151,14 @@ FINGER_DAMPING = 20.0  # N s/m per finger joint, applied explicitly (see the mod
 COUPLING_STEP_STIFFNESS = 1.0
 COUPLING_STEP_DAMPING = 1.2
 ARM_LINK_FRICTION = 1.0  # DART's default, made explicit
+# DART's contact error reduction (ContactConstraint defaults, not exposed by dartpy): the split impulse
+# pushes a penetration out by CONTACT_ERP of it per step, at most CONTACT_MAX_ERV * dt
+CONTACT_ERP = 0.01
+CONTACT_MAX_ERV = 1e-3  # m/s
+GRIP_LAYER = 30e-6  # m: the depth a closing finger keeps in what it presses (see the module docstring)
+# m/s: a closing finger whose speed away from the hand axis rises by more than this in one step has hit something
+# (no force of the scene does that: closing pushes it inwards; 0.05 m/s is 50 um of travel in a 1 ms step)
+FINGER_IMPACT_SPEED = 0.05
 
 
 class DartBackend(RobotBackend):
@@ -142,6 +182,9 @@ class DartBackend(RobotBackend):
             mass = scene.gripper.finger_mass
             self._coupling_stiffness = COUPLING_STEP_STIFFNESS * mass / physics_dt**2
             self._coupling_damping = max(COUPLING_STEP_DAMPING * mass / physics_dt - FINGER_DAMPING, 0.0)
+            # m per physics step; the push-out balances it at GRIP_LAYER of depth (it must stay below the
+            # push-out's cap, or the depth would grow: at dt = 1 ms the step is 0.3 um, the cap 1 um)
+            self._grip_layer_step = min(CONTACT_ERP * GRIP_LAYER, 0.5 * CONTACT_MAX_ERV * physics_dt)
         else:
             self._arm_template = load_arm(scene)
             self._tcp_offset = np.array([0.0, 0.0, scene.peg.length / 2])  # in the peg body frame
@@ -253,6 +296,14 @@ class DartBackend(RobotBackend):
         self._finger_dofs = [
             tuple(arm.getDof(arm.getJoint(name).getIndexInSkeleton(0)) for name in FINGER_JOINTS) for arm in arms
         ]
+        self._finger_shapes = [
+            tuple(
+                frozenset((arm.getName(), node.getName()) for node in shape_nodes(arm.getBodyNode(link)))
+                for link in FINGER_LINKS
+            )
+            for arm in arms
+        ]
+        self._finger_velocities = [[0.0, 0.0] for _ in arms]  # at the previous physics step
         self._peg = peg.getRootBodyNode()
         self._gripper_shapes = {
             (arm.getName(), node.getName())
@@ -317,14 +368,52 @@ class DartBackend(RobotBackend):
             self._finger_command[arm] = -force if force > 0.0 else max_force
 
     def _actuate_fingers(self) -> None:
-        """This physics step's finger forces: command, viscous damping, symmetric coupling."""
-        stiffness, damping = self._coupling_stiffness, self._coupling_damping
-        for (left, right), command in zip(self._finger_dofs, self._finger_command, strict=True):
+        """This physics step's finger forces (command, viscous damping, symmetric coupling) and, for a
+        closing gripper, the grip layer's step and the settling of an impact (see the module docstring)."""
+        stiffness, damping, layer = self._coupling_stiffness, self._coupling_damping, self._grip_layer_step
+        for arm, ((left, right), command) in enumerate(zip(self._finger_dofs, self._finger_command, strict=True)):
+            s_left = left.getPosition()
+            s_right = right.getPosition()
             v_left = left.getVelocity()
             v_right = right.getVelocity()
-            coupling = 0.5 * (stiffness * (left.getPosition() - right.getPosition()) + damping * (v_left - v_right))
+            previous = self._finger_velocities[arm]
+            if command < 0.0:  # closing: the grip layer (see the module docstring), never past the end stop
+                if v_left - previous[0] > FINGER_IMPACT_SPEED or v_right - previous[1] > FINGER_IMPACT_SPEED:
+                    out_left, out_right = self._impact_excess(arm)
+                    s_left += out_left
+                    s_right += out_right
+                s_left = max(s_left - layer, 0.0)
+                s_right = max(s_right - layer, 0.0)
+                left.setPosition(s_left)
+                right.setPosition(s_right)
+            previous[0] = v_left
+            previous[1] = v_right
+            coupling = 0.5 * (stiffness * (s_left - s_right) + damping * (v_left - v_right))
             left.setForce(command - FINGER_DAMPING * v_left - coupling)
             right.setForce(command - FINGER_DAMPING * v_right + coupling)
+
+    def _impact_excess(self, arm: int) -> tuple[float, float]:
+        """How far (m) each finger of `arm` is deeper than the grip layer in what its inner face hit.
+
+        From the contacts of the last step whose normal is along the finger's travel and points
+        out of its inner face (the contact normal points from the second object to the first).
+        """
+        hand_y = self._flanges[arm].getTransform().matrix()[:3, 1]
+        depths = [0.0, 0.0]
+        result = self.world.getLastCollisionResult()
+        for i in range(result.getNumContacts()):
+            contact = result.getContact(i)
+            first, second = shape_key(contact.collisionObject1), shape_key(contact.collisionObject2)
+            for finger, (shapes, outward) in enumerate(zip(self._finger_shapes[arm], (1.0, -1.0), strict=True)):
+                if first in shapes:
+                    alignment = outward * float(np.dot(contact.normal, hand_y))
+                elif second in shapes:
+                    alignment = -outward * float(np.dot(contact.normal, hand_y))
+                else:
+                    continue
+                if alignment > 0.9:
+                    depths[finger] = max(depths[finger], float(contact.penetrationDepth))
+        return max(depths[0] - GRIP_LAYER, 0.0), max(depths[1] - GRIP_LAYER, 0.0)
 
     def _refresh_state(self) -> None:
         s, arm, peg = self.state, self.arm, self._peg

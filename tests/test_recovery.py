@@ -176,7 +176,7 @@ def test_a_too_small_push_fails_and_the_default_push_inserts(scenarios) -> None:
 
 
 DART_CARRY_SLIP = pytest.mark.xfail(
-    reason="known: on DART the light block slides ~17 mm in the grasp during the carry and cannot be put down",
+    reason="known: on DART the peg lands on the rim and the spiral search needs ~12 s more than the episode leaves",
     strict=True,
 )
 CASES = [
