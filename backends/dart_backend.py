@@ -539,21 +539,26 @@ def is_shape(collision_object: dart.collision.CollisionObject, name: str, skelet
 # ---------------------------------------------------------------------- model building
 
 
-def load_arm(scene: SceneDescription) -> dart.dynamics.Skeleton:
-    """The arm with the peg from the URDF text, fixed root, TCP link removed (served as an offset)."""
-    text = urdf_with_peg(scene, joint_damping=0.0)
+def _load_fixed_root(text: str, what: str) -> dart.dynamics.Skeleton:
+    """A URDF text as a skeleton with a fixed root, convex-hull collision meshes and no TCP link."""
     with tempfile.TemporaryDirectory(prefix="btmg_dart_") as hull_dir:
         text = _prepare_urdf(text, Path(hull_dir))
         loader = dart.utils.DartLoader()
         options = dart.utils.DartLoader.Options()
         options.mDefaultRootJointType = dart.utils.DartLoaderRootJointType.FIXED
         loader.setOptions(options)
-        arm = loader.parseSkeletonString(text, "")
-    if arm is None:
-        raise RuntimeError("DART could not load the arm's URDF")
-    tcp = arm.getBodyNode(TCP_LINK)
+        skeleton = loader.parseSkeletonString(text, "")
+    if skeleton is None:
+        raise RuntimeError(f"DART could not load {what}'s URDF")
+    tcp = skeleton.getBodyNode(TCP_LINK)
     if tcp is not None:
         tcp.remove()
+    return skeleton
+
+
+def load_arm(scene: SceneDescription) -> dart.dynamics.Skeleton:
+    """The arm with the peg from the URDF text, fixed root, TCP link removed (served as an offset)."""
+    arm = _load_fixed_root(urdf_with_peg(scene, joint_damping=0.0), "the arm")
     if arm.getNumDofs() != ARM_JOINTS:
         raise RuntimeError(f"expected {ARM_JOINTS} arm DOFs, DART made {arm.getNumDofs()}")
     if arm.getBodyNode(FLANGE_LINK) is None or arm.getBodyNode(PEG_LINK) is None:
@@ -566,19 +571,7 @@ def load_gripper_arm(scene: SceneDescription, arm: int) -> dart.dynamics.Skeleto
 
     DOFs: the 7 arm joints, then the left and the right finger.
     """
-    text = urdf_with_gripper(scene, arm, joint_damping=0.0)
-    with tempfile.TemporaryDirectory(prefix="btmg_dart_") as hull_dir:
-        text = _prepare_urdf(text, Path(hull_dir))
-        loader = dart.utils.DartLoader()
-        options = dart.utils.DartLoader.Options()
-        options.mDefaultRootJointType = dart.utils.DartLoaderRootJointType.FIXED
-        loader.setOptions(options)
-        skeleton = loader.parseSkeletonString(text, "")
-    if skeleton is None:
-        raise RuntimeError("DART could not load the gripper arm's URDF")
-    tcp = skeleton.getBodyNode(TCP_LINK)
-    if tcp is not None:
-        tcp.remove()
+    skeleton = _load_fixed_root(urdf_with_gripper(scene, arm, joint_damping=0.0), "the gripper arm")
     if skeleton.getNumDofs() != ARM_JOINTS + len(FINGER_JOINTS):
         raise RuntimeError(f"expected {ARM_JOINTS} arm and 2 finger DOFs, DART made {skeleton.getNumDofs()}")
     for index, name in enumerate(FINGER_JOINTS):
