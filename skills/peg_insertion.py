@@ -36,7 +36,7 @@ from skills.parameters import ParameterSpec
 PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("force", "N", 0.0, 20.0, 8.0, "downward force pressing the peg into the box"),
     ParameterSpec("path_velocity", "m/s", 0.0, 0.3, 0.1, "speed along the spiral"),
-    ParameterSpec("path_distance", "m", 0.0, 0.03, 0.005, "spiral radius growth per turn"),
+    ParameterSpec("path_distance", "m", 0.0, 0.03, 0.003, "spiral radius growth per turn"),
     ParameterSpec("radius", "m", 0.0, 0.07, 0.03, "maximum spiral radius"),
 )
 
