@@ -175,17 +175,7 @@ def test_a_too_small_push_fails_and_the_default_push_inserts(scenarios) -> None:
     assert -strong.force_objective > 10.0 * strong.contact_force_integral  # the push is paid for
 
 
-DART_CARRY_SLIP = pytest.mark.xfail(
-    reason="known: on DART the peg lands on the rim and the spiral search needs ~12 s more than the episode leaves",
-    strict=True,
-)
-CASES = [
-    pytest.param(backend, name, marks=DART_CARRY_SLIP)
-    if (backend, name) == ("dart", "static-recovery")
-    else (backend, name)
-    for backend in ("dart", "mujoco", "pybullet")
-    for name in sorted(RECOVERY_SCENARIOS)
-]
+CASES = [(backend, name) for backend in ("dart", "mujoco", "pybullet") for name in sorted(RECOVERY_SCENARIOS)]
 
 
 @pytest.mark.slow
@@ -196,5 +186,4 @@ def test_recovery_scenarios_need_their_recovery(scenarios, backend, scenario_nam
     assert not without.success
     with_recovery = EpisodeRunner(scenario, backend).run(0)
     assert with_recovery.recoveries_run == [RECOVERY_SCENARIOS[scenario_name]]
-    if scenario_name in ("static-recovery", "dynamic-recovery"):
-        assert with_recovery.success, with_recovery.failure_reason
+    assert with_recovery.success, with_recovery.failure_reason
