@@ -13,6 +13,7 @@ controller keeps holding and the episode runs to its end, so an early success ea
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -112,7 +113,14 @@ class EpisodeRunner:
         root = build_production(root, self.controllers, self.robot, parameters, recoveries)
         return BehaviorTree(root, now=lambda: self.robot.time)
 
-    def run(self, seed: int, parameters: dict[str, float] | None = None) -> EpisodeResult:
+    def run(
+        self,
+        seed: int,
+        parameters: dict[str, float] | None = None,
+        after_tick: Callable[[RobotBackend], None] | None = None,
+    ) -> EpisodeResult:
+        """One episode. `after_tick` (if given) sees the robot after every tree period's physics:
+        how a test or a trace watches an episode without copying this loop."""
         scenario, robot, controller, timing = self.scenario, self.robot, self.controller, self.timing
         params = dict(scenario.parameters if parameters is None else parameters)
         setup = draw_setup(scenario, seed)
@@ -145,6 +153,8 @@ class EpisodeRunner:
             ):
                 failure = f"simulation diverged at t = {robot.time:.2f} s"
                 break
+            if after_tick is not None:
+                after_tick(robot)
             depth = insertion_depth(robot)
             max_depth = max(max_depth, depth)
             objectives.sample(
