@@ -71,6 +71,9 @@ Dual-arm scene (scene.gripper set):
   1.0 (specified 0.3: under the minimum rule an object carrying 1.0 for the fingers carries it for
   every partner, and DART's per-pair hook, ContactSurfaceHandler, is not in dartpy), arm links
   against the peg or an obstacle 1.0 (unspecified), and a finger against the table or box 0.3.
+  DART's contacts have no torsional friction (the gripper's `torsional_friction` is not used):
+  a pad's line contact on the peg is held by its several ODE points, which resist a pivot
+  (0.07 mm at the tip through static-recovery's insertion, where PyBullet's pivoted 2.2 mm).
 - Contact solving: split impulse (DART's position-level penetration correction, separate from
   the velocity solve) is on in the dual-arm world. DART pushes penetration out by ERP 0.01 of it
   per step (at most 1 mm/s) and with no allowance, so a resting contact sits at zero depth and

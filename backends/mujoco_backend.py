@@ -25,9 +25,13 @@ Dual-arm scene (scene.gripper set):
 - Grasps: impratio 100 makes friction much stiffer than the normal direction, so a soft contact
   barely creeps under a tangential load (a held peg slips < 1 mm, tests/test_dual_arm.py); the
   noslip post-pass would do the same at twice the step cost. The gripper's geoms use a stiffer
-  contact (solref 0.005 s) and the finger end stops solref 0.002 s; the finger joints have
-  20 N s/m damping, integrated implicitly. Finger forces are constant over a control period:
-  closing, -F on each finger joint; opening, +max_force until the joint limit.
+  contact (solref 0.005 s), the finger end stops and the fingers' coupling equality solref
+  0.002 s (with the default 0.02 s, the sideways push of the spiral search moved a held peg
+  1.2 mm along the closing axis); the finger joints have 20 N s/m damping, integrated
+  implicitly. The gripper's geoms have condim 4: torsional friction, the gripper's
+  torsional_friction (the pair takes the larger value: 0.015 m against everything). Finger
+  forces are constant over a control period: closing, -F on each finger joint; opening,
+  +max_force until the joint limit.
 """
 
 from __future__ import annotations
@@ -284,8 +288,11 @@ def build_dual_arm_model(scene: SceneDescription, physics_dt: float) -> mujoco.M
             for geom in body.geoms:
                 geom.contype, geom.conaffinity = ARM_COLLISION[arm]
                 if body.name in hand and geom.type == mujoco.mjtGeom.mjGEOM_BOX:  # palm and fingers
-                    geom.friction = (gripper.friction, 0.005, 0.0001)
+                    geom.friction = (gripper.friction, gripper.torsional_friction, 0.0001)
+                    geom.condim = 4  # with torsional friction
                     geom.solref = GRIP_SOLREF
+    for coupling in spec.equalities:  # the fingers' mimic couplings
+        coupling.solref = LIMIT_SOLREF
     for joint in spec.joints:
         joint.damping = (FINGER_DAMPING if "finger" in joint.name else 0.0, 0.0, 0.0)
         if "finger" in joint.name:

@@ -25,8 +25,9 @@ Engine facts this module handles:
   coefficient 0.3 (in general the pair gets the geometric mean of the two declared values).
   The arm's other links declare no friction: MuJoCo gives them its default 1.0, and max(1.0,
   0.3) = 1.0, so here they get 1.0 / sqrt(box friction), i.e. 1.0 against the box (where the
-  flange lands when the peg is fully inserted). Rolling and spinning friction are 0,
-  restitution is 0; friction uses the cone model (MuJoCo: elliptic), not the default pyramid.
+  flange lands when the peg is fully inserted). Rolling and spinning friction are 0 (except
+  the grippers' spinning friction, below), restitution is 0; friction uses the cone model
+  (MuJoCo: elliptic), not the default pyramid.
 - URDF cylinders become polygonal convex hulls in PyBullet unless URDF_USE_IMPLICIT_CYLINDER
   is given: the peg is loaded as a true cylinder, like MuJoCo's.
 - Bullet pads convex hulls with a 1 mm collision margin (PyBullet cannot change it for an
@@ -94,7 +95,12 @@ Dual-arm scene (`scene.gripper` set; the single-arm scene above is built exactly
   the contact point instead of re-anchoring each step; without anchors the peg slipped
   0.28 mm under the 20 N tip push, with them 0.18 mm) and cone friction; the box finger on
   the cylinder gives a line contact whose manifold holds 2 to 4 points, so the peg does not
-  pivot about the grasp line (< 0.13 degree through the test's motions and push).
+  pivot about the grasp line through the test's motions and push (< 0.13 degree). It did when
+  its tip was knocked sideways dropping into the hole: 2.1 degrees, 2.2 mm at the tip in
+  static-recovery, 5.7 mm in the hand of the exchange. So the palm and fingers get spinning
+  friction, the gripper's torsional_friction / sqrt(peg friction) (Bullet's pair value is
+  spinning_a * friction_b + spinning_b * friction_a, and every other surface has spinning 0,
+  so only hand pairs get it, at the declared value against the peg): 0.04 and 0.38 mm.
 - `peg_contact_wrench` sums the free peg's contacts with everything but the palms and
   fingers of both arms, in the solver's own (A, B) order as above, torques about the tip.
 - Speed: two 9-DOF multibodies with mesh hulls whose bounding boxes overlap near the helper's
@@ -379,6 +385,7 @@ class PybulletBackend(RobotBackend):
         bases = [(scene.robot_base, (0.0, 0.0, 0.0, 1.0)), (helper.base_position, _yaw_quaternion(helper.base_yaw))]
         arm_friction = ARM_LINK_FRICTION / math.sqrt(scene.box.friction)
         hand_friction = gripper.friction / math.sqrt(scene.peg.friction)
+        hand_spinning = gripper.torsional_friction / math.sqrt(scene.peg.friction)
         self._arms = []
         for path, (position, orientation) in zip(self._urdf_paths, bases, strict=True):
             body = p.loadURDF(
@@ -400,7 +407,7 @@ class PybulletBackend(RobotBackend):
                     jointDamping=FINGER_DAMPING if link in arm.fingers else 0.0,
                     lateralFriction=hand_friction if hand else arm_friction,
                     rollingFriction=0.0,
-                    spinningFriction=0.0,
+                    spinningFriction=hand_spinning if hand else 0.0,
                     restitution=0.0,
                     physicsClientId=c,
                 )

@@ -154,6 +154,13 @@ class ParallelGripper:
     finger_mass: float = 0.05
     max_force: float = 20.0  # N per finger: 2 x 20 N x friction 1.0 lifts 4 kg, not the 5 kg push obstacle
     friction: float = 1.0  # pair coefficient between a finger and a held object
+    # m: torsional friction of a finger's contact, the torque about its normal per newton of
+    # normal force. A pad presses a cylinder along a line (up to the finger's 60 mm); uniform
+    # pressure on a line of length L resists a turn with friction * N * L / 4. Engines that
+    # resolve a line contact to one or two points would let a held peg pivot about the grasp
+    # axis when its tip is pushed sideways (2 degrees as it drops into the hole, measured on
+    # PyBullet), so each engine is given this coefficient where it has one.
+    torsional_friction: float = 0.015
 
     @property
     def finger_top(self) -> float:
