@@ -1,14 +1,17 @@
 """Recovery behaviors and the production tree: what triggers them, what they restore, that they are needed.
 
 Fast checks build the trees and read the world on a real (MuJoCo) scene without running
-episodes; the episode checks run whole scenarios and are marked slow except one.
+episodes; the episode checks run whole scenarios and are marked slow, except static-recovery:
+on MuJoCo with and without its recovery, and on every engine for how far the grasps slip.
 """
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
-from backends import make_backend
+from backends import BACKENDS, make_backend
+from backends.robot_interface import RobotBackend
 from backends.scene import SCENES, EpisodeSetup
 from btmg_cli.catalog import load_catalogued_scenarios, scenario_specs
 from btmg_cli.episode import EpisodeRunner
@@ -187,3 +190,76 @@ def test_recovery_scenarios_need_their_recovery(scenarios, backend, scenario_nam
     with_recovery = EpisodeRunner(scenario, backend).run(0)
     assert with_recovery.recoveries_run == [RECOVERY_SCENARIOS[scenario_name]]
     assert with_recovery.success, with_recovery.failure_reason
+
+
+# --------------------------------------------------------------------------- grasps through a scenario
+
+
+class InHandLog:
+    """Where each object sits in each hand, tick by tick through an episode (an `after_tick` watcher).
+
+    An arm holds an object while its fingers are closed around it: the object within 3 cm of the
+    hand's axis and 15 cm along it, the opening 1 cm short of the maximum. A hold's reference is
+    its first free sample: a block lifted 1 cm off where it stood, the peg touching nothing but
+    the hands. Slip is the largest distance from that reference in the rest of the hold.
+    """
+
+    def __init__(self, objects: tuple[str, ...]) -> None:
+        self.objects = objects
+        self.rows: list[dict] = []
+
+    def __call__(self, robot: RobotBackend) -> None:
+        row = {"t": robot.time, "peg contact": float(np.linalg.norm(robot.peg_contact_wrench()[:3]))}
+        closed_below = robot.scene.gripper.max_opening - 0.01
+        for name in self.objects:
+            position = robot.object_pose(name).position.copy()
+            row[name] = position
+            for arm, state in enumerate(robot.states):
+                local = state.tcp_rotation.T @ (position - state.tcp_position)
+                held = np.linalg.norm(local[:2]) < 0.03 and abs(local[2]) < 0.15
+                row[name, arm] = local if held and robot.gripper_opening(arm) < closed_below else None
+        self.rows.append(row)
+
+    def slips(self, until: float, through_contact: bool) -> dict[tuple[str, int], float]:
+        """Largest slip per (object, arm) that held it, up to time `until`; the peg's samples in contact
+        with anything but the hands count only `through_contact`."""
+        slips: dict[tuple[str, int], float] = {}
+        arms = {key[1] for key in self.rows[0] if isinstance(key, tuple)}
+        for name in self.objects:
+            start_height = self.rows[0][name][2]
+            for arm in arms:
+                reference = None
+                for row in (r for r in self.rows if r["t"] <= until):
+                    local = row[name, arm]
+                    free = row["peg contact"] < 0.5 if name == "peg" else row[name][2] > start_height + 0.01
+                    if local is None:
+                        reference = None
+                    elif reference is None and free:
+                        reference = local
+                        slips.setdefault((name, arm), 0.0)
+                    elif reference is not None and (free or through_contact):
+                        slips[name, arm] = max(slips[name, arm], float(np.linalg.norm(local - reference)))
+        return slips
+
+
+@pytest.mark.parametrize("backend", sorted(BACKENDS))
+def test_grasps_slip_less_than_a_millimetre_through_static_recovery(scenarios, backend) -> None:
+    """The peg from the start through the insertion, and the block through its carry."""
+    log = InHandLog(("peg", "light_block"))
+    result = EpisodeRunner(scenarios["static-recovery"], backend).run(0, after_tick=log)
+    assert result.success
+    slips = log.slips(until=result.time_to_success, through_contact=True)
+    assert set(slips) == {("peg", 0), ("light_block", 1)}
+    assert max(slips.values()) < 0.001, slips
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("backend", sorted(BACKENDS))
+def test_grasps_slip_less_than_a_millimetre_through_the_exchange(scenarios, backend) -> None:
+    """The dropped peg in the free arm's hand, then in the peg arm's, through their motions."""
+    log = InHandLog(("peg",))
+    result = EpisodeRunner(scenarios["static-recovery-behavior-change"], backend).run(0, after_tick=log)
+    assert result.success
+    slips = log.slips(until=result.time_to_success, through_contact=False)
+    assert set(slips) == {("peg", 0), ("peg", 1)}
+    assert max(slips.values()) < 0.001, slips
