@@ -37,6 +37,7 @@ from skills.motion_nodes import (
     PegOnTable,
 )
 from tests.conftest import SCENARIOS_FILE
+from tests.test_dual_arm import in_hand
 
 PRIMITIVES = (GripperOpen, GripperClose, GoToLinear, ChangeStiffness, ApplyForce)
 RECOVERY_SCENARIOS = {
@@ -214,8 +215,8 @@ class InHandLog:
         for name in self.objects:
             position = robot.object_pose(name).position.copy()
             row[name] = position
-            for arm, state in enumerate(robot.states):
-                local = state.tcp_rotation.T @ (position - state.tcp_position)
+            for arm in range(len(robot.states)):
+                local = in_hand(robot, arm, position)
                 held = np.linalg.norm(local[:2]) < 0.03 and abs(local[2]) < 0.15
                 row[name, arm] = local if held and robot.gripper_opening(arm) < closed_below else None
         self.rows.append(row)
