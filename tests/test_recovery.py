@@ -179,7 +179,7 @@ def test_a_too_small_push_fails_and_the_default_push_inserts(scenarios) -> None:
     assert -strong.force_objective > 10.0 * strong.contact_force_integral  # the push is paid for
 
 
-CASES = [(backend, name) for backend in ("dart", "mujoco", "pybullet") for name in sorted(RECOVERY_SCENARIOS)]
+CASES = [(backend, name) for backend in sorted(BACKENDS) for name in sorted(RECOVERY_SCENARIOS)]
 
 
 @pytest.mark.slow
@@ -207,15 +207,17 @@ class InHandLog:
 
     def __init__(self, objects: tuple[str, ...]) -> None:
         self.objects = objects
+        self.arms = 0
         self.rows: list[dict] = []
 
     def __call__(self, robot: RobotBackend) -> None:
         row = {"t": robot.time, "peg contact": float(np.linalg.norm(robot.peg_contact_wrench()[:3]))}
         closed_below = robot.scene.gripper.max_opening - 0.01
+        self.arms = len(robot.states)
         for name in self.objects:
             position = robot.object_pose(name).position.copy()
             row[name] = position
-            for arm in range(len(robot.states)):
+            for arm in range(self.arms):
                 local = in_hand(robot, arm, position)
                 held = np.linalg.norm(local[:2]) < 0.03 and abs(local[2]) < 0.15
                 row[name, arm] = local if held and robot.gripper_opening(arm) < closed_below else None
@@ -225,10 +227,9 @@ class InHandLog:
         """Largest slip per (object, arm) that held it, up to time `until`; the peg's samples in contact
         with anything but the hands count only `through_contact`."""
         slips: dict[tuple[str, int], float] = {}
-        arms = {key[1] for key in self.rows[0] if isinstance(key, tuple)}
         for name in self.objects:
             start_height = self.rows[0][name][2]
-            for arm in arms:
+            for arm in range(self.arms):
                 reference = None
                 for row in (r for r in self.rows if r["t"] <= until):
                     local = row[name, arm]
