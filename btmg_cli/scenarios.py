@@ -129,9 +129,25 @@ class Learning:
     iterations: int = 40  # parameter sets evaluated per repetition
     initial_points: int = 10  # of them drawn at random before the optimizer takes over
     repetitions: int = 1
-    held_out_episodes: int = 20  # fresh episodes per Pareto candidate after learning
+    held_out_episodes: int = 100  # per repetition: the fresh episodes of the race that picks the best
     optimizer: str = "bo"
+    success_target: float = 0.9  # the insert probability the optimizer aims its proposals at
     learn: tuple[str, ...] | None = None  # the parameters to learn; None: every one declared learnable
+
+
+@dataclass(frozen=True)
+class SuccessRule:
+    """The paper's "successful: inserts in k of its n episodes", kept as a share of episodes so that
+    it means the same for any number of evaluations (3 of 5 is 2 of 3, 6 of 10)."""
+
+    fraction: float
+    text: str  # as the scenario file gave it: "3 of 5", "60%"
+
+    def required(self, episodes: int) -> int:
+        return max(1, math.ceil(self.fraction * episodes - 1e-9))
+
+    def describe(self, episodes: int) -> str:
+        return f"{self.required(episodes)} of {episodes} episodes (min_inserts_for_success {self.text})"
 
 
 @dataclass(frozen=True)
@@ -143,9 +159,10 @@ class Scenario:
     skill: str
     episode_duration: float
     insertion_depth: float
-    min_inserts_for_success: int
+    min_inserts_for_success: int  # of `evaluations` episodes; success_rule scales it to others
     evaluations: int
     parameters: dict[str, float]
+    success_rule: SuccessRule = SuccessRule(0.6, "3 of 5")
     randomization: Randomization = field(default_factory=Randomization)
     objectives: ObjectiveWeights = field(default_factory=ObjectiveWeights)
     timing: Timing = field(default_factory=Timing)
@@ -278,6 +295,7 @@ _COUNT = _Range(1, None, integer=True)
 _SIGMA = _Range(0.0, 0.05, unit="m")
 _TRUNCATION = _Range(0.0, 10.0, low_open=True, unit="sigmas")
 _WEIGHT = _Range(0.0, None)
+_PROBABILITY = _Range(0.0, 1.0, low_open=True, high_open=True)
 _RATE = _Range(0.0, None, low_open=True, unit="Hz")
 _START_CONFIGURATION = _Range(*START_CONFIGURATION_RANGE, integer=True)
 
@@ -403,14 +421,8 @@ def _parse_scenario(
 
     episode_duration = check.number(table, "episode_duration", _EPISODE_DURATION, name)
     insertion_depth = check.number(table, "insertion_depth", _INSERTION_DEPTH, name)
-    min_inserts = check.number(table, "min_inserts_for_success", _COUNT, name)
     evaluations = check.number(table, "evaluations", _COUNT, name)
-    if min_inserts > evaluations:
-        raise check.wrong(
-            _dotted(name, "min_inserts_for_success"),
-            f"an integer in [1, {evaluations}] (at most evaluations)",
-            min_inserts,
-        )
+    success_rule = _parse_success_rule(check, name, table, evaluations)
 
     scene = table.get("scene", SINGLE_ARM_SCENE)
     if scene not in scenes:
@@ -429,8 +441,9 @@ def _parse_scenario(
         skill=skill,
         episode_duration=episode_duration,
         insertion_depth=insertion_depth,
-        min_inserts_for_success=min_inserts,
+        min_inserts_for_success=success_rule.required(evaluations),
         evaluations=evaluations,
+        success_rule=success_rule,
         parameters=parameters,
         randomization=randomization,
         objectives=objectives,
@@ -514,6 +527,33 @@ def _parse_start_configurations(check: _Checker, value: Any, dotted: str) -> tup
     return tuple(value)
 
 
+_K_OF_N = re.compile(r"^\s*(\d{1,6})\s+of\s+(\d{1,6})\s*$")
+
+
+def _parse_success_rule(check: _Checker, name: str, table: dict[str, Any], evaluations: int) -> SuccessRule:
+    """An integer k (k of `evaluations`), a fraction in (0, 1], or the string "k of n"."""
+    key = _dotted(name, "min_inserts_for_success")
+    expected = f'an integer in [1, {evaluations}] (at most evaluations), a fraction in (0, 1] or "k of n"'
+    if "min_inserts_for_success" not in table:
+        raise check.missing(key, expected)
+    value = table["min_inserts_for_success"]
+    if isinstance(value, int) and not isinstance(value, bool):
+        if not 1 <= value <= evaluations:
+            raise check.wrong(key, expected, value)
+        return SuccessRule(value / evaluations, f"{value} of {evaluations}")
+    if isinstance(value, float):
+        if not (math.isfinite(value) and 0.0 < value <= 1.0):
+            raise check.wrong(key, expected, value)
+        return SuccessRule(value, f"{value:.0%}")
+    match = _K_OF_N.match(value) if isinstance(value, str) else None
+    if match is None:
+        raise check.wrong(key, expected, value)
+    inserts, episodes = int(match[1]), int(match[2])
+    if not 1 <= inserts <= episodes:
+        raise check.wrong(key, expected, value)
+    return SuccessRule(inserts / episodes, f"{inserts} of {episodes}")
+
+
 def _parse_objectives(check: _Checker, name: str, table: dict[str, Any]) -> ObjectiveWeights:
     path, given = check.open_section(table, name, "objectives", _OBJECTIVE_KEYS)
     return ObjectiveWeights(**check.numbers(given, _OBJECTIVE_KEYS, _WEIGHT, path, ObjectiveWeights()))
@@ -531,6 +571,7 @@ def _parse_learning(check: _Checker, name: str, table: dict[str, Any], specs: tu
             f"an integer in [1, {counts['iterations']}] (at most iterations)",
             counts["initial_points"],
         )
+    target = check.number(given, "success_target", _PROBABILITY, *path, default=default.success_target)
     optimizer = given.get("optimizer", default.optimizer)
     if optimizer not in OPTIMIZERS:
         raise check.wrong(_dotted(*path, "optimizer"), f"one of {_names(OPTIMIZERS)}", optimizer)
@@ -540,7 +581,7 @@ def _parse_learning(check: _Checker, name: str, table: dict[str, Any], specs: tu
         learn = _parse_names(check, given["learn"], dotted, tuple(spec.name for spec in specs), "parameters")
         if not learn:
             raise check.wrong(dotted, "at least one parameter to learn", given["learn"])
-    return Learning(optimizer=optimizer, learn=learn, **counts)
+    return Learning(optimizer=optimizer, learn=learn, success_target=target, **counts)
 
 
 def _parse_timing(check: _Checker, name: str, table: dict[str, Any]) -> Timing:

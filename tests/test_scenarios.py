@@ -283,7 +283,7 @@ def test_unknown_key_in_nested_subtable(tmp_path: Path) -> None:
         ("skill", "one of peg_insertion"),
         ("episode_duration", "a number in (0, 600] s"),
         ("insertion_depth", "a number in (0, 0.09] m"),
-        ("min_inserts_for_success", "an integer >= 1"),
+        ("min_inserts_for_success", "an integer in [1, 5] (at most evaluations), a fraction in (0, 1]"),
         ("evaluations", "an integer >= 1"),
     ],
 )
@@ -350,7 +350,7 @@ def test_parameter_bounds_are_inclusive(tmp_path: Path) -> None:
         ("", "insertion_depth = 0.1", "insertion_depth", "a number in (0, 0.09] m, got 0.1"),
         ("", "insertion_depth = -0.01", "insertion_depth", "a number in (0, 0.09] m"),
         ("", "evaluations = 0", "evaluations", "an integer >= 1, got 0"),
-        ("", "min_inserts_for_success = 0", "min_inserts_for_success", "an integer >= 1"),
+        ("", "min_inserts_for_success = 0", "min_inserts_for_success", "an integer in [1, 5]"),
         (
             "randomization",
             "box_offset_sigma = 0.06",
@@ -389,6 +389,19 @@ def test_out_of_range_value(tmp_path: Path, table: str, line: str, dotted: str, 
     assert f"{FILE}: baseline.{dotted}: expected {expectation}" in message
 
 
+@pytest.mark.parametrize(
+    ("value", "fraction", "of_five", "of_three"),
+    [("3", 0.6, 3, 2), ('"3 of 5"', 0.6, 3, 2), ('"2 of 3"', 2 / 3, 4, 2), ("0.9", 0.9, 5, 3), ("1.0", 1.0, 5, 3)],
+)
+def test_success_rule_scales_to_any_number_of_episodes(tmp_path, value, fraction, of_five, of_three) -> None:
+    text = replace_line(MINIMAL, "min_inserts_for_success", f"min_inserts_for_success = {value}")
+    scenario = load_scenarios(write(tmp_path, text), REGISTRY)["baseline"]
+    assert scenario.success_rule.fraction == pytest.approx(fraction)
+    assert scenario.min_inserts_for_success == of_five
+    assert scenario.success_rule.required(3) == of_three
+    assert scenario.success_rule.describe(3).startswith(f"{of_three} of 3 episodes")
+
+
 def test_min_inserts_cannot_exceed_evaluations(tmp_path: Path) -> None:
     text = replace_line(MINIMAL, "min_inserts_for_success", "min_inserts_for_success = 6")
     message = error_of(tmp_path, text)
@@ -410,6 +423,8 @@ def test_min_inserts_cannot_exceed_evaluations(tmp_path: Path) -> None:
         ("", "evaluations = 2.5", "evaluations", "got 2.5"),
         ("", "evaluations = true", "evaluations", "got the boolean true"),
         ("", 'min_inserts_for_success = "3"', "min_inserts_for_success", 'got the string "3"'),
+        ("", 'min_inserts_for_success = "6 of 5"', "min_inserts_for_success", 'got the string "6 of 5"'),
+        ("", "min_inserts_for_success = 1.5", "min_inserts_for_success", "got 1.5"),
         ("", "skill = 3", "skill", "got 3"),
         ("", "description = 1979-05-27", "description", "got the date 1979-05-27"),
         ("parameters", "force = false", "parameters.force", "got the boolean false"),
@@ -593,6 +608,7 @@ def test_learning_defaults_and_validation(tmp_path, monkeypatch):
     Path("scenarios.toml").write_text(base)
     learning = load_scenarios("scenarios.toml", registry)["s"].learning
     assert (learning.iterations, learning.initial_points, learning.optimizer) == (40, 10, "bo")
+    assert (learning.held_out_episodes, learning.success_target) == (100, 0.9)
     Path("scenarios.toml").write_text(base + '[s.learning]\niterations = 12\noptimizer = "random"\n')
     learning = load_scenarios("scenarios.toml", registry)["s"].learning
     assert (learning.iterations, learning.optimizer) == (12, "random")
@@ -600,6 +616,7 @@ def test_learning_defaults_and_validation(tmp_path, monkeypatch):
         ('optimizer = "cma"', "s.learning.optimizer: expected one of bo, parego, random"),
         ("iterations = 5\ninitial_points = 6", "s.learning.initial_points: expected an integer in [1, 5]"),
         ("repetitions = 0", "s.learning.repetitions"),
+        ("success_target = 1.0", "s.learning.success_target: expected a number in (0, 1), got 1.0"),
         ("budget = 3", "s.learning.budget: unknown key"),
     ]:
         Path("scenarios.toml").write_text(base + "[s.learning]\n" + extra + "\n")
