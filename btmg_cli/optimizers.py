@@ -1,29 +1,26 @@
 """Proposers of the next parameter set: two Bayesian optimizers and random search.
 
-All see the same thing: the learnable parameters' bounds and the history of evaluated sets
-with their two objectives (insertion reward, to raise; force cost, to lower). A proposal is a
-pure function of (history, seed): that is what makes an interrupted run resume to the same
-result, and 1 or N workers give the same answers.
+Contract: a proposer is built from the learnable parameters' bounds, the hypervolume reference
+point and the success target (the insert probability a policy should reach), and proposes
+from the history of evaluated sets: their two objectives (insertion reward, to raise; force
+cost, to lower) and their inserts out of episodes. A proposal is a pure function of
+(history, seed): that is what makes an interrupted run resume to the same result, and 1 or N
+workers give the same answers.
 
-ParEGO (Knowles 2006), as HyperMapper does it: every iteration draws scalarization weights
-from a Dirichlet distribution, normalizes both objectives over the history, scalarizes them
-with the augmented Tchebyshev function, fits a Gaussian process (Matern 5/2, one length scale
-per parameter) to the scalarized values and proposes the maximizer of expected improvement.
+`bo` (default): constrained expected hypervolume improvement (Emmerich 2006, Gardner 2014).
+One Gaussian process per objective and one for reliability (a transformed insert fraction);
+a candidate's score is the expected hypervolume it adds to the front of successful policies
+times the probability that its insert rate reaches the target. The front it improves on is the
+GP's mean at the successful policies, not their noisy observations: each observation is a few
+episodes of freshly randomized boxes, so a lucky one would otherwise set a bar no policy meets.
 
-Doing nothing (no force, no insertion) costs no force and is trivially Pareto-optimal; a plain
-ParEGO spends up to a third of its budget there (measured: 8 of 30 iterations). The goal is
-the front of *successful* policies, so a policy that falls short of the inserts it needs gets a
-penalty in proportion to the shortfall: one that never inserts scores worse than any
-successful one, whatever the weights. As in HyperMapper, one iteration in ten (drawn from the
-iteration's seed) is a uniform random pick, which keeps the GP from settling on one corner.
+`parego`: ParEGO (Knowles 2006) as HyperMapper does it: random Tchebyshev weights each
+iteration, expected improvement on the scalarized, normalized objectives, plus a penalty in
+proportion to how far a policy's insert rate falls short of the target, so that doing nothing
+(no force, no insertion, trivially Pareto-optimal) never wins.
 
-Measured on the baseline (40 x 5, seeds 0-9), this ParEGO found 50% more successful policies
-than random search but not a better front: the hypervolume of this problem is carried by one
-knee point (high reward at low force), and random weights spend most iterations on the two
-ends of the front. So the default `bo` asks the question the front is judged by: one GP per
-objective plus one for the success shortfall, and the proposal maximizes the expected
-hypervolume improvement over the successful front, times the probability of being successful
-(constrained EHVI, Emmerich 2006 / Gardner 2014). ParEGO stays available as `parego`.
+Both make one iteration in ten (drawn from the iteration's seed) a uniform random pick, which
+keeps the GP from settling on one corner. `random` is the baseline every result is compared with.
 """
 
 from __future__ import annotations
@@ -39,7 +36,8 @@ from skills.parameters import ParameterSpec
 TCHEBYSHEV_AUGMENTATION = 0.05
 FAILURE_PENALTY = 1.1  # per unit of shortfall: above the largest Tchebyshev value (1.05)
 RANDOM_PICK_PROBABILITY = 0.1
-PLAUSIBLE_SUCCESS = 0.3  # EHVI: candidates less likely than this to be successful do not compete
+PLAUSIBLE_SUCCESS = 0.3  # EHVI: candidates less likely than this to reach the target do not compete
+DEFAULT_SUCCESS_TARGET = 0.9
 
 
 @dataclass(frozen=True)
@@ -47,13 +45,39 @@ class Observation:
     parameters: dict[str, float]  # the learnable ones
     reward: float  # insertion reward, higher is better
     cost: float  # force cost (minus the force objective), lower is better
-    shortfall: float  # inserts missing to count as successful, as a share of those needed (0 if successful)
+    successes: int  # episodes in which it inserted
+    evaluations: int  # episodes it ran
+    successful: bool  # the scenario's learning rule (e.g. 3 of 5)
+
+    def shortfall(self, target: float) -> float:
+        """How far the insert fraction falls short of `target`, as a share of it (0 when reached)."""
+        return max(0.0, target - self.successes / self.evaluations) / target
 
 
 class Proposer(Protocol):
     name: str
 
     def propose(self, history: list[Observation], seed: int) -> dict[str, float]: ...
+
+
+def reliability_score(successes: np.ndarray, evaluations: np.ndarray) -> np.ndarray:
+    """What the reliability GP models: the log-odds of the insert fraction, smoothed so 0 and n are finite."""
+    fraction = (successes + 0.5) / (evaluations + 1.0)
+    return np.log(fraction / (1.0 - fraction))
+
+
+def reliability_threshold(target: float, evaluations: int) -> float:
+    """The mean score of a policy that inserts with probability `target` exactly.
+
+    The smoothed log-odds of k of n is a biased estimate of the log-odds of the rate (5 of 5 is
+    only 2.4, and a 90% policy scores 4 of 5 a third of the time), so the GP's mean is compared
+    with what a policy at the target scores on average: E[score(K)], K ~ Binomial(n, target).
+    """
+    from scipy.stats import binom
+
+    counts = np.arange(evaluations + 1)
+    scores = reliability_score(counts, np.full(evaluations + 1, evaluations))
+    return float((binom.pmf(counts, evaluations, target) * scores).sum())
 
 
 def random_parameters(specs: tuple[ParameterSpec, ...], seed: int) -> dict[str, float]:
@@ -67,8 +91,12 @@ class RandomSearch:
 
     name = "random"
 
-    def __init__(self, specs: tuple[ParameterSpec, ...], reference: tuple[float, float]) -> None:
+    def __init__(
+        self, specs: tuple[ParameterSpec, ...], reference: tuple[float, float], target: float = DEFAULT_SUCCESS_TARGET
+    ) -> None:
         self.specs = specs
+        self.reference = reference
+        self.target = target
 
     def propose(self, history: list[Observation], seed: int) -> dict[str, float]:
         return random_parameters(self.specs, seed)
@@ -84,19 +112,23 @@ def tchebyshev(rewards: np.ndarray, costs: np.ndarray, weights: np.ndarray) -> n
     return weighted.max(axis=1) + TCHEBYSHEV_AUGMENTATION * weighted.sum(axis=1)
 
 
-def scalarize(history: list[Observation], weights: np.ndarray) -> np.ndarray:
-    """What the GP models (lower is better): Tchebyshev value plus the failure penalty."""
+def scalarize(history: list[Observation], weights: np.ndarray, target: float) -> np.ndarray:
+    """What the GP models (lower is better): Tchebyshev value plus the reliability penalty."""
     rewards = np.array([obs.reward for obs in history])
     costs = np.array([obs.cost for obs in history])
-    shortfall = np.array([obs.shortfall for obs in history])
+    shortfall = np.array([obs.shortfall(target) for obs in history])
     return tchebyshev(rewards, costs, weights) + FAILURE_PENALTY * shortfall
 
 
 class ParEgoGaussianProcess:
     name = "parego"
 
-    def __init__(self, specs: tuple[ParameterSpec, ...], reference: tuple[float, float]) -> None:
+    def __init__(
+        self, specs: tuple[ParameterSpec, ...], reference: tuple[float, float], target: float = DEFAULT_SUCCESS_TARGET
+    ) -> None:
         self.specs = specs
+        self.reference = reference
+        self.target = target
 
     def propose(self, history: list[Observation], seed: int) -> dict[str, float]:
         from skopt import Optimizer  # imported here: only learning needs scikit-optimize
@@ -107,7 +139,7 @@ class ParEgoGaussianProcess:
             return random_parameters(self.specs, int(rng.integers(2**31 - 1)))
         weights = rng.dirichlet(np.ones(2))
         points = [[obs.parameters[spec.name] for spec in self.specs] for obs in history]
-        scores = scalarize(history, weights)
+        scores = scalarize(history, weights, self.target)
         optimizer = Optimizer(
             [Real(spec.low, spec.high, name=spec.name) for spec in self.specs],
             base_estimator="GP",
@@ -157,9 +189,12 @@ class ExpectedHypervolumeImprovement:
     samples = 64  # Monte Carlo draws of (reward, cost) per candidate
     local_scale = 0.05  # of each parameter's range, for the draws around the front
 
-    def __init__(self, specs: tuple[ParameterSpec, ...], reference: tuple[float, float]) -> None:
+    def __init__(
+        self, specs: tuple[ParameterSpec, ...], reference: tuple[float, float], target: float = DEFAULT_SUCCESS_TARGET
+    ) -> None:
         self.specs = specs
         self.reference = reference
+        self.target = target
         self.low = np.array([spec.low for spec in specs])
         self.span = np.array([spec.high - spec.low for spec in specs])
 
@@ -190,30 +225,34 @@ class ExpectedHypervolumeImprovement:
         x = (x - self.low) / self.span
         rewards = np.array([obs.reward for obs in history])
         costs = np.array([obs.cost for obs in history])
-        shortfall = np.array([obs.shortfall for obs in history])
-        successful = shortfall == 0
-        front = np.column_stack([rewards[successful], costs[successful]])
-        models = [self.fit(x, y, int(rng.integers(2**31 - 1))) for y in (rewards, costs, shortfall)]
+        successes = np.array([obs.successes for obs in history], dtype=float)
+        evaluations = np.array([obs.evaluations for obs in history], dtype=float)
+        reliability = reliability_score(successes, evaluations)
+        successful = np.array([obs.successful for obs in history])
+        models = [self.fit(x, y, int(rng.integers(2**31 - 1))) for y in (rewards, costs, reliability)]
+        if successful.any():
+            front = np.column_stack([model.predict(x[successful]) for model in models[:2]])
+        else:
+            front = np.empty((0, 2))
 
         uniform = rng.random((self.candidates // 2, len(self.specs)))
-        centres = x[successful] if successful.any() else x[np.argsort(shortfall)[:5]]
+        centres = x[successful] if successful.any() else x[np.argsort(-reliability, kind="stable")[:5]]
         around = centres[rng.integers(len(centres), size=self.candidates - len(uniform))]
         around = np.clip(around + rng.normal(0.0, self.local_scale, around.shape), 0.0, 1.0)
         candidates = np.vstack([uniform, around])
 
-        (mean_r, std_r), (mean_c, std_c), (mean_s, std_s) = (m.predict(candidates, return_std=True) for m in models)
+        (mean_r, std_r), (mean_c, std_c), (mean_q, std_q) = (m.predict(candidates, return_std=True) for m in models)
         draws = rng.standard_normal((2, len(candidates), self.samples))
         improvement = hypervolume_improvement(
             mean_r[:, None] + std_r[:, None] * draws[0], mean_c[:, None] + std_c[:, None] * draws[1], front,
             self.reference,
         ).mean(axis=1)
-        # successful means no shortfall; the smallest observed step of it sets the threshold
-        step = shortfall[shortfall > 0].min() if (shortfall > 0).any() else 1.0
-        p_success = norm.cdf((0.5 * step - mean_s) / np.maximum(std_s, 1e-9))
+        threshold = reliability_threshold(self.target, int(evaluations.max()))
+        p_reliable = norm.cdf((mean_q - threshold) / np.maximum(std_q, 1e-9))
         # a likely failure never wins on a large but improbable improvement (doing nothing is
-        # cheap): only candidates that are at least plausibly successful compete, if any are
-        plausible = p_success >= PLAUSIBLE_SUCCESS
-        score = np.where(plausible, improvement * p_success, -np.inf) if plausible.any() else p_success
+        # cheap): only candidates that plausibly reach the target compete, if any do
+        plausible = p_reliable >= PLAUSIBLE_SUCCESS
+        score = np.where(plausible, improvement * p_reliable, -np.inf) if plausible.any() else p_reliable
         chosen = candidates[int(np.argmax(score))]
         return {
             spec.name: float(np.clip(low + span * value, spec.low, spec.high))
