@@ -22,31 +22,66 @@ from btmg_cli.cli_common import (
     load_scenario,
 )
 from btmg_cli.executors import make_executor
-from btmg_cli.learning import LearnConfig, Learner, RunFolder
+from btmg_cli.learning import LearnConfig, Learner, RunFolder, default_initial
 from btmg_cli.scenarios import OPTIMIZERS, ScenarioError
+from btmg_cli.success_rates import format_rate
 from skills.parameters import ParameterSpec
+
+OBJECTIVES_HELP = (
+    "Objectives (README, Objectives), with the scenario's weights (baseline's in brackets): insertion"
+    " reward, to maximize, a sum over the episode's 10 Hz samples of success_weight [10] once inserted +"
+    " goal_proximity_weight [50] x exp(-(d^2 + 0.25) / 0.32) + box_distance_weight [0.15] / (2 (d + 0.006)),"
+    " d (m) the distance of the peg tip to its fully inserted position in the real box; dimensionless, about"
+    " 23 per sample with the peg on the box top and 45 fully inserted, so ~4200 for an 18 s episode that"
+    " never inserts and ~6900 for one that inserts at 4 s. Force cost, to minimize: force_weight [10] x"
+    " the time integral of |Fx|+|Fy|+|Fz| measured on the peg (N s), plus that of the force a recovery"
+    " commands; 10 x 4.7 N s = 47 for a gentle insertion. The force objective of the paper is minus the"
+    " force cost."
+)
 
 
 def learn_command(
     scenario: Annotated[str, typer.Argument(help="Scenario name from the scenario file, e.g. baseline.")],
-    backend: Annotated[str, typer.Option(help="Physics engine.")] = DEFAULT_BACKEND,
+    backend: Annotated[str | None, typer.Option(help=f"Physics engine [default: {DEFAULT_BACKEND}].")] = None,
     iterations: Annotated[
         int | None,
-        typer.Option(min=1, help="Parameter sets per repetition (default: scenario's learning.iterations)."),
+        typer.Option(
+            min=1,
+            help="Parameter sets per repetition (default: scenario's learning.iterations). With --resume: a"
+            " larger budget extends the run.",
+        ),
     ] = None,
     evals: Annotated[
         int | None, typer.Option(min=1, help="Episodes per parameter set (default: scenario's evaluations).")
     ] = None,
     repetitions: Annotated[int | None, typer.Option(min=1, help="Independent repetitions.")] = None,
-    initial: Annotated[int | None, typer.Option(min=1, help="Random parameter sets first.")] = None,
+    initial: Annotated[
+        int | None,
+        typer.Option(
+            min=1,
+            help="Random parameter sets first (default: scenario's initial_points, at most a quarter of"
+            " --iterations).",
+        ),
+    ] = None,
     held_out: Annotated[
         int | None,
         typer.Option(
-            min=0, help="Fresh episodes per Pareto candidate at the end, 0: none (default: scenario's)."
+            min=0,
+            help="Held-out episodes per repetition for the race that picks the best among the successful"
+            " policies, 0: none (default: scenario's held_out_episodes).",
+        ),
+    ] = None,
+    common_seeds: Annotated[
+        bool | None,
+        typer.Option(
+            "--common-seeds/--fresh-seeds",
+            help="Every candidate of a repetition meets the same boxes (the paper's protocol), or each"
+            " evaluation draws fresh ones [default: fresh-seeds].",
+            show_default=False,
         ),
     ] = None,
     workers: Annotated[int, typer.Option(min=1, help="Processes running episodes in parallel.")] = 1,
-    seed: Annotated[int, typer.Option(min=0, help="Seed of the whole run.")] = 0,
+    seed: Annotated[int | None, typer.Option(min=0, help="Seed of the whole run [default: 0].")] = None,
     optimizer: Annotated[
         str | None, typer.Option(help="bo (expected hypervolume improvement), parego (ParEGO) or random.")
     ] = None,
@@ -57,7 +92,12 @@ def learn_command(
     resume: Annotated[bool, typer.Option(help="Continue the run in --out from its checkpoint.")] = False,
     scenarios: ScenariosOption = BUNDLED_SCENARIOS,
 ) -> None:
-    """Learn a scenario's learnable parameters: multi-objective BO, Pareto front, held-out check."""
+    """Learn a scenario's learnable parameters: multi-objective BO, Pareto front, held-out race for the best."""
+    given = {
+        "backend": backend, "iterations": iterations, "evals": evals, "repetitions": repetitions,
+        "initial": initial, "held_out": held_out, "common_seeds": common_seeds, "seed": seed,
+        "optimizer": optimizer,
+    }  # fmt: skip
     if resume:
         if out is None:
             fail("--resume: needs --out DIR, the folder of the run to continue")
@@ -68,36 +108,48 @@ def learn_command(
             config = folder.read_config()
         except (ValueError, TypeError, KeyError) as error:
             fail(f"{folder.config}: not a btmg learn configuration ({error})")
+        if scenario != config.scenario:
+            fail(f"--resume: {folder.config} is a run of scenario {config.scenario}, not {scenario}")
+        if param:
+            fail("--resume: --param cannot change a run's parameters; start a new run with another --out")
+        config = resumed_config(config, given, folder)
         chosen = load_scenario(Path(config.scenarios_file), config.scenario, [])
         chosen = chosen.with_parameters(config.parameters)
-        console.print(f"resuming [bold]{out}[/]: {len(RunFolder.read(folder.evaluations))} evaluations done")
+        done = len(RunFolder.read(folder.evaluations))
+        console.print(f"resuming [bold]{out}[/]: {done} evaluations done")
     else:
         chosen = load_scenario(scenarios, scenario, param or [])
         learning = chosen.learning
+        budget = iterations or learning.iterations
+        evals_ = evals or chosen.evaluations
         config = LearnConfig(
             scenario=chosen.name,
             scenarios_file=str(Path(scenarios).resolve()),
-            backend=backend,
+            backend=backend or DEFAULT_BACKEND,
             optimizer=optimizer or learning.optimizer,
-            iterations=iterations or learning.iterations,
-            initial=initial or learning.initial_points,
-            evals=evals or chosen.evaluations,
+            iterations=budget,
+            initial=initial or default_initial(budget, learning.initial_points),
+            evals=evals_,
             repetitions=repetitions or learning.repetitions,
             held_out=learning.held_out_episodes if held_out is None else held_out,
-            min_inserts=chosen.min_inserts_for_success,
-            seed=seed,
+            min_inserts=chosen.success_rule.required(evals_),
+            success_rule=chosen.success_rule.text,
+            success_target=learning.success_target,
+            common_seeds=bool(common_seeds),
+            seed=seed or 0,
             parameters=dict(chosen.parameters),
             learnable=learnable_names(chosen),
         )
         check_config(config)
         if out is None:
             stamp = time.strftime("%Y%m%d-%H%M%S")
-            out = Path("runs") / f"{chosen.name}-{config.optimizer}-seed{seed}-{stamp}"
+            out = Path("runs") / f"{chosen.name}-{config.optimizer}-seed{config.seed}-{stamp}"
         folder = RunFolder(out)
         if folder.evaluations.exists():
             fail(f"--out {out}: holds an earlier run; pass --resume to continue it or choose another folder")
         folder.write_config(config)
         console.print(f"learning [bold]{chosen.name}[/] on {config.backend}; results in [bold]{out}[/]")
+    console.print(config.plan(), markup=False, highlight=False)
     check_backend(config.backend)
     specs = scenario_specs(chosen)
     executor = make_executor(chosen, config.backend, workers)
@@ -110,25 +162,21 @@ def learn_command(
             console=console,
         ) as progress:
             tasks = [
-                progress.add_task(f"repetition {r}", total=config.iterations)
+                progress.add_task(f"repetition {r + 1}", total=config.iterations)
                 for r in range(config.repetitions)
             ]
-            best: dict[int, dict[str, Any]] = {}
+            seen: dict[int, dict[str, Any]] = {}
 
             def on_record(record: dict[str, Any]) -> None:
                 r = record["repetition"]
-                state = best.setdefault(r, {"reward": None, "force": None, "successful": 0})
-                if record["successful"]:
-                    state["successful"] += 1
-                    state["reward"] = max(state["reward"] or -1e300, record["insertion_reward"])
-                    state["force"] = max(state["force"] or -1e300, record["force_objective"])
-                reward = "-" if state["reward"] is None else f"{state['reward']:.0f}"
-                force = "-" if state["force"] is None else f"{state['force']:.0f}"
+                state = seen.setdefault(r, {"successful": 0, "most": 0})
+                state["successful"] += record["successful"]
+                state["most"] = max(state["most"], record["successes"])
                 progress.update(
                     tasks[r],
                     completed=record["iteration"] + 1,
-                    description=f"repetition {r}: {state['successful']} successful, best reward {reward},"
-                    f" best force {force}",
+                    description=f"repetition {r + 1}: {state['successful']} successful, most inserts"
+                    f" {state['most']}/{config.evals}",
                 )
 
             learner = Learner(config, chosen, specs, folder, executor, on_record)
@@ -138,7 +186,33 @@ def learn_command(
     finally:
         executor.close()
     console.print(pareto_table(pareto))
-    console.print(f"wrote {folder.path / 'pareto.json'}, pareto.png, summary.json, evaluations.jsonl")
+    console.print(f"wrote {folder.path / 'pareto.json'}, pareto.png, pareto.svg, summary.json, evaluations.jsonl")
+
+
+EXTENDABLE = ("iterations", "repetitions")
+
+
+def resumed_config(config: LearnConfig, given: dict[str, Any], folder: RunFolder) -> LearnConfig:
+    """The stored settings, with a larger --iterations or --repetitions taken as an extension;
+    any other setting given differently is refused, naming it."""
+    stored = config.to_json()
+    changed = [
+        f"--{name.replace('_', '-')} {value!r} (the run has {stored[name]!r})"
+        for name, value in given.items()
+        if value is not None and value != stored[name] and not (name in EXTENDABLE and value > stored[name])
+    ]
+    if changed:
+        fail(
+            f"--resume: {folder.config}: cannot change " + "; ".join(changed)
+            + "; only a larger --iterations or --repetitions extends a run"
+        )
+    extended = {name: given[name] for name in EXTENDABLE if given[name] is not None and given[name] > stored[name]}
+    if not extended:
+        return config
+    config = LearnConfig.from_json(stored | extended)
+    folder.write_config(config)
+    console.print("extending the run: " + ", ".join(f"{k} {stored[k]} -> {v}" for k, v in extended.items()))
+    return config
 
 
 def check_config(config: LearnConfig) -> None:
@@ -146,39 +220,39 @@ def check_config(config: LearnConfig) -> None:
         fail(f"--optimizer {config.optimizer}: expected one of {', '.join(OPTIMIZERS)}")
     if config.initial > config.iterations:
         fail(f"--initial {config.initial}: expected at most the {config.iterations} iterations")
-    if config.evals < config.min_inserts:
-        fail(
-            f"--evals {config.evals}: expected at least {config.min_inserts}, the inserts a policy needs"
-            " to count as successful (min_inserts_for_success)"
-        )
     if not config.learnable:
         fail(f"scenario {config.scenario}: declares no learnable parameters")
 
 
 def pareto_table(pareto: dict[str, Any]) -> Table:
-    table = Table(title="Pareto set (sorted by force; learning estimate and held-out check)")
-    names = list(pareto["candidates"][0]["parameters"]) if pareto["candidates"] else []
+    policies = pareto["policies"]
+    table = Table(title="Successful policies on the front, in the race, and the best (sorted by force)")
+    names = list(policies[0]["parameters"]) if policies else []
     for column in ("#", "rep", *names, "reward", "force", "inserts", "held-out inserts", "held-out force"):
         table.add_column(column, justify="right")
-    for index, c in enumerate(pareto["candidates"]):
-        held = c["held_out"]
-        marker = " (best)" if index == pareto["best"] else ""
-        style = None if c["successful"] else "dim"
+    shown = 0
+    for index, p in enumerate(policies):
+        held = p["held_out"]
+        if not (p["on_front"] or held is not None or index == pareto["best"]):
+            continue
+        shown += 1
+        marker = " (best)" if index == pareto["best"] else (" front" if p["on_front"] else "")
         table.add_row(
             f"{index}{marker}",
-            str(c["repetition"]),
-            *(f"{c['parameters'][n]:.4g}" for n in names),
-            f"{c['insertion_reward']:.0f}",
-            f"{c['force_objective']:.0f}",
-            f"{c['successes']}/{c['evaluations']}" + ("" if c["successful"] else " (unsuccessful)"),
-            "-" if held is None else f"{held['successes']}/{held['evaluations']}",
+            str(p["repetition"] + 1),
+            *(f"{p['parameters'][n]:.4g}" for n in names),
+            f"{p['insertion_reward']:.0f}",
+            f"{p['force_objective']:.0f}",
+            f"{p['successes']}/{p['evaluations']}",
+            "-" if held is None else format_rate(held["successes"], held["evaluations"]),
             "-" if held is None else f"{-held['force_cost']:.0f}",
-            style=style,
         )
     hv = ", ".join(f"{v:.4g}" for v in pareto["hypervolume_of_successful"].values())
     ref = pareto["reference_point"]
+    best = "none: no policy was successful" if pareto["best"] is None else f"#{pareto['best']}"
     table.caption = (
-        f"hypervolume of the successful policies per repetition: {hv}"
+        f"{len(policies)} successful policies ({len(policies) - shown} more in pareto.json); best {best},"
+        f" {pareto['best_selection']['rule']}. Hypervolume of the front per repetition: {hv}"
         f" (reference: reward {ref['insertion_reward']:g}, force cost {ref['force_cost']:g})"
     )
     return table
@@ -192,9 +266,9 @@ def read_learned_parameters(path: Path, pick: str, specs: tuple[ParameterSpec, .
         raise ScenarioError(f"--params {path}: file not found") from error
     except (OSError, json.JSONDecodeError) as error:
         raise ScenarioError(f"--params {path}: not a JSON file ({error})") from error
-    candidates = pareto.get("candidates") if isinstance(pareto, dict) else None
+    candidates = pareto.get("policies") if isinstance(pareto, dict) else None
     if not isinstance(candidates, list) or not candidates:
-        raise ScenarioError(f"{path}: candidates: expected a non-empty list of learned parameter sets")
+        raise ScenarioError(f"{path}: policies: expected a non-empty list of learned parameter sets")
     if pick == "best":
         index = pareto.get("best")
         if not isinstance(index, int):
@@ -210,11 +284,11 @@ def read_learned_parameters(path: Path, pick: str, specs: tuple[ParameterSpec, .
             raise ScenarioError(f"--pick {pick}: expected best or an index in [0, {len(candidates) - 1}]")
     values = candidates[index].get("parameters") if isinstance(candidates[index], dict) else None
     if not isinstance(values, dict):
-        raise ScenarioError(f"{path}: candidates[{index}].parameters: expected a table of parameter values")
+        raise ScenarioError(f"{path}: policies[{index}].parameters: expected a table of parameter values")
     by_name = {spec.name: spec for spec in specs}
     learned = {}
     for name, value in values.items():
-        key = f"{path}: candidates[{index}].parameters.{name}"
+        key = f"{path}: policies[{index}].parameters.{name}"
         if name not in by_name:
             raise ScenarioError(f"{key}: unknown parameter; expected one of {', '.join(by_name)}")
         if isinstance(value, bool) or not isinstance(value, int | float) or not by_name[name].contains(value):

@@ -1,10 +1,13 @@
 """`btmg learn`: multi-objective learning of a scenario's learnable parameters, resumable at any point.
 
-Protocol (the paper's): per repetition, `iterations` parameter sets, the first `initial` drawn
-at random, each evaluated on `evals` episodes whose randomization seeds are fixed per
-(repetition, evaluation index), so every candidate of a repetition meets the same boxes and
-starts. Objectives are averaged over those episodes; a candidate is successful if it inserts
-in at least `min_inserts` of them.
+Protocol: per repetition, `iterations` parameter sets, the first `initial` drawn at random, each
+evaluated on `evals` episodes. By default every evaluation draws its own randomization (seeds
+from run seed, repetition, iteration and episode index), so a policy's objectives are noisy
+samples of what it does on the randomization, which is what the Gaussian processes model;
+`common_seeds` is the paper's protocol instead, every candidate of a repetition meeting the same
+`evals` boxes and starts. A candidate is successful (the paper's rule) if it inserts in at least
+`min_inserts` of its episodes. After learning, a race on held-out episodes (`held_out.py`,
+seeds never used in learning) among the successful policies picks the best.
 
 Files in the run folder (JSON, readable by any tool):
 - config.json: what was asked; `--resume` reads it back.
@@ -12,8 +15,8 @@ Files in the run folder (JSON, readable by any tool):
   appended and flushed (fsync) after each evaluation. It is the checkpoint: a killed run
   resumes from it and, because every proposal is a pure function of (seed, history), ends
   with exactly the results of an uninterrupted run.
-- heldout.jsonl: the re-evaluation of every Pareto candidate on fresh seeds.
-- pareto.json, pareto.png, summary.json: written at the end.
+- heldout.jsonl: the race's episodes, one line per policy and batch; a resumed race reuses them.
+- pareto.json, pareto.png, pareto.svg, summary.json: written at the end.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ import json
 import os
 import platform
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -30,20 +33,46 @@ from typing import Any
 import numpy as np
 
 from btmg_cli.executors import EpisodeExecutor, EpisodeJob
+from btmg_cli.held_out import FIRST_BATCH, RaceResult, race
 from btmg_cli.optimizers import PROPOSERS, Observation, random_parameters
 from btmg_cli.pareto import hypervolume, pareto_mask
 from btmg_cli.scenarios import Scenario
+from btmg_cli.success_rates import rate_json, wilson_interval
 from skills.parameters import ParameterSpec
 
 # what the seed is split into: each kind of randomness has its own stream
-SEED_EPISODE, SEED_PROPOSAL, SEED_HELD_OUT = 0, 1, 2
-HELD_OUT_KEYS = ("evaluations", "successes", "success_rate", "insertion_reward", "force_cost")
+SEED_EPISODE, SEED_PROPOSAL, SEED_HELD_OUT, SEED_FRESH = 0, 1, 2, 3
+# episode seeds of each kind live in their own quarter of [0, 2**32): a held-out or fresh seed
+# is never a learning seed, whatever the budgets
+SEED_KIND_SHIFT = 30
 # hypervolume reference: no reward, and the force cost of pressing 20 N for the whole episode
 REFERENCE_FORCE = 20.0  # N
+BEST_RULE = (
+    "raced on held-out episodes among the successful policies: highest 95% Wilson lower bound of the"
+    " held-out insert rate, then the lowest held-out force cost"
+)
+BEST_RULE_WITHOUT_HELD_OUT = (
+    "no held-out episodes (--held-out 0): highest 95% Wilson lower bound of the learning insert rate,"
+    " then the lowest force cost"
+)
 
 
 def derived_seed(seed: int, *key: int) -> int:
     return int(np.random.SeedSequence(seed, spawn_key=key).generate_state(1)[0])
+
+
+def episode_seed(kind: int, seed: int, *key: int) -> int:
+    return (kind << SEED_KIND_SHIFT) | (derived_seed(seed, kind, *key) & ((1 << SEED_KIND_SHIFT) - 1))
+
+
+def fresh_seeds(seed: int, count: int) -> list[int]:
+    """Episodes for judging a learned policy after the fact: neither learning nor held-out seeds."""
+    return [episode_seed(SEED_FRESH, seed, j) for j in range(count)]
+
+
+def default_initial(iterations: int, scenario_initial: int) -> int:
+    """The scenario's random initial design, but at most a quarter of the budget (at least 1)."""
+    return max(1, min(scenario_initial, iterations // 4))
 
 
 @dataclass(frozen=True)
@@ -56,8 +85,11 @@ class LearnConfig:
     initial: int
     evals: int
     repetitions: int
-    held_out: int
-    min_inserts: int
+    held_out: int  # held-out episodes per repetition, spent by the race
+    min_inserts: int  # of `evals`: the scenario's success rule at this number of episodes
+    success_rule: str  # the rule as the scenario gave it ("3 of 5")
+    success_target: float  # insert probability the optimizer aims at
+    common_seeds: bool
     seed: int
     parameters: dict[str, float]  # the starting (and fixed, for non-learnable) values
     learnable: list[str]
@@ -69,16 +101,39 @@ class LearnConfig:
     def from_json(cls, data: dict[str, Any]) -> LearnConfig:
         return cls(**data)
 
-    def episode_seeds(self, repetition: int) -> list[int]:
-        return [derived_seed(self.seed, SEED_EPISODE, repetition, e) for e in range(self.evals)]
+    def episode_seeds(self, repetition: int, iteration: int) -> list[int]:
+        if self.common_seeds:
+            return [episode_seed(SEED_EPISODE, self.seed, repetition, e) for e in range(self.evals)]
+        return [episode_seed(SEED_EPISODE, self.seed, repetition, iteration, e) for e in range(self.evals)]
 
-    def held_out_seeds(self) -> list[int]:
-        return [derived_seed(self.seed, SEED_HELD_OUT, j) for j in range(self.held_out)]
+    def held_out_seeds(self, count: int) -> list[int]:
+        return [episode_seed(SEED_HELD_OUT, self.seed, j) for j in range(count)]
 
     def reference_point(self, scenario: Scenario) -> tuple[float, float]:
         """(insertion reward, force cost) below and beyond which nothing counts."""
         cost = scenario.objectives.force_weight * REFERENCE_FORCE * scenario.episode_duration
         return 0.0, cost
+
+    def plan(self) -> str:
+        """What the run will do, said before it starts."""
+        guided = self.iterations - self.initial
+        if self.optimizer == "random":
+            steps = f"{self.iterations} random parameter sets"
+        else:
+            steps = f"{self.initial} random (initial design), then {guided} guided by {self.optimizer}"
+            if guided > 0:
+                steps += " (one in ten of those a random pick)"
+        seeds = "the same boxes for every candidate (--common-seeds)" if self.common_seeds else "fresh boxes each"
+        race = (
+            f"then {self.held_out} held-out episodes per repetition race the successful policies for the best"
+            if self.held_out
+            else "no held-out race (--held-out 0)"
+        )
+        return (
+            f"{self.repetitions} repetition(s) of {self.iterations} iterations: {steps}; {self.evals} episodes"
+            f" per set, {seeds}; successful: {self.min_inserts} of {self.evals} inserted"
+            f" (min_inserts_for_success {self.success_rule}); target insert rate {self.success_target:g}; {race}"
+        )
 
 
 def summarize_episodes(episodes: list[dict[str, Any]], min_inserts: int) -> dict[str, Any]:
@@ -88,8 +143,10 @@ def summarize_episodes(episodes: list[dict[str, Any]], min_inserts: int) -> dict
         "insertion_reward": float(np.mean([e["insertion_reward"] for e in episodes])),
         "force_objective": force_objective,
         "force_cost": -force_objective,
+        "contact_force_integral": float(np.mean([e["contact_force_integral"] for e in episodes])),
         "successes": successes,
         "evaluations": len(episodes),
+        "success_rate": rate_json(successes, len(episodes)),
         "successful": successes >= min_inserts,
     }
 
@@ -105,7 +162,9 @@ class RunFolder:
 
     def write_config(self, config: LearnConfig) -> None:
         self.path.mkdir(parents=True, exist_ok=True)
-        self.config.write_text(json.dumps(config.to_json(), indent=2) + "\n")
+        temporary = self.config.with_suffix(".json.tmp")
+        temporary.write_text(json.dumps(config.to_json(), indent=2) + "\n")
+        os.replace(temporary, self.config)
 
     def read_config(self) -> LearnConfig:
         return LearnConfig.from_json(json.loads(self.config.read_text()))
@@ -113,7 +172,7 @@ class RunFolder:
     @staticmethod
     def append(path: Path, record: dict[str, Any]) -> None:
         with path.open("a") as stream:
-            stream.write(json.dumps(record) + "\n")
+            stream.write(json.dumps(record, allow_nan=False) + "\n")
             stream.flush()
             os.fsync(stream.fileno())
 
@@ -138,6 +197,9 @@ class RunFolder:
         return records
 
 
+PolicyKey = tuple[int, int]  # (repetition, iteration)
+
+
 class Learner:
     def __init__(
         self,
@@ -154,7 +216,9 @@ class Learner:
         self.folder = folder
         self.executor = executor
         self.on_record = on_record
-        self.proposer = PROPOSERS[config.optimizer](self.specs, config.reference_point(scenario))
+        self.proposer = PROPOSERS[config.optimizer](
+            self.specs, config.reference_point(scenario), config.success_target
+        )
         self.records = RunFolder.read(folder.evaluations)
         self.optimizer_seconds: list[float] = []
 
@@ -163,8 +227,8 @@ class Learner:
         start = time.perf_counter()
         for repetition in range(self.config.repetitions):
             self.learn_repetition(repetition)
-        held_out = self.evaluate_pareto_candidates()
-        return self.write_results(held_out, time.perf_counter() - start)
+        selection = self.race_successful_policies()
+        return self.write_results(selection, time.perf_counter() - start)
 
     def repetition_records(self, repetition: int) -> list[dict[str, Any]]:
         done = [r for r in self.records if r["repetition"] == repetition]
@@ -202,23 +266,27 @@ class Learner:
 
     def observation(self, record: dict[str, Any]) -> Observation:
         learnable = {name: record["parameters"][name] for name in self.config.learnable}
-        needed = self.config.min_inserts
-        shortfall = max(0, needed - record["successes"]) / needed
-        return Observation(learnable, record["insertion_reward"], record["force_cost"], shortfall)
+        return Observation(
+            learnable,
+            record["insertion_reward"],
+            record["force_cost"],
+            record["successes"],
+            record["evaluations"],
+            record["successful"],
+        )
 
     def evaluate(self, repetition: int, batch: list[tuple[int, tuple[dict[str, float], str, float]]]) -> None:
         if not batch:
             return
-        seeds = self.config.episode_seeds(repetition)
         jobs = [
             EpisodeJob({**self.config.parameters, **values}, seed)
-            for _, (values, _, _) in batch
-            for seed in seeds
+            for iteration, (values, _, _) in batch
+            for seed in self.config.episode_seeds(repetition, iteration)
         ]
         start = time.perf_counter()
         results = self.executor.map(jobs)
         for iteration, (values, source, optimizer_seconds) in batch:
-            episodes = [next(results) for _ in seeds]
+            episodes = [next(results) for _ in range(self.config.evals)]
             record = {
                 "repetition": repetition,
                 "iteration": iteration,
@@ -234,53 +302,86 @@ class Learner:
             self.records.append(record)
             self.on_record(record)
 
-    # ------------------------------------------------------------------ Pareto and held-out
-    def pareto_candidates(self) -> list[dict[str, Any]]:
-        candidates = []
-        for repetition in range(self.config.repetitions):
-            records = self.repetition_records(repetition)
-            mask = pareto_mask([r["insertion_reward"] for r in records], [r["force_cost"] for r in records])
-            candidates += [r for r, optimal in zip(records, mask, strict=True) if optimal]
-        return candidates
+    # ------------------------------------------------------------------ successful policies and the race
+    def successful_policies(self) -> list[dict[str, Any]]:
+        return [r for r in self.records if r["successful"]]
 
-    def evaluate_pareto_candidates(self) -> dict[tuple[int, int], dict[str, Any]]:
-        """Every Pareto candidate on `held_out` fresh episodes (seeds never used in learning)."""
-        done = {(r["repetition"], r["iteration"]): r for r in RunFolder.read(self.folder.held_out)}
-        seeds = self.config.held_out_seeds()
-        if not seeds:
-            return done
-        todo = [c for c in self.pareto_candidates() if (c["repetition"], c["iteration"]) not in done]
-        results: Iterator[dict[str, Any]] = self.executor.map(
-            [EpisodeJob(c["parameters"], seed) for c in todo for seed in seeds]
-        )
-        for candidate in todo:
-            episodes = [next(results) for _ in seeds]
-            record = {
-                "repetition": candidate["repetition"],
-                "iteration": candidate["iteration"],
-                **summarize_episodes(episodes, 0),
-                "success_rate": sum(bool(e["success"]) for e in episodes) / len(episodes),
-                "episodes": episodes,
-            }
-            del record["successful"]
-            RunFolder.append(self.folder.held_out, record)
-            done[(candidate["repetition"], candidate["iteration"])] = record
-        return done
+    def front_keys(self) -> set[PolicyKey]:
+        """Per repetition, the successful policies no other successful one dominates."""
+        keys = set()
+        for repetition in range(self.config.repetitions):
+            mine = [r for r in self.successful_policies() if r["repetition"] == repetition]
+            mask = pareto_mask([r["insertion_reward"] for r in mine], [r["force_cost"] for r in mine])
+            keys |= {(r["repetition"], r["iteration"]) for r, optimal in zip(mine, mask, strict=True) if optimal}
+        return keys
+
+    def entrants(self) -> list[dict[str, Any]]:
+        """Per repetition, the successful policies with the most learning inserts (then least force),
+        as many as leave half the held-out budget for the survivors of the first batch."""
+        per_repetition = max(1, self.config.held_out // (2 * FIRST_BATCH))
+        chosen = []
+        for repetition in range(self.config.repetitions):
+            mine = [r for r in self.successful_policies() if r["repetition"] == repetition]
+            mine.sort(key=lambda r: (-r["successes"], r["force_cost"], r["iteration"]))
+            chosen += mine[:per_repetition]
+        return chosen
+
+    def race_successful_policies(self) -> RaceResult | None:
+        """The held-out race; its episodes are served from heldout.jsonl when already there."""
+        if self.config.held_out == 0:
+            return None
+        entrants = {(r["repetition"], r["iteration"]): r for r in self.entrants()}
+        cache: dict[PolicyKey, list[dict[str, Any]]] = {}
+        for line in RunFolder.read(self.folder.held_out):
+            key = (line["repetition"], line["iteration"])
+            if line["first_seed_index"] == len(cache.get(key, [])):
+                cache.setdefault(key, []).extend(line["episodes"])
+        budget = self.config.held_out * self.config.repetitions
+
+        def evaluate(requests: list[tuple[PolicyKey, int, int]]) -> dict[PolicyKey, list[dict[str, Any]]]:
+            seeds = self.config.held_out_seeds(budget)
+            missing = [(key, len(cache.get(key, [])), first + count) for key, first, count in requests]
+            missing = [(key, have, until) for key, have, until in missing if have < until]
+            results = self.executor.map(
+                [EpisodeJob(entrants[key]["parameters"], seed) for key, have, until in missing
+                 for seed in seeds[have:until]]
+            )  # fmt: skip
+            for key, have, until in missing:
+                episodes = [next(results) for _ in range(until - have)]
+                record = {"repetition": key[0], "iteration": key[1], "first_seed_index": have, "episodes": episodes}
+                RunFolder.append(self.folder.held_out, record)
+                cache.setdefault(key, []).extend(episodes)
+            return {key: cache[key][first : first + count] for key, first, count in requests}
+
+        return race(list(entrants), budget, evaluate)
+
+    def best_without_held_out(self) -> PolicyKey | None:
+        ranked = [
+            (-wilson_interval(r["successes"], r["evaluations"])[0], r["force_cost"], r["repetition"], r["iteration"])
+            for r in self.successful_policies()
+        ]
+        return min(ranked)[2:] if ranked else None
 
     # ------------------------------------------------------------------ results
-    def write_results(
-        self, held_out: dict[tuple[int, int], dict[str, Any]], seconds: float
-    ) -> dict[str, Any]:
+    def write_results(self, selection: RaceResult | None, seconds: float) -> dict[str, Any]:
         from btmg_cli.plots import plot_pareto
 
         reference = self.config.reference_point(self.scenario)
-        candidates = []
-        for c in self.pareto_candidates():
-            h = held_out.get((c["repetition"], c["iteration"]))
-            candidates.append(
+        front = self.front_keys()
+        runners = {} if selection is None else {runner.key: runner for runner in selection.runners}
+        policies = []
+        for r in self.successful_policies():
+            key = (r["repetition"], r["iteration"])
+            runner = runners.get(key)
+            held_out = None
+            if runner is not None:
+                held_out = summarize_episodes(runner.episodes, 0)
+                del held_out["successful"]
+                held_out["dropped_in_round"] = runner.dropped_in_round
+            policies.append(
                 {
-                    key: c[key]
-                    for key in (
+                    name: r[name]
+                    for name in (
                         "repetition",
                         "iteration",
                         "proposed_by",
@@ -288,34 +389,49 @@ class Learner:
                         "insertion_reward",
                         "force_objective",
                         "force_cost",
+                        "contact_force_integral",
                         "successes",
                         "evaluations",
-                        "successful",
+                        "success_rate",
                     )
                 }
-                | {"held_out": None if h is None else {key: h[key] for key in HELD_OUT_KEYS}}
+                | {"on_front": key in front, "held_out": held_out}
             )
-        candidates.sort(key=lambda c: (c["force_cost"], -c["insertion_reward"], c["repetition"]))
+        policies.sort(key=lambda p: (p["force_cost"], -p["insertion_reward"], p["repetition"], p["iteration"]))
+        best_key = self.best_without_held_out() if selection is None else selection.winner
+        best = next(
+            (i for i, p in enumerate(policies) if (p["repetition"], p["iteration"]) == best_key), None
+        )
         hypervolumes = {}
         for repetition in range(self.config.repetitions):
-            successful = [r for r in self.repetition_records(repetition) if r["successful"]]
+            mine = [p for p in policies if p["repetition"] == repetition and p["on_front"]]
             hypervolumes[str(repetition)] = hypervolume(
-                [r["insertion_reward"] for r in successful], [r["force_cost"] for r in successful], reference
+                [p["insertion_reward"] for p in mine], [p["force_cost"] for p in mine], reference
             )
         pareto = {
             "scenario": self.config.scenario,
             "backend": self.config.backend,
             "optimizer": self.config.optimizer,
-            "objectives": {"insertion_reward": "maximize", "force_cost": "minimize (= -force_objective)"},
+            "objectives": {
+                "insertion_reward": "maximize: summed per 10 Hz sample (README, Objectives)",
+                "force_cost": "minimize: force_weight x contact-force integral (N s); = -force_objective",
+            },
+            "success_rule": f"{self.config.min_inserts} of {self.config.evals} learning episodes inserted",
             "reference_point": {"insertion_reward": reference[0], "force_cost": reference[1]},
             "hypervolume_of_successful": hypervolumes,
-            "best": best_index(candidates),
-            "candidates": candidates,
+            "best": best,
+            "best_selection": {
+                "rule": BEST_RULE if selection is not None else BEST_RULE_WITHOUT_HELD_OUT,
+                "held_out_budget": self.config.held_out * self.config.repetitions,
+                "entrants": len(runners),
+                "rounds": [] if selection is None else selection.rounds,
+            },
+            "policies": policies,
         }
-        (self.folder.path / "pareto.json").write_text(json.dumps(pareto, indent=2) + "\n")
-        plot_pareto(self.records, candidates, self.folder.path / "pareto.png", title=self.title())
+        (self.folder.path / "pareto.json").write_text(json.dumps(pareto, indent=2, allow_nan=False) + "\n")
+        plot_pareto(self.records, pareto, self.folder.path / "pareto", title=self.title())
         summary = self.summary(pareto, seconds)
-        (self.folder.path / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        (self.folder.path / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
         return pareto
 
     def title(self) -> str:
@@ -340,8 +456,10 @@ class Learner:
             },
             "seeds": {
                 "run": self.config.seed,
-                "episodes": {str(r): self.config.episode_seeds(r) for r in range(self.config.repetitions)},
-                "held_out": self.config.held_out_seeds(),
+                "learning": "common per (repetition, episode)"
+                if self.config.common_seeds
+                else "fresh per (repetition, iteration, episode); each record lists its episodes' seeds",
+                "held_out": self.config.held_out_seeds(self.config.held_out * self.config.repetitions),
             },
             "timings": {
                 "wall_seconds_this_session": seconds,
@@ -351,23 +469,7 @@ class Learner:
                 "mean_evaluation_seconds_per_iteration": float(np.mean(evaluation)) if evaluation else 0.0,
             },
             "hypervolume_of_successful": pareto["hypervolume_of_successful"],
-            "pareto_candidates": len(pareto["candidates"]),
-            "successful_policies": sum(r["successful"] for r in self.records),
+            "successful_policies": len(pareto["policies"]),
+            "evaluated_policies": len(self.records),
             "best": pareto["best"],
         }
-
-
-def best_index(candidates: list[dict[str, Any]]) -> int | None:
-    """The successful candidate with the highest held-out success rate, then the lowest force.
-
-    Without a held-out check (held_out = 0) the learning estimates rank them instead.
-    """
-    ranked = []
-    for index, c in enumerate(candidates):
-        if c["successful"]:
-            check = c["held_out"] or {
-                "success_rate": c["successes"] / c["evaluations"],
-                "force_cost": c["force_cost"],
-            }
-            ranked.append((-check["success_rate"], check["force_cost"], index))
-    return min(ranked)[2] if ranked else None

@@ -28,7 +28,7 @@ from btmg_cli.cli_common import (
 )
 from btmg_cli.compare import METRICS, Comparison, compare, write
 from btmg_cli.episode import EpisodeResult, EpisodeRunner
-from btmg_cli.learn_command import learn_command, read_learned_parameters
+from btmg_cli.learn_command import OBJECTIVES_HELP, learn_command, read_learned_parameters
 from btmg_cli.scenarios import ScenarioError, parse_param_overrides
 from recovery import RECOVERIES
 from skills.behavior_tree import render
@@ -135,7 +135,7 @@ def print_results(results: list[EpisodeResult]) -> None:
             console.print(f"seed {r.seed}: {r.failure_reason}")
 
 
-app.command("learn")(learn_command)
+app.command("learn", epilog=OBJECTIVES_HELP)(learn_command)
 
 
 @app.command("compare-backends")

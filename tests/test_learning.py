@@ -1,5 +1,6 @@
 """Learning: the optimizer works with the installed scikit-learn, runs are reproducible, resumable
-after SIGKILL, identical with 1 or 2 workers, and their results replay with `btmg run --params`."""
+after SIGKILL and extendable, identical with 1 or 2 workers, the best is raced on held-out episodes
+among every successful policy, and results replay with `btmg run --params`."""
 
 from __future__ import annotations
 
@@ -14,17 +15,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from btmg_cli.learning import SEED_EPISODE, SEED_HELD_OUT, derived_seed
+from btmg_cli.held_out import race
+from btmg_cli.learning import SEED_EPISODE, SEED_HELD_OUT, default_initial, episode_seed, fresh_seeds
 from btmg_cli.optimizers import (
     ExpectedHypervolumeImprovement,
     Observation,
     ParEgoGaussianProcess,
     RandomSearch,
     hypervolume_improvement,
+    reliability_score,
+    reliability_threshold,
     scalarize,
     tchebyshev,
 )
-from btmg_cli.pareto import hypervolume
+from btmg_cli.pareto import hypervolume, pareto_mask
+from btmg_cli.success_rates import wilson_interval
 from skills.peg_insertion import PARAMETERS
 from tests.conftest import SCENARIOS_FILE
 
@@ -38,7 +43,8 @@ def history(count: int) -> list[Observation]:
     for _ in range(count):
         values = {spec.name: float(rng.uniform(spec.low, spec.high)) for spec in PARAMETERS}
         reward = 4000 + 200 * values["force"] - 5000 * abs(values["radius"] - 0.03)
-        observations.append(Observation(values, reward, 60.0 * values["force"], max(0.0, 1 - values["force"] / 10)))
+        inserts = min(5, int(values["force"] / 3))
+        observations.append(Observation(values, reward, 60.0 * values["force"], inserts, 5, inserts >= 3))
     return observations
 
 
@@ -73,10 +79,10 @@ def test_hypervolume_improvement_is_what_the_point_adds_to_the_front():
 
 def test_doing_nothing_scores_worse_than_any_successful_policy_whatever_the_weights():
     # doing nothing: no force, no cost, no insertion; the others insert at a price
-    nothing = Observation({}, 4100.0, 0.0, 1.0)
-    inserting = [Observation({}, 5000.0 + 300 * i, 200.0 + 400 * i, 0.0) for i in range(5)]
+    nothing = Observation({}, 4100.0, 0.0, 0, 5, False)
+    inserting = [Observation({}, 5000.0 + 300 * i, 200.0 + 400 * i, 5, 5, True) for i in range(5)]
     for w in np.linspace(0.0, 1.0, 11):
-        scores = scalarize([nothing, *inserting], np.array([w, 1.0 - w]))
+        scores = scalarize([nothing, *inserting], np.array([w, 1.0 - w]), 0.9)
         assert scores[0] > scores[1:].max()
     # without the penalty, a weight on force alone would prefer doing nothing
     plain = tchebyshev(np.array([4100.0, 5000.0]), np.array([0.0, 200.0]), np.array([0.0, 1.0]))
@@ -91,17 +97,76 @@ def test_tchebyshev_prefers_points_good_in_the_weighted_objective():
     assert reward_first.argmin() == 0 and cost_first.argmin() == 2
 
 
-def test_held_out_seeds_are_never_learning_seeds():
-    learning = {derived_seed(0, SEED_EPISODE, r, e) for r in range(10) for e in range(5)}
-    held_out = {derived_seed(0, SEED_HELD_OUT, j) for j in range(20)}
-    assert len(learning) == 50 and len(held_out) == 20 and not learning & held_out
+def test_held_out_and_fresh_seeds_are_never_learning_seeds():
+    learning = {episode_seed(SEED_EPISODE, seed, r, i, e) for seed in range(3) for r in range(3)
+                for i in range(40) for e in range(5)}  # fmt: skip
+    held_out = {episode_seed(SEED_HELD_OUT, seed, j) for seed in range(3) for j in range(300)}
+    fresh = set(fresh_seeds(0, 1000))
+    assert len(learning) == 1800 and len(held_out) == 900 and len(fresh) == 1000
+    assert not learning & held_out and not learning & fresh and not held_out & fresh
+
+
+def test_wilson_interval_matches_the_textbook_values():
+    assert wilson_interval(47, 50) == pytest.approx((0.8378, 0.9794), abs=1e-4)
+    assert wilson_interval(5, 5) == pytest.approx((0.5655, 1.0), abs=1e-4)
+    assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(0, 0) == (0.0, 1.0)
+
+
+def test_a_policy_at_the_target_rate_scores_between_its_likely_counts():
+    threshold = reliability_threshold(0.9, 5)
+    four, five = reliability_score(np.array([4.0, 5.0]), np.array([5.0, 5.0]))
+    assert four < threshold < five
+    assert reliability_threshold(0.5, 5) < reliability_threshold(0.7, 5) < threshold
+
+
+def test_initial_design_is_at_most_a_quarter_of_the_budget():
+    assert [default_initial(n, 10) for n in (2, 12, 40, 100)] == [1, 3, 10, 10]
+
+
+def coin_policies(rates: dict[str, float]):
+    """An `evaluate` for the race: policy `key` inserts on held-out seed j when j's draw is below its rate."""
+    draws = np.random.default_rng(0).random(1000)
+    asked = []
+
+    def evaluate(requests):
+        asked.append(requests)
+        return {
+            key: [{"success": bool(draws[j] < rates[key]), "force_objective": -10.0 * j}
+                  for j in range(first, first + count)]
+            for key, first, count in requests
+        }  # fmt: skip
+
+    return evaluate, asked
+
+
+def test_race_drops_the_unreliable_and_spends_the_budget_on_the_rest():
+    evaluate, asked = coin_policies({"always": 1.0, "often": 0.95, "half": 0.5, "never": 0.0})
+    result = race(["never", "half", "often", "always"], 60, evaluate)
+    runners = {r.key: r for r in result.runners}
+    assert asked[0] == [(key, 0, 5) for key in ("never", "half", "often", "always")]  # the same seeds for all
+    assert runners["never"].dropped_in_round == 0  # 0 of 5 is below 5 of 5's lower bound at once
+    assert runners["half"].dropped_in_round is not None
+    survivors = [r for r in result.runners if r.dropped_in_round is None]
+    assert 60 - len(survivors) < sum(len(r.episodes) for r in result.runners) <= 60  # no batch left unsplit
+    assert result.winner in ("always", "often")
+    assert runners[result.winner].successes == len(runners[result.winner].episodes)
+
+
+def test_race_breaks_a_tie_in_reliability_by_the_lower_force():
+    evaluate, _ = coin_policies({"a": 1.0, "b": 1.0})
+    forces = {"a": 2.0, "b": 1.0}
+
+    def gentle(requests):
+        return {key: [e | {"force_objective": -forces[key]} for e in eps] for key, eps in evaluate(requests).items()}
+
+    assert race(["a", "b"], 20, gentle).winner == "b"
 
 
 def short_scenarios(tmp_path: Path) -> Path:
     text = SCENARIOS_FILE.read_text()
     text = text.replace("episode_duration = 18.0", "episode_duration = 4.0")
     text = text.replace("min_inserts_for_success = 3", "min_inserts_for_success = 1")
-    text = text.replace("held_out_episodes = 20", "held_out_episodes = 2")
+    text = text.replace("held_out_episodes = 100", "held_out_episodes = 4")
     path = tmp_path / "scenarios.toml"
     path.write_text(text)
     return path
@@ -132,18 +197,31 @@ def reference_run(tmp_path_factory):
 
 def test_a_learning_run_writes_its_files(reference_run):
     _, out = reference_run
-    files = ("config.json", "evaluations.jsonl", "heldout.jsonl", "pareto.json", "pareto.png", "summary.json")
-    for name in files:
+    files = ("config.json", "evaluations.jsonl", "heldout.jsonl", "pareto.json", "pareto.png", "pareto.svg")
+    for name in (*files, "summary.json"):
         assert (out / name).exists(), name
     records, pareto = results(out)
     assert [r["iteration"] for r in records] == list(range(5))
     assert [r["proposed_by"] for r in records] == ["initial"] * 3 + ["bo"] * 2
-    # every candidate of a repetition meets the same boxes and starts
-    seeds = [[e["seed"] for e in r["episodes"]] for r in records]
-    assert all(s == seeds[0] for s in seeds) and len(set(seeds[0])) == 2
-    costs = [c["force_cost"] for c in pareto["candidates"]]
+    # every evaluation draws its own boxes and starts, none of them a held-out episode
+    seeds = [e["seed"] for r in records for e in r["episodes"]]
+    held_out = [json.loads(line) for line in (out / "heldout.jsonl").read_text().splitlines()]
+    held_out_seeds = {e["seed"] for line in held_out for e in line["episodes"]}
+    assert len(set(seeds)) == len(seeds) == 10 and held_out_seeds and not held_out_seeds & set(seeds)
+    # pareto.json lists every successful policy, the front is theirs, and the best is one of them
+    successful = [r for r in records if r["successful"]]
+    assert len(pareto["policies"]) == len(successful) > 0
+    costs = [p["force_cost"] for p in pareto["policies"]]
     assert costs == sorted(costs)
-    assert all(c["held_out"]["evaluations"] == 2 for c in pareto["candidates"])
+    front = [p for p in pareto["policies"] if p["on_front"]]
+    mask = pareto_mask([r["insertion_reward"] for r in successful], [r["force_cost"] for r in successful])
+    assert len(front) == sum(mask)
+    reference = (pareto["reference_point"]["insertion_reward"], pareto["reference_point"]["force_cost"])
+    assert pareto["hypervolume_of_successful"]["0"] == pytest.approx(
+        hypervolume([p["insertion_reward"] for p in front], [p["force_cost"] for p in front], reference)
+    )
+    best = pareto["policies"][pareto["best"]]
+    assert best["held_out"]["evaluations"] == 4 and pareto["best_selection"]["held_out_budget"] == 4
     summary = json.loads((out / "summary.json").read_text())
     assert summary["versions"]["scikit-optimize"] == "0.10.2"
     assert summary["timings"]["mean_optimizer_seconds_per_iteration"] > 0
@@ -186,8 +264,8 @@ def test_one_and_two_workers_give_identical_results(reference_run, tmp_path):
 def test_learned_policy_replays_with_run_params(reference_run):
     scenarios, out = reference_run
     _, pareto = results(out)
-    index = pareto["best"] if pareto["best"] is not None else 0
-    candidate = pareto["candidates"][index]
+    index = pareto["best"]
+    candidate = pareto["policies"][index]
     records, _ = results(out)
     key = (candidate["repetition"], candidate["iteration"])
     learned = next(r for r in records if (r["repetition"], r["iteration"]) == key)
@@ -228,3 +306,61 @@ def test_learn_refuses_to_overwrite_an_earlier_run(reference_run):
     result = learn(scenarios, out)
     assert result.returncode == 2 and "--resume" in result.stderr and "Traceback" not in result.stderr
     assert (out / "evaluations.jsonl").read_text() == before
+
+
+def resume(out: Path, *extra: str):
+    args = [sys.executable, "-m", "btmg_cli.main", "learn", "baseline", "--out", str(out), "--resume", *extra]
+    return subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=600)
+
+
+def test_resume_with_a_larger_budget_gives_the_run_started_with_it(reference_run, tmp_path):
+    scenarios, reference = reference_run
+    out = tmp_path / "short"
+    args = [sys.executable, "-m", "btmg_cli.main", "learn", "baseline", "--scenarios", str(scenarios)]
+    args += ["--iterations", "4", "--initial", "3", "--evals", "2", "--seed", "1", "--out", str(out)]
+    first = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert first.returncode == 0, first.stderr
+    extended = resume(out, "--iterations", "5")
+    assert extended.returncode == 0, extended.stderr
+    assert "iterations 4 -> 5" in extended.stdout
+    assert results(out) == results(reference)
+
+
+@pytest.mark.parametrize(
+    ("extra", "named"),
+    [(("--evals", "3"), "--evals 3 (the run has 2)"), (("--iterations", "4"), "--iterations 4 (the run has 5)"),
+     (("--optimizer", "random"), "--optimizer 'random'"), (("--common-seeds",), "--common-seeds True")],
+)  # fmt: skip
+def test_resume_refuses_changed_settings_naming_them(reference_run, extra, named):
+    _, out = reference_run
+    before = {name: (out / name).read_text() for name in ("config.json", "evaluations.jsonl", "pareto.json")}
+    refused = resume(out, *extra)
+    assert refused.returncode == 2 and "Traceback" not in refused.stderr
+    assert named in refused.stderr and len(refused.stderr.strip().splitlines()) == 1
+    assert {name: (out / name).read_text() for name in before} == before
+
+
+def test_a_resumed_race_reuses_its_episodes_and_ends_the_same(reference_run, tmp_path):
+    scenarios, reference = reference_run
+    out = tmp_path / "copy"
+    out.mkdir()
+    for name in ("config.json", "evaluations.jsonl", "heldout.jsonl"):
+        (out / name).write_text((reference / name).read_text())
+    lines = (out / "heldout.jsonl").read_text().splitlines(keepends=True)
+    (out / "heldout.jsonl").write_text("".join(lines[:-1]) + lines[-1][:20])  # the last one cut by a kill
+    resumed = resume(out)
+    assert resumed.returncode == 0, resumed.stderr
+    assert results(out) == results(reference)
+    assert (out / "heldout.jsonl").read_text() == (reference / "heldout.jsonl").read_text()
+
+
+def test_common_seeds_give_every_candidate_the_same_boxes(reference_run, tmp_path):
+    scenarios, _ = reference_run
+    done = learn(scenarios, tmp_path / "common", "--common-seeds", "--held-out", "0")
+    assert done.returncode == 0, done.stderr
+    records, pareto = results(tmp_path / "common")
+    seeds = [[e["seed"] for e in r["episodes"]] for r in records]
+    assert all(s == seeds[0] for s in seeds) and len(set(seeds[0])) == 2
+    assert "same boxes for every candidate" in done.stdout
+    assert pareto["best_selection"]["rule"].startswith("no held-out episodes")
+    assert (pareto["best"] is None) == (not pareto["policies"])
