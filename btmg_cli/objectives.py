@@ -4,7 +4,7 @@ insertion reward, per sample:
     success_weight                                  once the tree has succeeded (from then on)
   + goal_proximity_weight * exp(-0.5 / 0.4^2 * (d^2 + 0.25))
   + box_distance_weight / (2 * (d + 0.006))
-with d the distance (m) from the peg tip to the bottom of the hole *where the box really is*.
+with d the distance (m) from the peg tip to its fully inserted position in the box *where it really is*.
 
 force objective: -force_weight * sum(|Fx| + |Fy| + |Fz|) * tree_dt, the contact force measured
 on the peg (not the commanded wrench, which is reported separately). With the defaults
