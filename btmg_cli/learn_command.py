@@ -271,8 +271,12 @@ def read_learned_parameters(path: Path, pick: str, specs: tuple[ParameterSpec, .
         raise ScenarioError(f"{path}: policies: expected a non-empty list of learned parameter sets")
     if pick == "best":
         index = pareto.get("best")
-        if not isinstance(index, int):
+        if index is None:
             raise ScenarioError(f"{path}: best: no successful policy was learned; pick one with --pick N")
+        if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < len(candidates):
+            raise ScenarioError(
+                f"{path}: best: expected null or an index in [0, {len(candidates) - 1}] of policies, got {index!r}"
+            )
     else:
         try:
             index = int(pick)

@@ -364,3 +364,17 @@ def test_common_seeds_give_every_candidate_the_same_boxes(reference_run, tmp_pat
     assert "same boxes for every candidate" in done.stdout
     assert pareto["best_selection"]["rule"].startswith("no held-out episodes")
     assert (pareto["best"] is None) == (not pareto["policies"])
+
+
+@pytest.mark.parametrize("best", [99, True, -1, "0"])
+def test_a_pareto_file_whose_best_is_not_a_policy_fails_in_one_line(reference_run, tmp_path, best):
+    _, out = reference_run
+    pareto = json.loads((out / "pareto.json").read_text()) | {"best": best}
+    edited = tmp_path / "pareto.json"
+    edited.write_text(json.dumps(pareto))
+    result = subprocess.run(
+        [sys.executable, "-m", "btmg_cli.main", "run", "baseline", "--params", str(edited)],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert f"{edited}: best: expected null or an index" in result.stderr
