@@ -186,6 +186,7 @@ def learn_command(
     finally:
         executor.close()
     console.print(pareto_table(pareto))
+    console.print(against_hand_set(pareto), markup=False, highlight=False)
     console.print(f"wrote {folder.path / 'pareto.json'}, pareto.png, pareto.svg, summary.json, evaluations.jsonl")
 
 
@@ -256,6 +257,23 @@ def pareto_table(pareto: dict[str, Any]) -> Table:
         f" (reference: reward {ref['insertion_reward']:g}, force cost {ref['force_cost']:g})"
     )
     return table
+
+
+def against_hand_set(pareto: dict[str, Any]) -> str:
+    """The best beside the hand-set parameters on the same held-out episodes: the question a user asks first."""
+    if pareto["best"] is None:
+        return "no successful policy: the hand-set parameters stay the best known"
+    best = pareto["policies"][pareto["best"]]["held_out"]
+    hand_set = pareto["hand_set"]["held_out"]
+    if best is None or hand_set is None:
+        return "no held-out episodes (--held-out 0): the best was not compared with the hand-set parameters"
+    return (
+        f"on the same {best['evaluations']} held-out episodes: best #{pareto['best']} inserted"
+        f" {format_rate(best['successes'], best['evaluations'])}, contact-force integral"
+        f" {best['contact_force_integral']:.1f} N s; the hand-set parameters"
+        f" {format_rate(hand_set['successes'], hand_set['evaluations'])},"
+        f" {hand_set['contact_force_integral']:.1f} N s"
+    )
 
 
 def read_learned_parameters(path: Path, pick: str, specs: tuple[ParameterSpec, ...]) -> dict[str, float]:

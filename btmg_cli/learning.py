@@ -151,6 +151,12 @@ def summarize_episodes(episodes: list[dict[str, Any]], min_inserts: int) -> dict
     }
 
 
+def held_out_summary(episodes: list[dict[str, Any]]) -> dict[str, Any]:
+    summary = summarize_episodes(episodes, 0)
+    del summary["successful"]
+    return summary
+
+
 class RunFolder:
     """The files of one learning run; appends are flushed to disk before returning."""
 
@@ -198,6 +204,7 @@ class RunFolder:
 
 
 PolicyKey = tuple[int, int]  # (repetition, iteration)
+HAND_SET: PolicyKey = (-1, -1)  # the scenario's parameters, in heldout.jsonl
 
 
 class Learner:
@@ -227,8 +234,8 @@ class Learner:
         start = time.perf_counter()
         for repetition in range(self.config.repetitions):
             self.learn_repetition(repetition)
-        selection = self.race_successful_policies()
-        return self.write_results(selection, time.perf_counter() - start)
+        selection, hand_set = self.race_successful_policies()
+        return self.write_results(selection, hand_set, time.perf_counter() - start)
 
     def repetition_records(self, repetition: int) -> list[dict[str, Any]]:
         done = [r for r in self.records if r["repetition"] == repetition]
@@ -326,34 +333,42 @@ class Learner:
             chosen += mine[:per_repetition]
         return chosen
 
-    def race_successful_policies(self) -> RaceResult | None:
-        """The held-out race; its episodes are served from heldout.jsonl when already there."""
+    def race_successful_policies(self) -> tuple[RaceResult | None, list[dict[str, Any]]]:
+        """The held-out race, and the hand-set parameters on the winner's held-out episodes.
+
+        The hand-set policy is a reference, not an entrant: whether learning beat it is what a
+        user asks first, answered on the same boxes. Episodes already in heldout.jsonl are reused.
+        """
         if self.config.held_out == 0:
-            return None
-        entrants = {(r["repetition"], r["iteration"]): r for r in self.entrants()}
+            return None, []
+        entrants = {(r["repetition"], r["iteration"]): r["parameters"] for r in self.entrants()}
+        entrants[HAND_SET] = self.config.parameters
         cache: dict[PolicyKey, list[dict[str, Any]]] = {}
         for line in RunFolder.read(self.folder.held_out):
             key = (line["repetition"], line["iteration"])
             if line["first_seed_index"] == len(cache.get(key, [])):
                 cache.setdefault(key, []).extend(line["episodes"])
         budget = self.config.held_out * self.config.repetitions
+        seeds = self.config.held_out_seeds(budget)
 
         def evaluate(requests: list[tuple[PolicyKey, int, int]]) -> dict[PolicyKey, list[dict[str, Any]]]:
-            seeds = self.config.held_out_seeds(budget)
             missing = [(key, len(cache.get(key, [])), first + count) for key, first, count in requests]
             missing = [(key, have, until) for key, have, until in missing if have < until]
             results = self.executor.map(
-                [EpisodeJob(entrants[key]["parameters"], seed) for key, have, until in missing
-                 for seed in seeds[have:until]]
-            )  # fmt: skip
+                [EpisodeJob(entrants[key], seed) for key, have, until in missing for seed in seeds[have:until]]
+            )
             for key, have, until in missing:
                 episodes = [next(results) for _ in range(until - have)]
                 record = {"repetition": key[0], "iteration": key[1], "first_seed_index": have, "episodes": episodes}
-                RunFolder.append(self.folder.held_out, record)
+                RunFolder.append(self.folder.held_out, record | ({"policy": "hand-set"} if key == HAND_SET else {}))
                 cache.setdefault(key, []).extend(episodes)
             return {key: cache[key][first : first + count] for key, first, count in requests}
 
-        return race(list(entrants), budget, evaluate)
+        result = race([key for key in entrants if key != HAND_SET], budget, evaluate)
+        if result.winner is None:
+            return result, []
+        winner = next(r for r in result.runners if r.key == result.winner)
+        return result, evaluate([(HAND_SET, 0, len(winner.episodes))])[HAND_SET]
 
     def best_without_held_out(self) -> PolicyKey | None:
         ranked = [
@@ -363,7 +378,9 @@ class Learner:
         return min(ranked)[2:] if ranked else None
 
     # ------------------------------------------------------------------ results
-    def write_results(self, selection: RaceResult | None, seconds: float) -> dict[str, Any]:
+    def write_results(
+        self, selection: RaceResult | None, hand_set: list[dict[str, Any]], seconds: float
+    ) -> dict[str, Any]:
         from btmg_cli.plots import plot_pareto
 
         reference = self.config.reference_point(self.scenario)
@@ -375,9 +392,7 @@ class Learner:
             runner = runners.get(key)
             held_out = None
             if runner is not None:
-                held_out = summarize_episodes(runner.episodes, 0)
-                del held_out["successful"]
-                held_out["dropped_in_round"] = runner.dropped_in_round
+                held_out = held_out_summary(runner.episodes) | {"dropped_in_round": runner.dropped_in_round}
             policies.append(
                 {
                     name: r[name]
@@ -425,6 +440,11 @@ class Learner:
                 "held_out_budget": self.config.held_out * self.config.repetitions,
                 "entrants": len(runners),
                 "rounds": [] if selection is None else selection.rounds,
+            },
+            "hand_set": {
+                "parameters": self.config.parameters,
+                "held_out": held_out_summary(hand_set) if hand_set else None,
+                "note": "the scenario's parameters on the best's held-out episodes (the same seeds)",
             },
             "policies": policies,
         }

@@ -222,6 +222,13 @@ def test_a_learning_run_writes_its_files(reference_run):
     )
     best = pareto["policies"][pareto["best"]]
     assert best["held_out"]["evaluations"] == 4 and pareto["best_selection"]["held_out_budget"] == 4
+    # the hand-set parameters ran on the best's held-out episodes, for the comparison a user asks for
+    def seeds_of(key):
+        lines = [line for line in held_out if (line["repetition"], line["iteration"]) == key]
+        return [e["seed"] for line in lines for e in line["episodes"]]
+
+    assert seeds_of((-1, -1)) == seeds_of((best["repetition"], best["iteration"]))
+    assert pareto["hand_set"]["held_out"]["evaluations"] == 4
     summary = json.loads((out / "summary.json").read_text())
     assert summary["versions"]["scikit-optimize"] == "0.10.2"
     assert summary["timings"]["mean_optimizer_seconds_per_iteration"] > 0
