@@ -59,8 +59,8 @@ def learn_command(
         int | None,
         typer.Option(
             min=1,
-            help="Random parameter sets first (default: scenario's initial_points, at most a quarter of"
-            " --iterations).",
+            help="Initial design before the optimizer takes over: the hand-set parameters, then random sets"
+            " (default: scenario's initial_points, at most a quarter of --iterations).",
         ),
     ] = None,
     held_out: Annotated[
@@ -80,6 +80,15 @@ def learn_command(
             show_default=False,
         ),
     ] = None,
+    start_from_hand_set: Annotated[
+        bool | None,
+        typer.Option(
+            "--start-from-hand-set/--no-start-from-hand-set",
+            help="The first point of the initial design is the scenario's hand-set parameters (a reference the"
+            " best is never chosen from), or all are random [default: start-from-hand-set].",
+            show_default=False,
+        ),
+    ] = None,
     workers: Annotated[int, typer.Option(min=1, help="Processes running episodes in parallel.")] = 1,
     seed: Annotated[int | None, typer.Option(min=0, help="Seed of the whole run [default: 0].")] = None,
     optimizer: Annotated[
@@ -96,6 +105,7 @@ def learn_command(
     given = {
         "backend": backend, "iterations": iterations, "evals": evals, "repetitions": repetitions,
         "initial": initial, "held_out": held_out, "common_seeds": common_seeds, "seed": seed,
+        "start_from_hand_set": start_from_hand_set,
         "optimizer": optimizer,
     }  # fmt: skip
     if resume:
@@ -136,6 +146,7 @@ def learn_command(
             success_rule=chosen.success_rule.text,
             success_target=learning.success_target,
             common_seeds=bool(common_seeds),
+            start_from_hand_set=True if start_from_hand_set is None else start_from_hand_set,
             seed=seed or 0,
             parameters=dict(chosen.parameters),
             learnable=learnable_names(chosen),
@@ -238,6 +249,7 @@ def pareto_table(pareto: dict[str, Any]) -> Table:
             continue
         shown += 1
         marker = " (best)" if index == pareto["best"] else (" front" if p["on_front"] else "")
+        marker += " hand-set" if p["proposed_by"] == "hand-set" else ""
         table.add_row(
             f"{index}{marker}",
             str(p["repetition"] + 1),

@@ -1,7 +1,8 @@
 """`btmg learn`: multi-objective learning of a scenario's learnable parameters, resumable at any point.
 
-Protocol: per repetition, `iterations` parameter sets, the first `initial` drawn at random, each
-evaluated on `evals` episodes. By default every evaluation draws its own randomization (seeds
+Protocol: per repetition, `iterations` parameter sets, the first `initial` the initial design
+(the scenario's hand-set parameters, unless `start_from_hand_set` is off, then random draws),
+each evaluated on `evals` episodes. By default every evaluation draws its own randomization (seeds
 from run seed, repetition, iteration and episode index), so a policy's objectives are noisy
 samples of what it does on the randomization, which is what the Gaussian processes model;
 `common_seeds` is the paper's protocol instead, every candidate of a repetition meeting the same
@@ -90,6 +91,7 @@ class LearnConfig:
     success_rule: str  # the rule as the scenario gave it ("3 of 5")
     success_target: float  # insert probability the optimizer aims at
     common_seeds: bool
+    start_from_hand_set: bool  # the first point of each repetition's initial design is the scenario's
     seed: int
     parameters: dict[str, float]  # the starting (and fixed, for non-learnable) values
     learnable: list[str]
@@ -117,10 +119,12 @@ class LearnConfig:
     def plan(self) -> str:
         """What the run will do, said before it starts."""
         guided = self.iterations - self.initial
+        start = "the hand-set parameters, then " if self.start_from_hand_set else ""
         if self.optimizer == "random":
-            steps = f"{self.iterations} random parameter sets"
+            steps = f"{start}random parameter sets"
         else:
-            steps = f"{self.initial} random (initial design), then {guided} guided by {self.optimizer}"
+            random_count = self.initial - self.start_from_hand_set
+            steps = f"{start}{random_count} random (initial design), then {guided} guided by {self.optimizer}"
             if guided > 0:
                 steps += " (one in ten of those a random pick)"
         seeds = "the same boxes for every candidate (--common-seeds)" if self.common_seeds else "fresh boxes each"
@@ -205,6 +209,7 @@ class RunFolder:
 
 PolicyKey = tuple[int, int]  # (repetition, iteration)
 HAND_SET: PolicyKey = (-1, -1)  # the scenario's parameters, in heldout.jsonl
+HAND_SET_SOURCE = "hand-set"  # proposed_by of the initial design's first point
 
 
 class Learner:
@@ -262,12 +267,14 @@ class Learner:
     ) -> tuple[dict[str, float], str, float]:
         seed = derived_seed(self.config.seed, SEED_PROPOSAL, repetition, iteration)
         start = time.perf_counter()
-        if iteration < self.config.initial:
+        if iteration == 0 and self.config.start_from_hand_set:
+            values, source = {spec.name: self.config.parameters[spec.name] for spec in self.specs}, HAND_SET_SOURCE
+        elif iteration < self.config.initial:
             values, source = random_parameters(self.specs, seed), "initial"
         else:
             values, source = self.proposer.propose(history, seed), self.proposer.name
         seconds = time.perf_counter() - start
-        if source not in ("initial", "random"):
+        if source not in ("initial", "random", HAND_SET_SOURCE):
             self.optimizer_seconds.append(seconds)
         return values, source, seconds
 
@@ -322,13 +329,17 @@ class Learner:
             keys |= {(r["repetition"], r["iteration"]) for r, optimal in zip(mine, mask, strict=True) if optimal}
         return keys
 
+    def learned_successful_policies(self) -> list[dict[str, Any]]:
+        """What the race and the best are chosen from: the hand-set start is the reference, not a candidate."""
+        return [r for r in self.successful_policies() if r["proposed_by"] != HAND_SET_SOURCE]
+
     def entrants(self) -> list[dict[str, Any]]:
         """Per repetition, the successful policies with the most learning inserts (then least force),
         as many as leave half the held-out budget for the survivors of the first batch."""
         per_repetition = max(1, self.config.held_out // (2 * FIRST_BATCH))
         chosen = []
         for repetition in range(self.config.repetitions):
-            mine = [r for r in self.successful_policies() if r["repetition"] == repetition]
+            mine = [r for r in self.learned_successful_policies() if r["repetition"] == repetition]
             mine.sort(key=lambda r: (-r["successes"], r["force_cost"], r["iteration"]))
             chosen += mine[:per_repetition]
         return chosen
@@ -373,7 +384,7 @@ class Learner:
     def best_without_held_out(self) -> PolicyKey | None:
         ranked = [
             (-wilson_interval(r["successes"], r["evaluations"])[0], r["force_cost"], r["repetition"], r["iteration"])
-            for r in self.successful_policies()
+            for r in self.learned_successful_policies()
         ]
         return min(ranked)[2:] if ranked else None
 

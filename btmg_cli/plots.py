@@ -3,9 +3,9 @@
 Contract: `plot_pareto(records, pareto, stem, title)` writes `stem.png` and `stem.svg`. Every
 evaluated policy is a point (hollow if unsuccessful); the front is the staircase through the
 successful non-dominated policies of each repetition, exactly those pareto.json marks
-`on_front`; the picked best is starred; each front point is labelled with its held-out inserts
-when it ran in the race. matplotlib (Agg, no screen needed) draws them: a figure a user can put
-in a paper is worth the dependency.
+`on_front`; the picked best is starred, the hand-set start a diamond; each front point is
+labelled with its held-out inserts when it ran in the race. matplotlib (Agg, no screen needed)
+draws them: a figure a user can put in a paper is worth the dependency.
 """
 
 from __future__ import annotations
@@ -68,6 +68,12 @@ def plot_pareto(records: list[dict[str, Any]], pareto: dict[str, Any], stem: Pat
                     xytext=(5, -11),
                     fontsize=7,
                 )
+    hand_set = [r for r in records if r["proposed_by"] == "hand-set"]
+    if hand_set:
+        axes.scatter(
+            [r["force_cost"] for r in hand_set], [r["insertion_reward"] for r in hand_set], marker="D", s=50,
+            facecolors="none", edgecolors="black", zorder=4, label="hand-set parameters (learning estimate)",
+        )  # fmt: skip
     if pareto["best"] is not None:
         best = policies[pareto["best"]]
         axes.scatter(

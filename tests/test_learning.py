@@ -202,7 +202,8 @@ def test_a_learning_run_writes_its_files(reference_run):
         assert (out / name).exists(), name
     records, pareto = results(out)
     assert [r["iteration"] for r in records] == list(range(5))
-    assert [r["proposed_by"] for r in records] == ["initial"] * 3 + ["bo"] * 2
+    assert [r["proposed_by"] for r in records] == ["hand-set"] + ["initial"] * 2 + ["bo"] * 2
+    assert records[0]["parameters"] == json.loads((out / "config.json").read_text())["parameters"]
     # every evaluation draws its own boxes and starts, none of them a held-out episode
     seeds = [e["seed"] for r in records for e in r["episodes"]]
     held_out = [json.loads(line) for line in (out / "heldout.jsonl").read_text().splitlines()]
@@ -221,6 +222,7 @@ def test_a_learning_run_writes_its_files(reference_run):
         hypervolume([p["insertion_reward"] for p in front], [p["force_cost"] for p in front], reference)
     )
     best = pareto["policies"][pareto["best"]]
+    assert best["proposed_by"] != "hand-set"  # the reference is never the pick
     assert best["held_out"]["evaluations"] == 4 and pareto["best_selection"]["held_out_budget"] == 4
     # the hand-set parameters ran on the best's held-out episodes, for the comparison a user asks for
     def seeds_of(key):
