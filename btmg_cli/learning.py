@@ -335,8 +335,12 @@ class Learner:
 
     def entrants(self) -> list[dict[str, Any]]:
         """Per repetition, the successful policies with the most learning inserts (then least force),
-        as many as leave half the held-out budget for the survivors of the first batch."""
-        per_repetition = max(1, self.config.held_out // (2 * FIRST_BATCH))
+        as many as leave three quarters of the held-out budget for the survivors of the first batch.
+
+        Few entrants with many episodes each: near-perfect policies are told apart only by tens of
+        episodes (a 90% policy keeps a perfect record over 20 with probability 0.12, a 99% one 0.82).
+        """
+        per_repetition = max(1, self.config.held_out // (4 * FIRST_BATCH))
         chosen = []
         for repetition in range(self.config.repetitions):
             mine = [r for r in self.learned_successful_policies() if r["repetition"] == repetition]
