@@ -35,7 +35,7 @@ class _GripperAction(Action):
         super().__init__(name)
         self.robot = robot
         self.arm = arm
-        self.ticks = 0
+        self.settle_ticks = 0  # ticks of this run; Node.ticks is the episode's count and not ours
         self.last_opening = 0.0
 
     @property
@@ -46,7 +46,7 @@ class _GripperAction(Action):
         raise NotImplementedError
 
     def on_start(self) -> None:
-        self.ticks = 0
+        self.settle_ticks = 0
         if self.has_gripper:
             self.robot.command_gripper(self.arm, self.force())
             self.last_opening = self.robot.gripper_opening(self.arm)
@@ -54,11 +54,11 @@ class _GripperAction(Action):
     def on_tick(self) -> Status:
         if not self.has_gripper:
             return Status.SUCCESS
-        self.ticks += 1
+        self.settle_ticks += 1
         opening = self.robot.gripper_opening(self.arm)
         stopped = abs(opening - self.last_opening) < self.SETTLED
         self.last_opening = opening
-        return Status.SUCCESS if stopped and self.ticks >= self.MIN_TICKS else Status.RUNNING
+        return Status.SUCCESS if stopped and self.settle_ticks >= self.MIN_TICKS else Status.RUNNING
 
 
 class GripperOpen(_GripperAction):

@@ -77,6 +77,25 @@ def test_peg_in_hand_holds_at_the_start_and_not_when_dropped() -> None:
     assert PegInHand("c", robot_in("single-arm")).check()  # welded
 
 
+@pytest.mark.parametrize("node_type", [GripperOpen, GripperClose])
+def test_a_gripper_node_counts_each_tick_once(node_type) -> None:
+    """btmg run's tick counts: the node's settle counter once overwrote them (two ticks showed as four)."""
+    robot = robot_in("dual-arm")
+    node = node_type("Gripper", robot, arm=1)
+    tree = BehaviorTree(node, now=lambda: robot.time)
+    torques = np.zeros((len(robot.arm_names), 7))
+    calls = 0
+    while calls < 30 and node.status is not Status.SUCCESS:
+        for _ in range(50):  # gravity compensation only: the arms hold still while the fingers move
+            for arm, state in enumerate(robot.states):
+                torques[arm] = state.bias
+            robot.advance(torques, 2)
+        tree.tick()
+        calls += 1
+    assert node.status is Status.SUCCESS and calls >= node_type.MIN_TICKS
+    assert node.ticks == calls
+
+
 # --------------------------------------------------------------------------- declarations
 
 
