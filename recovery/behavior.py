@@ -6,26 +6,27 @@ ChangeStiffness, ApplyForce), guarded by a precondition (when it can run) and ch
 postcondition (what it restores). The production tree runs it when the precondition of the
 production skill that it restores fails (see `recovery/production.py`).
 
-The built subtree is SequenceWithMemory(precondition, actions..., postcondition): it refuses to
+The built subtree is Sequence(precondition, actions..., postcondition): it refuses to
 start where it cannot help, and it fails, rather than succeeds, if its actions did not restore
 what it promised.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+import collections.abc
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
 from backends.robot_interface import RobotBackend
 from backends.scene import Obstacle
-from skills.behavior_tree import Condition, Node, SequenceWithMemory
+from skills.behavior_tree import Condition, Node, Sequence
 from skills.controller import CartesianImpedanceController
 from skills.motion_nodes import footprint_distance
 from skills.parameters import ParameterSpec
 
-Arms = Sequence[CartesianImpedanceController]  # one controller per arm, indexed like the robot's arms
+Arms = collections.abc.Sequence[CartesianImpedanceController]  # one controller per arm, indexed like the robot's arms
 PEG_ARM, FREE_ARM = 0, 1
 
 # the two preconditions of PegInsertion a recovery can restore
@@ -46,7 +47,7 @@ class RecoveryBehavior:
         if robot.scene.gripper is None or len(arms) < 2:
             raise ValueError(f"recovery {self.name} needs the dual-arm scene (a free arm with a gripper)")
         children = [self.precondition(robot), *self.actions(arms, robot, parameters), self.postcondition(robot)]
-        return SequenceWithMemory(self.label, children)
+        return Sequence(self.label, children)
 
     @property
     def label(self) -> str:

@@ -1,6 +1,6 @@
 """Pick-exchange: the peg was dropped out of the peg arm's reach; the free arm brings it over, the peg arm takes it.
 
-PickExchange = SequenceWithMemory(
+PickExchange = Sequence(
     PegDropped,                                   # precondition: not in the hand, standing on the table
     GripperOpen (free arm),
     free arm: GoToLinear above the peg, GoToLinear down to it, GripperClose, GoToLinear up,
@@ -28,7 +28,7 @@ import numpy as np
 from backends.robot_interface import RobotBackend
 from recovery.behavior import FINGERTIP_CLEARANCE, FREE_ARM, PEG_ARM, PEG_IN_HAND, Arms, RecoveryBehavior, current_tcp
 from recovery.pick_place import APPROACH_HEIGHT, TOLERANCE
-from skills.behavior_tree import Inverter, Node, SequenceWithMemory
+from skills.behavior_tree import Inverter, Node, Sequence
 from skills.motion_nodes import GoToLinear, GripperClose, GripperOpen, PegInHand, PegOnTable
 from skills.parameters import ParameterSpec
 
@@ -42,7 +42,7 @@ GRASP_TOLERANCE = 0.005  # m: an empty hand arrives closely; where it grasps dec
 
 
 def peg_dropped(robot: RobotBackend) -> Node:
-    return SequenceWithMemory(
+    return Sequence(
         "PegDropped", [Inverter("NotInHand", PegInHand("PegInHand?", robot, PEG_ARM)), PegOnTable("PegOnTable", robot)]
     )
 

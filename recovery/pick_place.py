@@ -1,6 +1,6 @@
 """Pick-place: the free arm lifts a light obstacle off the hole and puts it down aside.
 
-PickPlace = SequenceWithMemory(
+PickPlace = Sequence(
     HoleBlocked,                                   # precondition: an obstacle covers the hole
     GoToLinear: the peg arm makes room (back and up),
     GripperOpen, GoToLinear above the obstacle, GoToLinear down to the grasp,

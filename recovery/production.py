@@ -1,13 +1,13 @@
 """The production tree: the skill, guarded by its preconditions, with the recoveries that restore them.
 
 Production = ReactiveSequence(
-    FallbackWithMemory(PegInHand, PickExchange),        # if the scenario has a recovery for it
-    FallbackWithMemory(HoleClear, PickPlace | Push),    # idem
+    Fallback(PegInHand, PickExchange),        # if the scenario has a recovery for it
+    Fallback(HoleClear, PickPlace | Push),    # idem
     PegInsertion)
 
 The ReactiveSequence re-checks the preconditions at every tick, so a disturbance that appears
 while PegInsertion runs (the peg slips out, something falls on the hole) halts it and starts
-the recovery, and PegInsertion starts again afterwards. Inside each FallbackWithMemory a running
+the recovery, and PegInsertion starts again afterwards. Inside each Fallback a running
 recovery is resumed, not re-decided, every tick: a half-done recovery (an obstacle lifted but not
 yet put down clears the hole) is finished before the skill goes on. A recovery that fails (its
 precondition does not hold, a push that times out, a postcondition not met) fails the tree.
@@ -20,7 +20,7 @@ from collections.abc import Mapping, Sequence
 from backends.robot_interface import RobotBackend
 from recovery import RECOVERIES
 from recovery.behavior import HOLE_CLEAR, PEG_ARM, PEG_IN_HAND, Arms
-from skills.behavior_tree import FallbackWithMemory, Node, ReactiveSequence
+from skills.behavior_tree import Fallback, Node, ReactiveSequence
 from skills.motion_nodes import HoleClear, PegInHand
 
 PRECONDITIONS = {
@@ -44,5 +44,5 @@ def build_production(
         chosen = [RECOVERIES[name] for name in recoveries if RECOVERIES[name].restores == restores]
         if chosen:
             branches = [recovery.build(arms, robot, parameters) for recovery in chosen]
-            guards.append(FallbackWithMemory(label, [condition(robot), *branches]))
+            guards.append(Fallback(label, [condition(robot), *branches]))
     return ReactiveSequence("Production", [*guards, skill_tree])

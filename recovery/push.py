@@ -1,6 +1,6 @@
 """Push: the free arm shoves a heavy obstacle (too heavy to lift) off the hole with ApplyForce.
 
-Push = SequenceWithMemory(
+Push = Sequence(
     HoleBlocked,                                       # precondition
     GoToLinear: the peg arm makes room (back and up),
     GripperClose (the closed fingers are the pusher),

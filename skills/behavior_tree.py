@@ -1,9 +1,23 @@
 """Behavior-tree engine whose action leaves drive a Cartesian impedance controller.
 
-Node names follow BehaviorTree.CPP so that a reader never has to guess whether a composite
-remembers its progress: ``ReactiveSequence`` / ``ReactiveFallback`` re-evaluate every child
-from the first one on every tick, ``SequenceWithMemory`` / ``FallbackWithMemory`` resume from
-the child that was running.
+Every node that shares a name with BehaviorTree.CPP v4 behaves as BT.CPP's does, so a tree
+reads (and exports to XML) name for name:
+
+=====================  =========================================================================
+node                   on RUNNING / FAILURE / SUCCESS of a child (BT.CPP v4 semantics)
+=====================  =========================================================================
+ReactiveSequence       every tick restarts at the first child; FAILURE: FAILURE
+ReactiveFallback       every tick restarts at the first child; SUCCESS: SUCCESS
+Sequence               resumes at the running child; FAILURE: FAILURE, next run starts at child 0
+SequenceWithMemory     resumes at the running child; FAILURE: FAILURE, and the next tick resumes
+                       at the failed child (only success or a halt starts it over)
+Fallback               resumes at the running child; SUCCESS: SUCCESS, next run starts at child 0
+Parallel               every unfinished child each tick; thresholds of successes and failures
+Inverter, ForceSuccess, ForceFailure, Timeout   as in BT.CPP
+=====================  =========================================================================
+
+BT.CPP has no FallbackWithMemory, so neither has this engine. ``Retry`` (BT.CPP's
+RetryUntilSuccessful) keeps its own name.
 
 The one rule this engine exists to enforce
 ------------------------------------------
@@ -51,7 +65,7 @@ __all__ = [
     "Condition",
     "ConditionFunction",
     "Decorator",
-    "FallbackWithMemory",
+    "Fallback",
     "ForceFailure",
     "ForceSuccess",
     "Inverter",
@@ -60,6 +74,7 @@ __all__ = [
     "ReactiveFallback",
     "ReactiveSequence",
     "Retry",
+    "Sequence",
     "SequenceWithMemory",
     "Status",
     "Timeout",
@@ -214,7 +229,7 @@ class Node(ABC):
         """Could ticking this node now command anything? (Asked by reactive composites.)
 
         The default is the static answer, `not is_instantaneous`; a memory composite guarded by
-        a condition that decides it at once answers no (see `_MemoryComposite.will_act`).
+        a condition that decides it at once answers no (see `_ResumingComposite.will_act`).
         """
         return not self.is_instantaneous
 
@@ -278,17 +293,32 @@ class Condition(Node):
 
     def __init__(self, name: str) -> None:
         super().__init__(name)
+        self._answer: bool | None = None
 
     @abstractmethod
     def check(self) -> bool:
         """Return whether the condition holds now."""
+
+    def peek(self) -> bool:
+        """Check now, and answer the tick that follows the same way.
+
+        A parent that decides from a peek whether to halt a running motion must see the tick
+        agree with it, even if the condition's answer would change in between.
+        """
+        self._answer = self.check()
+        return self._answer
 
     @property
     def is_instantaneous(self) -> bool:
         return True
 
     def _evaluate(self) -> Status:
-        return Status.SUCCESS if self.check() else Status.FAILURE
+        answer = self.check() if self._answer is None else self._answer
+        self._answer = None
+        return Status.SUCCESS if answer else Status.FAILURE
+
+    def _clear_memory(self) -> None:
+        self._answer = None
 
 
 class ConditionFunction(Condition):
@@ -430,10 +460,11 @@ class ReactiveFallback(_ReactiveComposite):
     _continue_on = Status.FAILURE
 
 
-class _MemoryComposite(Composite):
-    """Shared logic of SequenceWithMemory / FallbackWithMemory: resume at the current child."""
+class _ResumingComposite(Composite):
+    """Shared logic of Sequence / SequenceWithMemory / Fallback: resume at the running child."""
 
     _continue_on: Status
+    _keep_index_on_stop = False  # SequenceWithMemory: a failed child is ticked again next time
 
     def __init__(self, name: str, children: Iterable[Node]) -> None:
         super().__init__(name, children)
@@ -442,7 +473,7 @@ class _MemoryComposite(Composite):
     def will_act(self) -> bool:
         """Not if it is idle and its first child, a condition, decides it at once.
 
-        FallbackWithMemory(condition, recovery) whose condition holds succeeds without acting:
+        Fallback(condition, recovery) whose condition holds succeeds without acting:
         the guard pattern of a production tree, ticked before the running skill by a reactive
         parent, must not halt that skill on every tick just because the recovery could act.
         Conditions only read the world, so peeking at one changes nothing.
@@ -450,12 +481,12 @@ class _MemoryComposite(Composite):
         if self.is_instantaneous:
             return False
         first = self.children[0]
-        if self.status is not Status.RUNNING and isinstance(first, Condition):
-            return (Status.SUCCESS if first.check() else Status.FAILURE) is self._continue_on
+        if self.status is not Status.RUNNING and self._current == 0 and isinstance(first, Condition):
+            return (Status.SUCCESS if first.peek() else Status.FAILURE) is self._continue_on
         return True
 
     def _evaluate(self) -> Status:
-        if self.status is not Status.RUNNING:
+        if self.status is not Status.RUNNING and not self._keep_index_on_stop:
             self._current = 0
         children = self.children
         count = len(children)
@@ -464,7 +495,8 @@ class _MemoryComposite(Composite):
             if status is Status.RUNNING:
                 return Status.RUNNING
             if status is not self._continue_on:
-                self._current = 0
+                if not self._keep_index_on_stop:
+                    self._current = 0
                 return status
             self._current += 1
         self._current = 0
@@ -474,14 +506,24 @@ class _MemoryComposite(Composite):
         self._current = 0
 
 
-class SequenceWithMemory(_MemoryComposite):
+class Sequence(_ResumingComposite):
     """Runs children in order, resuming at the running child: children that succeeded are not
-    re-ticked until the sequence finishes or is halted. FAILURE at the first FAILURE."""
+    re-ticked until the sequence finishes or is halted. FAILURE at the first FAILURE, after
+    which the next run starts at the first child (BT.CPP's Sequence)."""
 
     _continue_on = Status.SUCCESS
 
 
-class FallbackWithMemory(_MemoryComposite):
+class SequenceWithMemory(_ResumingComposite):
+    """As Sequence, but a FAILURE keeps the index: the next tick resumes at the child that
+    failed, so children that already succeeded are not run again (BT.CPP's SequenceWithMemory).
+    Success or a halt starts it over."""
+
+    _continue_on = Status.SUCCESS
+    _keep_index_on_stop = True
+
+
+class Fallback(_ResumingComposite):
     """Tries children in order, resuming at the running child: children that failed are not
     re-ticked until the fallback finishes or is halted. SUCCESS at the first SUCCESS."""
 

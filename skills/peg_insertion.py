@@ -1,6 +1,6 @@
 """PegInsertion, the production skill of the paper, as a BTMG subtree.
 
-PegInsertion = SequenceWithMemory(
+PegInsertion = Sequence(
     GoToLinear to the approach pose above the hole,
     Parallel(                                        # succeeds when the peg is in
         GoToLinear to the hole entry (holds),
@@ -21,7 +21,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from backends.robot_interface import RobotBackend
-from skills.behavior_tree import Node, Parallel, SequenceWithMemory
+from skills.behavior_tree import Node, Parallel, Sequence
 from skills.controller import CartesianImpedanceController
 from skills.motion_nodes import (
     ApplyForce,
@@ -53,7 +53,7 @@ def build(
     box = robot.scene.box
     entry = np.array([*box.nominal_position, box.height])
     force = parameters["force"]
-    return SequenceWithMemory(
+    return Sequence(
         "PegInsertion",
         [
             GoToLinear("GoToApproach", controller, entry, offset=(0.0, 0.0, APPROACH_HEIGHT)),

@@ -20,7 +20,7 @@ from skills.behavior_tree import (
     Blackboard,
     Condition,
     ConditionFunction,
-    FallbackWithMemory,
+    Fallback,
     ForceFailure,
     ForceSuccess,
     Inverter,
@@ -29,6 +29,7 @@ from skills.behavior_tree import (
     ReactiveFallback,
     ReactiveSequence,
     Retry,
+    Sequence,
     SequenceWithMemory,
     Status,
     Timeout,
@@ -130,12 +131,12 @@ class Writer(Action):
 
 def test_declared_read_without_source_is_rejected_naming_node_and_key() -> None:
     with pytest.raises(ValueError, match=r"'move'.*'target'"):
-        BehaviorTree(SequenceWithMemory("root", [Reader("move")]))
+        BehaviorTree(Sequence("root", [Reader("move")]))
 
 
 def test_declared_read_satisfied_by_preset_key_or_by_a_writer() -> None:
-    BehaviorTree(SequenceWithMemory("root", [Reader("move")]), Blackboard({"target": 0.0}))
-    tree = BehaviorTree(SequenceWithMemory("root", [Writer("plan"), Reader("move")]))
+    BehaviorTree(Sequence("root", [Reader("move")]), Blackboard({"target": 0.0}))
+    tree = BehaviorTree(Sequence("root", [Writer("plan"), Reader("move")]))
     assert tree.tick() is S
     assert tree.blackboard.get("target") == 1.0
 
@@ -382,14 +383,14 @@ def test_halting_reactive_composite_halts_running_child_and_restarts_cleanly() -
     assert not root.halted
 
 
-# --------------------------------------------------------------------------- memory composites
+# --------------------------------------------------------------------------- resuming composites
 
 
-def test_sequence_with_memory_resumes_and_does_not_retick_succeeded_children() -> None:
+def test_sequence_resumes_and_does_not_retick_succeeded_children() -> None:
     events: list[Event] = []
     a = Scripted("A", events, [S])
     b = Scripted("B", events, [R, R, S])
-    root = SequenceWithMemory("root", [a, b])
+    root = Sequence("root", [a, b])
     assert [root.tick() for _ in range(3)] == [R, R, S]
     assert events.count(("tick", "A")) == 1
     assert events.count(("tick", "B")) == 3
@@ -398,11 +399,11 @@ def test_sequence_with_memory_resumes_and_does_not_retick_succeeded_children() -
     assert events[:2] == [("start", "A"), ("tick", "A")]
 
 
-def test_sequence_with_memory_failure_and_halt_restart_from_first_child() -> None:
+def test_sequence_failure_and_halt_restart_from_first_child() -> None:
     events: list[Event] = []
     a = Scripted("A", events, [S])
     b = Scripted("B", events, [R, F])
-    root = SequenceWithMemory("root", [a, b])
+    root = Sequence("root", [a, b])
     assert root.tick() is R
     assert root.tick() is F
     events.clear()
@@ -416,12 +417,67 @@ def test_sequence_with_memory_failure_and_halt_restart_from_first_child() -> Non
     assert events[:2] == [("start", "A"), ("tick", "A")]
 
 
-def test_fallback_with_memory_resumes_and_does_not_retick_failed_children() -> None:
+def calls(name: str, events: list[Event], results: list[Status]) -> ActionFunction:
+    """An action returning the next of `results` on each tick across runs (a restart does not rewind it)."""
+    queue = list(results)
+
+    def tick() -> Status:
+        events.append(("tick", name))
+        return queue.pop(0) if len(queue) > 1 else queue[0]
+
+    return ActionFunction(name, tick)
+
+
+def test_sequence_with_memory_resumes_at_the_failed_child_as_in_bt_cpp() -> None:
+    events: list[Event] = []
+    root = SequenceWithMemory("root", [calls("A", events, [S]), calls("B", events, [R, F, S])])
+    assert root.tick() is R
+    assert root.tick() is F
+    events.clear()
+    assert root.tick() is S  # the failed child again; A is not re-run
+    assert events == [("tick", "B")]
+    events.clear()
+    assert root.tick() is S  # finished with success: starts over from the first child
+    assert events == [("tick", "A"), ("tick", "B")]
+    plain = Sequence("plain", [calls("A", events, [S]), calls("B", events, [F, S])])
+    assert plain.tick() is F
+    events.clear()
+    assert plain.tick() is S and events == [("tick", "A"), ("tick", "B")]  # Sequence starts over
+
+
+def test_sequence_with_memory_starts_over_after_a_halt() -> None:
+    events: list[Event] = []
+    root = SequenceWithMemory("root", [calls("A", events, [S]), calls("B", events, [F, R])])
+    assert root.tick() is F
+    events.clear()
+    assert root.tick() is R and events == [("tick", "B")]
+    root.halt()
+    events.clear()
+    root.tick()
+    assert events == [("tick", "A"), ("tick", "B")]
+
+
+def test_a_guard_is_ticked_with_the_answer_its_peek_gave() -> None:
+    """A reactive parent keeps a motion running because a guard's peek said "holds"; the guard's
+    tick must not then decide otherwise and start its recovery while that motion still runs."""
+    events: list[Event] = []
+    answers = iter([True, True, False, False, False])
+    recovery = Scripted("Recover", events, [R])
+    skill = Scripted("Skill", events, [R])
+    root = ReactiveSequence("root", [Fallback("Guard", [ConditionFunction("Holds", lambda: next(answers)), recovery]),
+                                     skill])  # fmt: skip
+    assert root.tick() is R and skill.status is R
+    assert root.tick() is R and skill.status is R and recovery.status is Status.IDLE  # peek and tick: holds
+    assert root.tick() is R  # the next peek says "fails": the skill is halted before the recovery starts
+    assert events.index(("halt", "Skill")) < events.index(("start", "Recover"))
+
+
+def test_fallback_resumes_and_does_not_retick_failed_children() -> None:
     events: list[Event] = []
     a = Scripted("A", events, [F])
     b = Scripted("B", events, [R, S])
     c = Scripted("C", events, [S])
-    root = FallbackWithMemory("root", [a, b, c])
+    root = Fallback("root", [a, b, c])
     assert root.tick() is R
     assert root.tick() is S
     assert events.count(("tick", "A")) == 1
@@ -433,9 +489,9 @@ def test_fallback_with_memory_resumes_and_does_not_retick_failed_children() -> N
     assert events[-1] == ("halt", "B")
 
 
-def test_fallback_with_memory_all_fail() -> None:
+def test_fallback_all_fail() -> None:
     events: list[Event] = []
-    root = FallbackWithMemory("root", [Scripted("A", events, [F]), Scripted("B", events, [R, F])])
+    root = Fallback("root", [Scripted("A", events, [F]), Scripted("B", events, [R, F])])
     assert root.tick() is R
     assert root.tick() is F
     assert_finished_nodes_have_no_running_descendant(root)
@@ -447,7 +503,7 @@ def test_composite_needs_children_and_nodes() -> None:
     with pytest.raises(TypeError, match="name"):
         ReactiveSequence(["c"], [ConditionFunction("c", bool)])  # type: ignore[arg-type]
     with pytest.raises(TypeError, match="not a Node"):
-        SequenceWithMemory("root", [lambda: S])  # type: ignore[list-item]
+        Sequence("root", [lambda: S])  # type: ignore[list-item]
 
 
 # --------------------------------------------------------------------------- parallel
@@ -684,7 +740,7 @@ def test_behavior_tree_tick_count_halt_and_reset() -> None:
 
 def test_node_reset_does_not_call_on_halt() -> None:
     events: list[Event] = []
-    root = SequenceWithMemory("root", [Scripted("A", events, [S]), Scripted("B", events, [R])])
+    root = Sequence("root", [Scripted("A", events, [S]), Scripted("B", events, [R])])
     root.tick()
     root.reset()
     assert ("halt", "B") not in events
@@ -771,7 +827,7 @@ def random_tree(rng: random.Random, registry: list[Motion], depth: int = 0) -> N
             return Motion(name, rng, registry)
         return ConditionFunction(name, lambda: rng.random() < 0.7)
     kind = rng.choice(
-        [ReactiveSequence, ReactiveFallback, SequenceWithMemory, FallbackWithMemory, "decorator"]
+        [ReactiveSequence, ReactiveFallback, Sequence, SequenceWithMemory, Fallback, "decorator"]
     )
     if kind == "decorator":
         child = random_tree(rng, registry, depth + 1)

@@ -53,7 +53,7 @@ def test_run_json_reports_each_episode_and_repeats_exactly(tmp_path):
 def test_run_shows_tree_and_table(tmp_path):
     result = btmg("run", "baseline", "--param", "force=0", "--scenarios", str(short_scenarios(tmp_path)))
     assert result.returncode == 0, result.stderr
-    assert "PegInsertion [SequenceWithMemory]" in result.stdout
+    assert "PegInsertion [Sequence]" in result.stdout
     assert "Spiral [OverlayMotion]" in result.stdout
     assert "force = 0" in result.stdout
     assert "inserted in 0 of 1" in result.stdout

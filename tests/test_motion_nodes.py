@@ -18,7 +18,7 @@ from backends.mujoco_backend import MujocoBackend
 from backends.scene import EpisodeSetup, SceneDescription
 from skills import impedance_kernel as kernel
 from skills import peg_insertion
-from skills.behavior_tree import BehaviorTree, ConditionFunction, Node, SequenceWithMemory, Status, walk
+from skills.behavior_tree import BehaviorTree, ConditionFunction, Node, Sequence, Status, walk
 from skills.controller import CartesianImpedanceController, ControllerSettings
 from skills.motion_nodes import (
     ApplyForce,
@@ -416,7 +416,7 @@ def test_peg_insertion_inserts_the_peg_with_one_linear_motion_at_a_time(rig: Rig
 def test_contact_force_at_rest_equals_the_applied_force(rig: Rig, force: float) -> None:
     box = rig.robot.object_pose("box").position
     solid_top = box + (0.05, 0.05, rig.robot.scene.box.height)  # on the frame, away from the hole
-    root = SequenceWithMemory(
+    root = Sequence(
         "PressOnTop",
         [
             GoToLinear("AboveTop", rig.controller, solid_top, offset=(0.0, 0.0, 0.02)),

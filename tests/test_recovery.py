@@ -21,7 +21,7 @@ from skills.behavior_tree import (
     Action,
     BehaviorTree,
     ConditionFunction,
-    FallbackWithMemory,
+    Fallback,
     ReactiveSequence,
     Status,
     walk,
@@ -130,7 +130,7 @@ def test_production_tree_guards_peg_insertion_with_the_scenario_recovery(scenari
     root = tree.root
     assert isinstance(root, ReactiveSequence) and root.children[-1].name == "PegInsertion"
     guard = root.children[0]
-    assert isinstance(guard, FallbackWithMemory) and [c.name for c in guard.children][1] == label
+    assert isinstance(guard, Fallback) and [c.name for c in guard.children][1] == label
     bare = EpisodeRunner(scenarios[scenario_name], "mujoco", with_recovery=False)
     assert bare.build_tree(dict(scenarios[scenario_name].parameters)).root.name == "PegInsertion"
 
@@ -158,7 +158,7 @@ def test_a_guard_that_holds_does_not_halt_the_running_skill() -> None:
             holds[0] = True
             return Status.SUCCESS
 
-    guard = FallbackWithMemory("Ensure", [ConditionFunction("Holds", lambda: holds[0]), Recovery("Recover")])
+    guard = Fallback("Ensure", [ConditionFunction("Holds", lambda: holds[0]), Recovery("Recover")])
     tree = BehaviorTree(ReactiveSequence("Production", [guard, Skill("Skill")]))
     for _ in range(5):
         assert tree.tick() is Status.RUNNING
