@@ -13,7 +13,8 @@ from backends import BACKENDS, backend_info
 from btmg_cli.catalog import load_catalogued_scenarios, scenario_specs
 from btmg_cli.scenarios import Scenario, ScenarioError, get_scenario, parse_param_overrides
 
-BUNDLED_SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios.toml"
+# the top-level scenarios.toml, shipped inside the package (btmg_cli/scenarios.toml links to it)
+BUNDLED_SCENARIOS = (Path(__file__).resolve().parent / "scenarios.toml").resolve()
 
 # piped output (files, CI logs) gets a width that fits the results table
 console = Console() if sys.stdout.isatty() else Console(width=130)

@@ -42,6 +42,27 @@ app = typer.Typer(
 )
 
 
+def print_version(value: bool) -> None:
+    if value:
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            installed = version("btmg")
+        except PackageNotFoundError:  # run from a checkout that was never installed
+            installed = "(not installed)"
+        console.print(f"btmg {installed}", markup=False, highlight=False)
+        raise typer.Exit()
+
+
+@app.callback()
+def options(
+    show_version: Annotated[
+        bool, typer.Option("--version", callback=print_version, is_eager=True, help="Print btmg's version and exit.")
+    ] = False,
+) -> None:
+    """Behavior Trees and Motion Generators: robot skills and recoveries on physics engines."""
+
+
 @app.command()
 def run(
     scenario: Annotated[str, typer.Argument(help="Scenario name from the scenario file, e.g. baseline.")],

@@ -136,3 +136,17 @@ def test_compare_backends_writes_every_episode(tmp_path):
 
 def test_compare_backends_rejects_unknown_engines():
     assert_one_line_error(btmg("compare-backends", "baseline", "--backends", "mujoco,ode"), "--backends")
+
+
+def test_version_is_the_installed_package_version() -> None:
+    from importlib.metadata import version
+
+    result = btmg("--version")
+    assert result.returncode == 0 and result.stdout.strip() == f"btmg {version('btmg')}"
+
+
+def test_the_bundled_scenarios_ship_inside_the_package() -> None:
+    from btmg_cli.cli_common import BUNDLED_SCENARIOS
+
+    packaged = Path(__file__).resolve().parent.parent / "btmg_cli" / "scenarios.toml"
+    assert packaged.read_text() == SCENARIOS_FILE.read_text() and BUNDLED_SCENARIOS.read_text() == packaged.read_text()
