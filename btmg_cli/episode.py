@@ -1,20 +1,18 @@
 """One rollout: a scenario's tree on a backend with one parameter set and one seed.
 
-The seed draws the domain randomization (box x/y offset from a truncated Gaussian, one of the
-start configurations) from its own numpy Generator, so the same (scenario, backend,
-parameters, seed) gives a bit-identical result, and every backend meets the same boxes.
-
-Loop: the tree ticks at the tree rate; between ticks each arm's controller runs its control
-periods, all arms' torques (one array) held for the physics steps of one period. Objectives are sampled after
-every tree period (see `objectives.py`). After the tree succeeds it is no longer ticked: the
-controller keeps holding and the episode runs to its end, so an early success earns more.
+Contract: the loop builds the tree, ticks it at the tree rate and, between ticks, runs each
+arm's controller for its control periods with all arms' torques (one array) held for the
+physics steps of one period. Everything about what the episode is for (its randomization, its
+measurements, objectives and result fields) is the skill's task's (`skills/task.py`), asked
+after every tree period. After the tree succeeds it is no longer ticked: the controller keeps
+holding and the episode runs to its end, so an early success earns more. The same (scenario,
+backend, parameters, seed) gives a bit-identical result, and every backend meets the same setup.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -22,60 +20,64 @@ import numpy as np
 from backends import make_backend
 from backends.robot_interface import RobotBackend
 from backends.scene import SCENES, EpisodeSetup, SceneDescription
-from btmg_cli.objectives import ObjectiveAccumulator
 from btmg_cli.scenarios import Scenario
 from recovery import RECOVERIES
 from recovery.production import build_production
 from skills.behavior_tree import BehaviorTree, Status, walk
 from skills.controller import CartesianImpedanceController, ControllerSettings
-from skills.motion_nodes import insertion_depth, lateral_error, peg_tip
 from skills.registry import SKILLS
+from skills.task import Task
 
 DIVERGED_DISTANCE = 3.0  # m from the base: the simulation blew up
 
 
 def draw_setup(scenario: Scenario, seed: int) -> EpisodeSetup:
-    """The randomization of episode `seed`: box offset (truncated Gaussian) and start configuration."""
-    rng = np.random.default_rng(seed)
-    r = scenario.randomization
-    limit = r.box_offset_truncation * r.box_offset_sigma
-    offset = [0.0, 0.0]
-    for axis in range(2):
-        value = rng.normal(0.0, r.box_offset_sigma) if r.box_offset_sigma > 0 else 0.0
-        while abs(value) > limit:
-            value = rng.normal(0.0, r.box_offset_sigma)
-        offset[axis] = float(value)
-    start = int(r.start_configurations[rng.integers(len(r.start_configurations))])
-    return EpisodeSetup(box_offset=(offset[0], offset[1]), start_configuration=start)
+    """The randomization of episode `seed`, as the scenario's task draws it."""
+    return SKILLS[scenario.skill].task(SCENES[scenario.scene](), scenario).draw_setup(seed)
 
 
 @dataclass
 class EpisodeResult:
+    """What every episode reports, and its task's fields (`measurements`, read as attributes too).
+
+    `to_json()` puts the task's fields beside the loop's, so PegInsertion's results have the
+    fields they always had (box_offset, insertion_depth, contact_force_integral, ...).
+    """
+
     scenario: str
     backend: str
     seed: int
     parameters: dict[str, float]
-    box_offset: tuple[float, float]
-    start_configuration: int
     success: bool
     time_to_success: float | None  # s
-    insertion_depth: float  # m below the box top at the end (negative: above)
-    max_insertion_depth: float  # m
-    contact_force_integral: float  # N s, of |Fx|+|Fy|+|Fz| measured on the peg
-    commanded_force_integral: float  # N s, of the superimposed wrench's force
-    recovery_force_integral: float  # N s, of the force the free arm commanded (a push)
     recoveries_run: list[str]  # recovery subtrees that were ticked, in tree order
-    max_contact_force: float  # N, largest |F| sample
-    final_goal_distance: float  # m, peg tip to the bottom of the (real) hole
-    insertion_reward: float
-    force_objective: float
     failure_reason: str | None
     tree_status: str
     simulated_time: float  # s
-    extra: dict[str, Any] = field(default_factory=dict)
+    measurements: dict[str, Any] = field(default_factory=dict)
+
+    def __getattr__(self, name: str) -> Any:
+        measurements = self.__dict__.get("measurements", {})
+        if name in measurements:
+            return measurements[name]
+        raise AttributeError(f"{type(self).__name__} has no field {name!r}")
 
     def to_json(self) -> dict[str, Any]:
-        return asdict(self)
+        fields = {
+            "scenario": self.scenario,
+            "backend": self.backend,
+            "seed": self.seed,
+            "parameters": dict(self.parameters),
+            "success": self.success,
+            "time_to_success": self.time_to_success,
+            "recoveries_run": list(self.recoveries_run),
+            "failure_reason": self.failure_reason,
+            "tree_status": self.tree_status,
+            "simulated_time": self.simulated_time,
+        }
+        return fields | {
+            name: list(value) if isinstance(value, tuple) else value for name, value in self.measurements.items()
+        }
 
 
 class EpisodeRunner:
@@ -104,6 +106,7 @@ class EpisodeRunner:
         ]
         self.controller = self.controllers[0]  # the peg arm's
         self.skill = SKILLS[scenario.skill]
+        self.task: Task = self.skill.task(self.scene, scenario)
         self.recovery_labels = {RECOVERIES[name].label for name in scenario.recoveries}
         self.tree: BehaviorTree | None = None
 
@@ -121,23 +124,20 @@ class EpisodeRunner:
     ) -> EpisodeResult:
         """One episode. `after_tick` (if given) sees the robot after every tree period's physics:
         how a test or a trace watches an episode without copying this loop."""
-        scenario, robot, controller, timing = self.scenario, self.robot, self.controller, self.timing
+        scenario, robot, timing, task = self.scenario, self.robot, self.timing, self.task
         params = dict(scenario.parameters if parameters is None else parameters)
-        setup = draw_setup(scenario, seed)
+        setup = task.draw_setup(seed)
         robot.reset(setup)
         for arm_controller in self.controllers:
             arm_controller.reset()
         self.tree = tree = self.build_tree(params)
-        goal = setup.hole_goal(self.scene)
-        objectives = ObjectiveAccumulator(scenario.objectives, timing.tree_dt)
+        task.begin(robot, self.controllers, setup)
         ticks = int(round(scenario.episode_duration * timing.tree_rate))
         periods = timing.control_steps_per_tick
         substeps = timing.physics_steps_per_control
         steps, torques, advance = [c.step for c in self.controllers], self.torques, robot.advance
-        helpers = self.controllers[1:]  # a free arm's commanded force counts in the force objective
         status = Status.RUNNING
         time_to_success: float | None = None
-        max_depth = -math.inf
         failure: str | None = None
         for _ in range(ticks):
             if status is Status.RUNNING:
@@ -155,50 +155,20 @@ class EpisodeRunner:
                 break
             if after_tick is not None:
                 after_tick(robot)
-            depth = insertion_depth(robot)
-            max_depth = max(max_depth, depth)
-            objectives.sample(
-                succeeded=time_to_success is not None,
-                tip_to_goal=float(np.linalg.norm(peg_tip(robot) - goal)),
-                contact_wrench=robot.peg_contact_wrench(),
-                commanded_wrench=controller.wrench,
-                recovery_force=sum(float(np.abs(helper.wrench[:3]).sum()) for helper in helpers),
-            )
+            task.measure(robot, succeeded=time_to_success is not None)
         success = time_to_success is not None and failure is None
-        depth = insertion_depth(robot)
         if not success and failure is None:
-            failure = _why_not_inserted(robot, status, depth, scenario.insertion_depth)
+            failure = task.failure(robot, tree_failed=status is Status.FAILURE)
         return EpisodeResult(
             scenario=scenario.name,
             backend=robot.name,
             seed=seed,
             parameters=params,
-            box_offset=setup.box_offset,
-            start_configuration=setup.start_configuration,
             success=success,
             time_to_success=time_to_success,
-            insertion_depth=depth,
-            max_insertion_depth=max_depth,
-            contact_force_integral=objectives.contact_force_integral,
-            commanded_force_integral=objectives.commanded_force_integral,
-            recovery_force_integral=objectives.recovery_force_integral,
             recoveries_run=[node.name for node in walk(tree.root) if node.name in self.recovery_labels and node.ticks],
-            max_contact_force=objectives.max_contact_force,
-            final_goal_distance=float(np.linalg.norm(peg_tip(robot) - goal)),
-            insertion_reward=objectives.insertion_reward,
-            force_objective=objectives.force_objective,
             failure_reason=failure,
             tree_status=status.name,
             simulated_time=robot.time,
+            measurements=task.results(robot),
         )
-
-
-def _why_not_inserted(robot: RobotBackend, status: Status, depth: float, required: float) -> str:
-    if status is Status.FAILURE:
-        return "the tree failed"
-    lateral = lateral_error(robot)
-    where = f"tip {abs(depth) * 1000:.1f} mm {'below' if depth >= 0 else 'above'} the box top"
-    return (
-        f"not inserted within the episode: {where}, {lateral * 1000:.1f} mm from the hole axis"
-        f" (needs {required * 1000:.0f} mm deep)"
-    )

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from skills.parameters import ParameterSpec
+from skills.peg_insertion_task import ObjectiveWeights, Randomization
 
 __all__ = [
     "ObjectiveWeights",
@@ -98,25 +99,6 @@ class Timing:
     @property
     def control_steps_per_tick(self) -> int:
         return round(self.controller_rate / self.tree_rate)
-
-
-@dataclass(frozen=True)
-class Randomization:
-    """Per-episode randomization: box offset (truncated Gaussian) and start configurations."""
-
-    box_offset_sigma: float = 0.008
-    box_offset_truncation: float = 3.0
-    start_configurations: tuple[int, ...] = (0, 1, 2, 3, 4)
-
-
-@dataclass(frozen=True)
-class ObjectiveWeights:
-    """Weights of the reward terms."""
-
-    success_weight: float = 10.0
-    goal_proximity_weight: float = 50.0
-    box_distance_weight: float = 0.15
-    force_weight: float = 10.0
 
 
 OPTIMIZERS = ("bo", "parego", "random")

@@ -1,17 +1,33 @@
-"""Production skills by name: the parameters each declares and how its subtree is built."""
+"""Production skills by name: the parameters each declares, how its subtree is built, and its task.
+
+A skill's task (`skills/task.py`) is made from the scene and the validated scenario (read by
+attribute: randomization, objectives, insertion_depth, timing), so a new skill brings its own
+measurements and objectives without touching the episode loop.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 from backends.robot_interface import RobotBackend
+from backends.scene import SceneDescription
 from skills import peg_insertion
 from skills.behavior_tree import Node
 from skills.controller import CartesianImpedanceController
 from skills.parameters import ParameterSpec
+from skills.peg_insertion_task import PegInsertionTask
+from skills.task import Task
 
 SkillBuilder = Callable[[CartesianImpedanceController, RobotBackend, Mapping[str, float], float], Node]
+TaskFactory = Callable[[SceneDescription, Any], Task]
+
+
+def peg_insertion_task(scene: SceneDescription, scenario: Any) -> Task:
+    return PegInsertionTask(
+        scene, scenario.randomization, scenario.objectives, scenario.insertion_depth, scenario.timing.tree_dt
+    )
 
 
 @dataclass(frozen=True)
@@ -20,6 +36,7 @@ class Skill:
     description: str
     parameters: tuple[ParameterSpec, ...]
     build: SkillBuilder
+    task: TaskFactory
 
 
 SKILLS: dict[str, Skill] = {
@@ -28,6 +45,7 @@ SKILLS: dict[str, Skill] = {
         "approach the hole, then press down with z stiffness 0 while spiralling until inserted",
         peg_insertion.PARAMETERS,
         peg_insertion.build,
+        peg_insertion_task,
     ),
 }
 

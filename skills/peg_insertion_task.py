@@ -1,0 +1,154 @@
+"""PegInsertion's task: where the box is, what is measured on the peg, and the paper's two objectives.
+
+Randomization: the box's x/y offset from a truncated Gaussian (each axis redrawn until inside
+the truncation) and one of the start configurations, from the seed's own numpy Generator.
+
+Objectives, sampled once per tree period (10 Hz) and summed over an episode:
+
+insertion reward, per sample:
+    success_weight                                  once the tree has succeeded (from then on)
+  + goal_proximity_weight * exp(-0.5 / 0.4^2 * (d^2 + 0.25))
+  + box_distance_weight / (2 * (d + 0.006))
+with d the distance (m) from the peg tip to its fully inserted position in the box *where it
+really is*.
+
+force objective: -force_weight * sum(|Fx| + |Fy| + |Fz|) * tree_dt, the contact force measured
+on the peg (not the commanded wrench, which is reported separately). With the defaults
+(weight 10, 10 Hz) it equals the plain per-sample sum of the reference. In the recovery
+scenarios the force the free arm commands (a push) is added: a recovery that presses harder
+than it needs to pays for it, which is what lets the push force be learned.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from backends.robot_interface import RobotBackend
+from backends.scene import EpisodeSetup, SceneDescription
+from skills.controller import CartesianImpedanceController
+from skills.motion_nodes import insertion_depth, lateral_error, peg_tip
+from skills.task import Task
+
+
+@dataclass(frozen=True)
+class Randomization:
+    """Per-episode randomization: box offset (truncated Gaussian) and start configurations."""
+
+    box_offset_sigma: float = 0.008
+    box_offset_truncation: float = 3.0
+    start_configurations: tuple[int, ...] = (0, 1, 2, 3, 4)
+
+
+@dataclass(frozen=True)
+class ObjectiveWeights:
+    """Weights of the reward terms."""
+
+    success_weight: float = 10.0
+    goal_proximity_weight: float = 50.0
+    box_distance_weight: float = 0.15
+    force_weight: float = 10.0
+
+
+def draw_setup(randomization: Randomization, seed: int) -> EpisodeSetup:
+    rng = np.random.default_rng(seed)
+    r = randomization
+    limit = r.box_offset_truncation * r.box_offset_sigma
+    offset = [0.0, 0.0]
+    for axis in range(2):
+        value = rng.normal(0.0, r.box_offset_sigma) if r.box_offset_sigma > 0 else 0.0
+        while abs(value) > limit:
+            value = rng.normal(0.0, r.box_offset_sigma)
+        offset[axis] = float(value)
+    start = int(r.start_configurations[rng.integers(len(r.start_configurations))])
+    return EpisodeSetup(box_offset=(offset[0], offset[1]), start_configuration=start)
+
+
+class PegInsertionTask(Task):
+    """The peg in the hole: measured on the free or welded peg's tip, against the real box."""
+
+    objectives = ("insertion_reward", "force_objective")
+
+    def __init__(
+        self,
+        scene: SceneDescription,
+        randomization: Randomization,
+        weights: ObjectiveWeights,
+        required_depth: float,
+        sample_dt: float,
+    ) -> None:
+        self.scene = scene
+        self.randomization = randomization
+        self.weights = weights
+        self.required_depth = required_depth
+        self.sample_dt = sample_dt
+        self.begin_values(EpisodeSetup((0.0, 0.0), 0), np.zeros(3))
+
+    def draw_setup(self, seed: int) -> EpisodeSetup:
+        return draw_setup(self.randomization, seed)
+
+    def begin_values(self, setup: EpisodeSetup, goal: np.ndarray) -> None:
+        self.setup = setup
+        self.goal = goal
+        self.insertion_reward = 0.0
+        self.contact_force_integral = 0.0
+        self.commanded_force_integral = 0.0
+        self.recovery_force_integral = 0.0
+        self.max_contact_force = 0.0
+        self.max_insertion_depth = -math.inf
+
+    def begin(
+        self, robot: RobotBackend, controllers: Sequence[CartesianImpedanceController], setup: EpisodeSetup
+    ) -> None:
+        self.peg_arm = controllers[0]
+        self.helpers = list(controllers[1:])  # a free arm's commanded force counts in the force objective
+        self.begin_values(setup, setup.hole_goal(self.scene))
+
+    def measure(self, robot: RobotBackend, succeeded: bool) -> None:
+        self.max_insertion_depth = max(self.max_insertion_depth, insertion_depth(robot))
+        w = self.weights
+        d = float(np.linalg.norm(peg_tip(robot) - self.goal))
+        reward = w.goal_proximity_weight * math.exp(-0.5 / 0.4**2 * (d * d + 0.25))
+        reward += w.box_distance_weight / (2.0 * (d + 0.006))
+        if succeeded:
+            reward += w.success_weight
+        self.insertion_reward += reward
+        force = robot.peg_contact_wrench()[:3]
+        self.contact_force_integral += float(np.abs(force).sum()) * self.sample_dt
+        self.commanded_force_integral += float(np.abs(self.peg_arm.wrench[:3]).sum()) * self.sample_dt
+        recovery_force = sum(float(np.abs(helper.wrench[:3]).sum()) for helper in self.helpers)
+        self.recovery_force_integral += recovery_force * self.sample_dt
+        self.max_contact_force = max(self.max_contact_force, float(np.linalg.norm(force)))
+
+    @property
+    def force_objective(self) -> float:
+        return -self.weights.force_weight * (self.contact_force_integral + self.recovery_force_integral)
+
+    def results(self, robot: RobotBackend) -> dict[str, Any]:
+        return {
+            "box_offset": self.setup.box_offset,
+            "start_configuration": self.setup.start_configuration,
+            "insertion_depth": insertion_depth(robot),  # m below the box top at the end (negative: above)
+            "max_insertion_depth": self.max_insertion_depth,  # m
+            "contact_force_integral": self.contact_force_integral,  # N s, |Fx|+|Fy|+|Fz| measured on the peg
+            "commanded_force_integral": self.commanded_force_integral,  # N s, of the superimposed wrench
+            "recovery_force_integral": self.recovery_force_integral,  # N s, commanded by the free arm
+            "max_contact_force": self.max_contact_force,  # N, largest |F| sample
+            "final_goal_distance": float(np.linalg.norm(peg_tip(robot) - self.goal)),  # m
+            "insertion_reward": self.insertion_reward,
+            "force_objective": self.force_objective,
+        }
+
+    def failure(self, robot: RobotBackend, tree_failed: bool) -> str:
+        if tree_failed:
+            return "the tree failed"
+        depth = insertion_depth(robot)
+        where = f"tip {abs(depth) * 1000:.1f} mm {'below' if depth >= 0 else 'above'} the box top"
+        return (
+            f"not inserted within the episode: {where}, {lateral_error(robot) * 1000:.1f} mm from the hole axis"
+            f" (needs {self.required_depth * 1000:.0f} mm deep)"
+        )
