@@ -31,8 +31,8 @@ from btmg_cli.episode import EpisodeResult, EpisodeRunner
 from btmg_cli.learn_command import OBJECTIVES_HELP, learn_command, read_learned_parameters
 from btmg_cli.scenarios import ScenarioError, parse_param_overrides
 from recovery import RECOVERIES
-from skills.behavior_tree import render
 from skills.registry import SKILLS
+from skills.tree_display import render
 
 app = typer.Typer(
     help="Behavior Trees and Motion Generators: robot skills and recoveries on physics engines.",

@@ -34,10 +34,9 @@ from skills.behavior_tree import (
     Status,
     Timeout,
     TreeContext,
-    render,
-    render_text,
     walk,
 )
+from skills.tree_display import render, render_text
 
 S, F, R, IDLE = Status.SUCCESS, Status.FAILURE, Status.RUNNING, Status.IDLE
 
@@ -859,3 +858,17 @@ def test_random_trees_never_run_two_motions_and_leave_no_orphan_running(seed: in
         if step == 30:
             tree.halt()
             assert running_nodes(tree.root) == []
+
+
+def test_the_engine_needs_no_terminal_library() -> None:
+    """Building and ticking a tree imports no rich: display is a module of its own."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from skills.behavior_tree import BehaviorTree, Sequence, ConditionFunction;"
+        "BehaviorTree(Sequence('s', [ConditionFunction('c', lambda: True)])).tick();"
+        "print(any(name == 'rich' or name.startswith('rich.') for name in sys.modules))"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert result.stdout.strip() == "False", result.stderr
