@@ -237,8 +237,7 @@ class Learner:
     # ------------------------------------------------------------------ learning
     def run(self) -> dict[str, Any]:
         start = time.perf_counter()
-        for repetition in range(self.config.repetitions):
-            self.learn_repetition(repetition)
+        self.learn_repetitions()
         selection, hand_set = self.race_successful_policies()
         return self.write_results(selection, hand_set, time.perf_counter() - start)
 
@@ -248,19 +247,32 @@ class Learner:
             raise ValueError(f"{self.folder.evaluations}: repetition {repetition} has gaps in its iterations")
         return done
 
-    def learn_repetition(self, repetition: int) -> None:
+    def learn_repetitions(self) -> None:
+        """All repetitions at once: each round, every unfinished repetition proposes its next set,
+        and all their episodes go to the executor together, so repetitions x evals jobs fill the
+        workers. A repetition's proposals depend only on its own history, so its results are
+        those of a run of that repetition alone, in any interleaving (a resumed run too)."""
         cfg = self.config
-        done = len(self.repetition_records(repetition))
         # candidates that do not depend on results are proposed together (and run in parallel)
         independent_until = cfg.iterations if self.proposer.name == "random" else cfg.initial
-        batch = [
-            (iteration, self.propose(repetition, iteration, []))
-            for iteration in range(done, independent_until)
-        ]
-        self.evaluate(repetition, batch)
-        for iteration in range(max(done, independent_until), cfg.iterations):
-            history = [self.observation(r) for r in self.repetition_records(repetition)]
-            self.evaluate(repetition, [(iteration, self.propose(repetition, iteration, history))])
+        batch = []
+        for repetition in range(cfg.repetitions):
+            done = len(self.repetition_records(repetition))
+            batch += [
+                (repetition, iteration, self.propose(repetition, iteration, []))
+                for iteration in range(done, independent_until)
+            ]
+        self.evaluate(batch)
+        while True:
+            batch = []
+            for repetition in range(cfg.repetitions):
+                records = self.repetition_records(repetition)
+                if len(records) < cfg.iterations:
+                    history = [self.observation(r) for r in records]
+                    batch.append((repetition, len(records), self.propose(repetition, len(records), history)))
+            if not batch:
+                return
+            self.evaluate(batch)
 
     def propose(
         self, repetition: int, iteration: int, history: list[Observation]
@@ -289,17 +301,19 @@ class Learner:
             record["successful"],
         )
 
-    def evaluate(self, repetition: int, batch: list[tuple[int, tuple[dict[str, float], str, float]]]) -> None:
+    def evaluate(self, batch: list[tuple[int, int, tuple[dict[str, float], str, float]]]) -> None:
+        """(repetition, iteration, proposal) triples: their episodes run together, records are
+        appended in batch order as their episodes complete."""
         if not batch:
             return
         jobs = [
             EpisodeJob({**self.config.parameters, **values}, seed)
-            for iteration, (values, _, _) in batch
+            for repetition, iteration, (values, _, _) in batch
             for seed in self.config.episode_seeds(repetition, iteration)
         ]
         start = time.perf_counter()
         results = self.executor.map(jobs)
-        for iteration, (values, source, optimizer_seconds) in batch:
+        for repetition, iteration, (values, source, optimizer_seconds) in batch:
             episodes = [next(results) for _ in range(self.config.evals)]
             record = {
                 "repetition": repetition,

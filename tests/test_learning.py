@@ -387,3 +387,19 @@ def test_a_pareto_file_whose_best_is_not_a_policy_fails_in_one_line(reference_ru
     )  # fmt: skip
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert f"{edited}: best: expected null or an index" in result.stderr
+
+
+def test_repetitions_run_together_and_each_is_the_run_of_it_alone(reference_run, tmp_path):
+    scenarios, reference = reference_run
+    runs = {}
+    for workers in ("1", "2"):
+        out = tmp_path / f"w{workers}"
+        done = learn(scenarios, out, "--repetitions", "2", "--held-out", "0", "--workers", workers)
+        assert done.returncode == 0, done.stderr
+        runs[workers] = sorted(results(out)[0], key=lambda r: (r["repetition"], r["iteration"]))
+    assert runs["1"] == runs["2"]
+    lines = (tmp_path / "w1" / "evaluations.jsonl").read_text().splitlines()
+    order = [json.loads(line)["repetition"] for line in lines]
+    assert order == [0, 0, 0, 1, 1, 1, 0, 1, 0, 1]  # both initial designs, then the repetitions take turns
+    alone, _ = results(reference)
+    assert [r for r in runs["1"] if r["repetition"] == 0] == alone
