@@ -11,11 +11,13 @@ import itertools
 import json
 import statistics
 import time
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from backends import BackendUnavailable, backend_info
-from btmg_cli.episode import EpisodeResult, EpisodeRunner
+from btmg_cli.episode import EpisodeResult
+from btmg_cli.executors import EpisodeJob, make_executor
 from btmg_cli.scenarios import Scenario
 
 
@@ -108,20 +110,29 @@ def summarize(backend: str, results: list[EpisodeResult], wall_time: float) -> E
     )
 
 
-def compare(scenario: Scenario, backends: list[str], seeds: list[int]) -> Comparison:
+def compare(scenario: Scenario, backends: list[str], seeds: list[int], workers: int = 1) -> Comparison:
+    """Each engine's episodes on `workers` processes (the learner's executors): the same results
+    for any number of workers; `speed` is then simulated seconds per wall second of the pool."""
     comparison = Comparison(scenario.name, dict(scenario.parameters), seeds, [], {}, {})
+    jobs = [EpisodeJob(dict(scenario.parameters), seed) for seed in seeds]
     for backend in backends:
         info = backend_info(backend)
         if not info.available:
             comparison.unavailable[backend] = info.version
             continue
+        start = time.perf_counter()
         try:
-            runner = EpisodeRunner(scenario, backend)
+            executor = make_executor(scenario, backend, workers)
         except BackendUnavailable as error:
             comparison.unavailable[backend] = str(error)
             continue
-        start = time.perf_counter()
-        results = [runner.run(seed) for seed in seeds]
+        try:
+            results = [EpisodeResult.from_json(episode) for episode in executor.map(jobs)]
+        except BrokenProcessPool as error:  # a worker could not build the engine's model
+            comparison.unavailable[backend] = f"a worker process failed ({error})"
+            continue
+        finally:
+            executor.close()
         wall = time.perf_counter() - start
         comparison.episodes[backend] = results
         comparison.summaries.append(summarize(backend, results, wall))

@@ -62,6 +62,12 @@ class EpisodeResult:
             return measurements[name]
         raise AttributeError(f"{type(self).__name__} has no field {name!r}")
 
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> EpisodeResult:
+        """The inverse of to_json (what executors return)."""
+        loop = {name: data[name] for name in _LOOP_FIELDS}
+        return cls(**loop, measurements={name: value for name, value in data.items() if name not in _LOOP_FIELDS})
+
     def to_json(self) -> dict[str, Any]:
         fields = {
             "scenario": self.scenario,
@@ -78,6 +84,12 @@ class EpisodeResult:
         return fields | {
             name: list(value) if isinstance(value, tuple) else value for name, value in self.measurements.items()
         }
+
+
+_LOOP_FIELDS = (
+    "scenario", "backend", "seed", "parameters", "success", "time_to_success", "recoveries_run",
+    "failure_reason", "tree_status", "simulated_time",
+)  # fmt: skip
 
 
 class EpisodeRunner:

@@ -174,6 +174,7 @@ def compare_backends(
     out: Annotated[
         Path | None, typer.Option(help="Folder for episodes.csv, episodes.jsonl and summary.json.")
     ] = None,
+    workers: Annotated[int, typer.Option(min=1, help="Processes running each engine's episodes in parallel.")] = 1,
     scenarios: ScenariosOption = BUNDLED_SCENARIOS,
 ) -> None:
     """Run the same parameters and seeds on several engines and show how far they agree."""
@@ -187,7 +188,7 @@ def compare_backends(
         console.print(
             f"[bold]{chosen.name}[/]: {len(seeds)} episodes per engine, seeds {seeds[0]}..{seeds[-1]}"
         )
-    comparison = compare(chosen, names, seeds)
+    comparison = compare(chosen, names, seeds, workers)
     written = write(comparison, out) if out is not None else []
     if as_json:
         sys.stdout.write(json.dumps(comparison.to_json(), indent=2) + "\n")

@@ -41,3 +41,15 @@ def test_an_engine_that_cannot_be_imported_is_reported_and_the_others_still_run(
     assert "ode_backend" in comparison.unavailable["ode"]
     assert [s.backend for s in comparison.summaries] == ["mujoco"]
     assert [r.seed for r in comparison.episodes["mujoco"]] == [0, 1]
+
+
+def test_two_workers_give_every_engine_the_same_episodes_as_one(baseline):
+    import dataclasses
+
+    from btmg_cli.compare import compare
+
+    short = dataclasses.replace(baseline, episode_duration=2.0)
+    one, two = (compare(short, ["mujoco", "pybullet"], [0, 1, 2], workers) for workers in (1, 2))
+    for backend in ("mujoco", "pybullet"):
+        assert [r.to_json() for r in two.episodes[backend]] == [r.to_json() for r in one.episodes[backend]]
+    assert [s.success_rate for s in two.summaries] == [s.success_rate for s in one.summaries]
