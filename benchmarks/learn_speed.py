@@ -1,10 +1,14 @@
-"""Where a learning iteration's time goes, and what a second worker buys.
+"""Where a learning run's time goes, and what a second worker buys on a multi-repetition run.
 
-Runs `btmg learn` on the baseline with 1 and with 2 workers (same seed, so the same work),
-then prints, from the runs' own records: optimizer seconds per BO iteration against
-evaluation seconds per iteration, and the 2-worker speed-up of the whole run.
+Runs `btmg learn` on the baseline with 1 and with 2 workers (same seed, so the same work; held-out
+race off) for `--repetitions` repetitions, then prints, from the runs' own records: optimizer
+seconds per BO iteration against evaluation seconds per iteration, the wall time of each run,
+the 2-worker speed-up and whether both gave the same results. `--paper` runs the paper's
+protocol instead (10 repetitions x 40 iterations x 5 episodes, 2000 episodes) with 2 workers only
+and prints its wall time.
 
-    python benchmarks/learn_speed.py [--iterations 14] [--initial 4] [--evals 5]
+    python benchmarks/learn_speed.py [--repetitions 4] [--iterations 14] [--initial 4] [--evals 5]
+    python benchmarks/learn_speed.py --paper
 """
 
 from __future__ import annotations
@@ -24,32 +28,47 @@ ROOT = Path(__file__).resolve().parent.parent
 def learn(out: Path, workers: int, args: argparse.Namespace) -> float:
     command = [sys.executable, "-m", "btmg_cli.main", "learn", "baseline", "--out", str(out)]
     command += ["--iterations", str(args.iterations), "--initial", str(args.initial), "--evals", str(args.evals)]
-    command += ["--held-out", "0", "--workers", str(workers), "--seed", str(args.seed)]
+    command += ["--repetitions", str(args.repetitions), "--held-out", "0", "--workers", str(workers)]
+    command += ["--seed", str(args.seed)]
     start = time.perf_counter()
     subprocess.run(command, cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
     return time.perf_counter() - start
 
 
+def records(out: Path, timings: bool = False) -> list[dict]:
+    """The run's evaluations by (repetition, iteration), without the timings unless asked."""
+    lines = [json.loads(line) for line in (out / "evaluations.jsonl").open()]
+    drop = () if timings else ("optimizer_seconds", "evaluation_seconds")
+    rows = ({k: v for k, v in r.items() if k not in drop} for r in lines)
+    return sorted(rows, key=lambda r: (r["repetition"], r["iteration"]))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--repetitions", type=int, default=4)
     parser.add_argument("--iterations", type=int, default=14)
     parser.add_argument("--initial", type=int, default=4)
     parser.add_argument("--evals", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--paper", action="store_true", help="10 x 40 x 5 with 2 workers: the paper's protocol")
     args = parser.parse_args()
+    if args.paper:
+        args.repetitions, args.iterations, args.initial, args.evals = 10, 40, 10, 5
+    episodes = args.repetitions * args.iterations * args.evals
+    print(f"baseline, {args.repetitions} x {args.iterations} iterations ({args.initial} initial) x {args.evals}"
+          f" episodes = {episodes} episodes, seed {args.seed}")  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
-        serial = learn(Path(tmp) / "one", 1, args)
-        parallel = learn(Path(tmp) / "two", 2, args)
-        records = [json.loads(line) for line in (Path(tmp) / "one" / "evaluations.jsonl").open()]
-        same = (Path(tmp) / "one" / "pareto.json").read_text() == (Path(tmp) / "two" / "pareto.json").read_text()
-    bo = [r for r in records if r["proposed_by"] == "bo"]
+        two = learn(Path(tmp) / "two", 2, args)
+        bo = [r for r in records(Path(tmp) / "two", timings=True) if r["proposed_by"] == "bo"]
+        if args.paper:
+            print(f"2 workers: {two:.0f} s wall ({episodes / two:.1f} episodes/s)")
+            return
+        one = learn(Path(tmp) / "one", 1, args)
+        same = records(Path(tmp) / "one") == records(Path(tmp) / "two")
     optimizer = statistics.mean(r["optimizer_seconds"] for r in bo)
-    evaluation = statistics.mean(r["evaluation_seconds"] for r in bo)
-    print(f"baseline, {args.iterations} iterations ({args.initial} random) x {args.evals} episodes, seed {args.seed}")
-    print(f"optimizer per BO iteration: {optimizer:.3f} s; evaluation per iteration: {evaluation:.2f} s;")
-    print(f"optimizer / evaluation: {optimizer / evaluation:.1%} (goal < 10%)")
-    print(f"whole run: 1 worker {serial:.1f} s, 2 workers {parallel:.1f} s, speed-up {serial / parallel:.2f}")
-    print(f"1 and 2 workers gave identical Pareto sets: {same}")
+    print(f"optimizer per BO proposal: {optimizer:.3f} s (in the main process, one per repetition and round)")
+    print(f"whole run: 1 worker {one:.1f} s, 2 workers {two:.1f} s, speed-up {one / two:.2f}")
+    print(f"1 and 2 workers gave identical evaluations: {same}")
 
 
 if __name__ == "__main__":
