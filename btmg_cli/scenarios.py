@@ -275,10 +275,12 @@ _EPISODE_DURATION = _Range(0.0, 600.0, low_open=True, unit="s")
 _INSERTION_DEPTH = _Range(0.0, 0.09, low_open=True, unit="m")
 _COUNT = _Range(1, None, integer=True)
 _SIGMA = _Range(0.0, 0.05, unit="m")
-_TRUNCATION = _Range(0.0, 10.0, low_open=True, unit="sigmas")
-_WEIGHT = _Range(0.0, None)
+_TRUNCATION = _Range(0.5, 10.0, unit="sigmas")  # below half a sigma the rejection sampler crawls
+_WEIGHT = _Range(0.0, 1e6)  # large enough for any scaling, small enough that sums stay finite
 _PROBABILITY = _Range(0.0, 1.0, low_open=True, high_open=True)
-_RATE = _Range(0.0, None, low_open=True, unit="Hz")
+_RATE = _Range(1.0, 100000.0, unit="Hz")
+_PHYSICS_RATE = _Range(100.0, 100000.0, unit="Hz")  # slower steps than 10 ms make every engine diverge
+MAX_FILE_BYTES = 1 << 20
 _START_CONFIGURATION = _Range(*START_CONFIGURATION_RANGE, integer=True)
 
 _RANDOMIZATION_KEYS = tuple(f.name for f in dataclasses.fields(Randomization))
@@ -415,6 +417,12 @@ def _parse_scenario(
     randomization = _parse_randomization(check, name, table)
     objectives = _parse_objectives(check, name, table)
     timing = _parse_timing(check, name, table)
+    if episode_duration * timing.tree_rate < 1.0 - 1e-9:
+        raise check.wrong(
+            _dotted(name, "episode_duration"),
+            f"at least one tree period (1 / tree_rate = {_fmt(1.0 / timing.tree_rate)} s)",
+            episode_duration,
+        )
     learning = _parse_learning(check, name, table, specs)
 
     return Scenario(
@@ -568,7 +576,8 @@ def _parse_learning(check: _Checker, name: str, table: dict[str, Any], specs: tu
 
 def _parse_timing(check: _Checker, name: str, table: dict[str, Any]) -> Timing:
     path, given = check.open_section(table, name, "timing", _TIMING_KEYS)
-    rates = check.numbers(given, _TIMING_KEYS, _RATE, path, Timing())
+    rates = check.numbers(given, _TIMING_KEYS[1:], _RATE, path, Timing())
+    rates["physics_rate"] = check.number(given, "physics_rate", _PHYSICS_RATE, *path, default=Timing().physics_rate)
     physics, controller, tree = (rates[key] for key in _TIMING_KEYS)
     if _integer_ratio(physics, controller) is None:
         raise check.fail(
@@ -613,6 +622,8 @@ def load_scenarios(
         raise ScenarioError(f"{source}: expected a file, found a directory") from None
     except OSError as exc:
         raise ScenarioError(f"{source}: cannot read file: {exc.strerror or exc}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ScenarioError(f"{source}: {len(raw)} bytes; expected a scenario file of at most {MAX_FILE_BYTES} bytes")
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -621,6 +632,10 @@ def load_scenarios(
         document = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(_syntax_error_message(source, exc)) from None
+    except RecursionError:
+        raise ScenarioError(f"{source}: arrays or tables nested too deeply to read; expected a scenario file") from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise ScenarioError(f"{source}: cannot read a value ({exc}); expected numbers of ordinary size") from None
 
     if not document:
         raise ScenarioError(f"{source}: expected at least one scenario table (e.g. [baseline]), found none")

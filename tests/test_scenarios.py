@@ -367,19 +367,23 @@ def test_parameter_bounds_are_inclusive(tmp_path: Path) -> None:
             "randomization",
             "box_offset_truncation = 0",
             "randomization.box_offset_truncation",
-            "a number in (0, 10]",
+            "a number in [0.5, 10] sigmas",
         ),
         (
             "randomization",
             "box_offset_truncation = 10.5",
             "randomization.box_offset_truncation",
-            "a number in (0, 10]",
+            "a number in [0.5, 10] sigmas",
         ),
-        ("objectives", "force_weight = -1.0", "objectives.force_weight", "a number >= 0, got -1.0"),
-        ("objectives", "success_weight = inf", "objectives.success_weight", "a number >= 0"),
-        ("objectives", "box_distance_weight = nan", "objectives.box_distance_weight", "a number >= 0"),
-        ("timing", "physics_rate = 0.0", "timing.physics_rate", "a number > 0 Hz, got 0.0"),
-        ("timing", "tree_rate = -10.0", "timing.tree_rate", "a number > 0 Hz"),
+        ("objectives", "force_weight = -1.0", "objectives.force_weight", "a number in [0, 1e+06], got -1.0"),
+        ("objectives", "success_weight = inf", "objectives.success_weight", "a number in [0, 1e+06]"),
+        ("objectives", "force_weight = 1e308", "objectives.force_weight", "a number in [0, 1e+06]"),
+        ("objectives", "box_distance_weight = nan", "objectives.box_distance_weight", "a number in [0, 1e+06]"),
+        ("randomization", "box_offset_truncation = 5e-324", "randomization.box_offset_truncation", "a number in [0.5"),
+        ("timing", "physics_rate = 0.0", "timing.physics_rate", "a number in [100, 100000] Hz, got 0.0"),
+        ("timing", "physics_rate = 1e300", "timing.physics_rate", "a number in [100, 100000] Hz"),
+        ("timing", "physics_rate = 10.0", "timing.physics_rate", "a number in [100, 100000] Hz"),
+        ("timing", "tree_rate = -10.0", "timing.tree_rate", "a number in [1, 100000] Hz"),
     ],
 )
 def test_out_of_range_value(tmp_path: Path, table: str, line: str, dotted: str, expectation: str) -> None:
@@ -691,3 +695,21 @@ def test_bad_scenes_recoveries_and_learn_lists_name_the_key(tmp_path: Path, line
     error = recovery_error(tmp_path, MINIMAL + lines + "\n")
     assert error.startswith(f"{FILE}: ") and message in error, error
     assert "\n" not in error
+
+
+@pytest.mark.parametrize(
+    ("text", "fragment"),
+    [
+        ("x = " + "9" * 5000 + "\n", "cannot read a value"),
+        ("x = " + "[" * 3000 + "]" * 3000 + "\n", "nested too deeply"),
+        ("# " + "a" * (2 << 20) + "\n", "expected a scenario file of at most"),
+    ],
+)
+def test_files_no_parser_should_swallow_fail_in_one_line(tmp_path: Path, text: str, fragment: str) -> None:
+    message = error_of(tmp_path, MINIMAL + text)
+    assert message.startswith(f"{FILE}: ") and fragment in message and "\n" not in message
+
+
+def test_an_episode_shorter_than_one_tree_period_is_refused(tmp_path: Path) -> None:
+    message = error_of(tmp_path, replace_line(MINIMAL, "episode_duration", "episode_duration = 0.01"))
+    assert f"{FILE}: baseline.episode_duration: expected at least one tree period (1 / tree_rate = 0.1 s)" in message
