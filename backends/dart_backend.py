@@ -341,6 +341,7 @@ class DartBackend(RobotBackend):
     # ------------------------------------------------------------------ stepping
 
     def advance(self, joint_torques: np.ndarray, physics_steps: int) -> None:
+        self.check_finite()
         self.replay(joint_torques, physics_steps)
         if self._dual:
             self._refresh_states()

@@ -36,10 +36,12 @@ Dual-arm scene (scene.gripper set):
 
 from __future__ import annotations
 
+import collections
+
 import mujoco
 import numpy as np
 
-from backends.robot_interface import Pose, RobotBackend, rotation_to_quaternion
+from backends.robot_interface import Pose, RobotBackend, SimulationDiverged, rotation_to_quaternion
 from backends.robot_model import peg_inertia, urdf_with_gripper
 from backends.scene import EpisodeSetup, SceneDescription
 
@@ -56,6 +58,13 @@ IMPRATIO = 100.0
 LIMIT_SOLREF = (0.002, 1.0)  # finger end stops: stiff, so the opening force does not push through them
 NOSLIP_ITERATIONS = 0  # the noslip post-pass (removes creep) doubles the step cost; impratio 100 holds grasps as well
 ARM_PREFIXES = ("", "helper_")
+# MuJoCo's alarms that it reset its data (bad position, velocity or acceleration): a divergence
+_BAD = mujoco.mjtWarning
+DIVERGENCE_WARNINGS = tuple(int(w) for w in (_BAD.mjWARN_BADQPOS, _BAD.mjWARN_BADQVEL, _BAD.mjWARN_BADQACC))
+# MuJoCo's warnings come here, not to stdout and a MUJOCO_LOG.TXT where the user stands: the
+# divergence they announce is reported by the episode instead
+ENGINE_WARNINGS: collections.deque[str] = collections.deque(maxlen=20)
+mujoco.set_mju_user_warning(ENGINE_WARNINGS.append)
 
 
 class MujocoBackend(RobotBackend):
@@ -145,7 +154,13 @@ class MujocoBackend(RobotBackend):
         self._refresh_state()
 
     def advance(self, joint_torques: np.ndarray, physics_steps: int) -> None:
+        self.check_finite()
         self.replay(joint_torques, physics_steps)
+        warnings = self.data.warning
+        for kind in DIVERGENCE_WARNINGS:
+            if warnings[kind].number:
+                last = ENGINE_WARNINGS[-1].strip() if ENGINE_WARNINGS else "a bad value in the state"
+                raise SimulationDiverged(f"MuJoCo reset its state: {last}")
         self._refresh_state()
 
     def replay(self, joint_torques: np.ndarray, physics_steps: int) -> None:

@@ -24,6 +24,7 @@ is a method, called at the tree rate.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
@@ -87,6 +88,12 @@ class Pose:
     quaternion: np.ndarray
 
 
+class SimulationDiverged(RuntimeError):
+    """`advance` found the engine's state no longer a simulation: non-finite values, or the
+    engine's own alarm (MuJoCo resets its data on a bad acceleration). The episode ends there;
+    `reset` makes the backend usable again."""
+
+
 class RobotBackend(ABC):
     """A physics engine seen through the robot interface. Holds no skill logic."""
 
@@ -120,7 +127,17 @@ class RobotBackend(ABC):
 
     @abstractmethod
     def advance(self, joint_torques: np.ndarray, physics_steps: int) -> None:
-        """Hold `joint_torques` (N m, shape (arms, 7) or (7,)) for `physics_steps` steps, then refresh the states."""
+        """Hold `joint_torques` (N m, shape (arms, 7) or (7,)) for `physics_steps` steps, then refresh the states.
+
+        Raises SimulationDiverged instead of stepping a state that is not finite (some engines
+        slow to seconds per step on one) or when the engine reports that it diverged.
+        """
+
+    def check_finite(self) -> None:
+        """SimulationDiverged if any arm's state holds NaN or infinity (one sum per arm, no allocation)."""
+        for arm, state in enumerate(self.states):
+            if not math.isfinite(state.buffer.sum()):
+                raise SimulationDiverged(f"non-finite state of arm {arm} at t = {self.time:.3f} s")
 
     @abstractmethod
     def replay(self, joint_torques: np.ndarray, physics_steps: int) -> None:

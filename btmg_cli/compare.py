@@ -28,7 +28,7 @@ class EngineSummary:
     episodes: int
     success_rate: float
     median_time_to_success: float | None  # s, over the successful episodes
-    mean_insertion_depth: float  # m
+    mean_insertion_depth: float | None  # m, over the episodes that have one
     mean_contact_force: float  # N, time average of |Fx|+|Fy|+|Fz|
     max_contact_force: float  # N
     mean_insertion_reward: float
@@ -90,6 +90,12 @@ class Comparison:
         }
 
 
+def _mean_of_known(values) -> float | None:
+    """The mean of the values that exist (a diverged episode has no final depth)."""
+    known = [v for v in values if v is not None]
+    return statistics.fmean(known) if known else None
+
+
 def summarize(backend: str, results: list[EpisodeResult], wall_time: float) -> EngineSummary:
     successes = [r for r in results if r.success]
     simulated = sum(r.simulated_time for r in results)
@@ -101,7 +107,7 @@ def summarize(backend: str, results: list[EpisodeResult], wall_time: float) -> E
         median_time_to_success=(
             statistics.median(r.time_to_success for r in successes) if successes else None
         ),
-        mean_insertion_depth=statistics.fmean(r.insertion_depth for r in results),
+        mean_insertion_depth=_mean_of_known(r.insertion_depth for r in results),
         mean_contact_force=sum(r.contact_force_integral for r in results) / simulated,
         max_contact_force=max(r.max_contact_force for r in results),
         mean_insertion_reward=statistics.fmean(r.insertion_reward for r in results),

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from backends import make_backend
-from backends.robot_interface import RobotBackend
+from backends.robot_interface import RobotBackend, SimulationDiverged
 from backends.scene import SCENES, EpisodeSetup, SceneDescription
 from btmg_cli.scenarios import Scenario
 from recovery import RECOVERIES
@@ -151,15 +151,21 @@ class EpisodeRunner:
         status = Status.RUNNING
         time_to_success: float | None = None
         failure: str | None = None
-        for _ in range(ticks):
+        diverged_at: float | None = None
+        for tick in range(ticks):
             if status is Status.RUNNING:
                 status = tree.tick()
                 if status is Status.SUCCESS:
                     time_to_success = robot.time
-            for _ in range(periods):
-                for step in steps:
-                    step()
-                advance(torques, substeps)
+            try:
+                for _ in range(periods):
+                    for step in steps:
+                        step()
+                    advance(torques, substeps)
+            except SimulationDiverged as error:  # the loop's clock: an engine that reset itself lost its own
+                diverged_at = tick * timing.tree_dt
+                failure = f"simulation diverged at t = {diverged_at:.2f} s ({error})"
+                break
             if not all(np.isfinite(s.buffer).all() for s in robot.states) or any(
                 np.linalg.norm(s.tcp_position) > DIVERGED_DISTANCE for s in robot.states
             ):
@@ -181,6 +187,6 @@ class EpisodeRunner:
             recoveries_run=[node.name for node in walk(tree.root) if node.name in self.recovery_labels and node.ticks],
             failure_reason=failure,
             tree_status=status.name,
-            simulated_time=robot.time,
+            simulated_time=robot.time if diverged_at is None else diverged_at,
             measurements=task.results(robot),
         )

@@ -134,7 +134,7 @@ def results_table(results: list[EpisodeResult]) -> Table:
             f"{r.box_offset[0] * 1000:+.1f},{r.box_offset[1] * 1000:+.1f}",
             "[green]yes[/]" if r.success else "[red]no[/]",
             "-" if r.time_to_success is None else f"{r.time_to_success:.1f}",
-            f"{r.insertion_depth * 1000:.1f}",
+            "-" if r.insertion_depth is None else f"{r.insertion_depth * 1000:.1f}",
             f"{r.contact_force_integral:.1f}",
             f"{r.commanded_force_integral:.1f}",
             f"{r.insertion_reward:.1f}",

@@ -68,6 +68,10 @@ def draw_setup(randomization: Randomization, seed: int) -> EpisodeSetup:
     return EpisodeSetup(box_offset=(offset[0], offset[1]), start_configuration=start)
 
 
+def finite_or_none(value: Any) -> Any:
+    return None if isinstance(value, float) and not math.isfinite(value) else value
+
+
 class PegInsertionTask(Task):
     """The peg in the hole: measured on the free or welded peg's tip, against the real box."""
 
@@ -129,7 +133,8 @@ class PegInsertionTask(Task):
         return -self.weights.force_weight * (self.contact_force_integral + self.recovery_force_integral)
 
     def results(self, robot: RobotBackend) -> dict[str, Any]:
-        return {
+        """JSON-ready: a value that does not exist (no tick measured, a diverged state) is None."""
+        values = {
             "box_offset": self.setup.box_offset,
             "start_configuration": self.setup.start_configuration,
             "insertion_depth": insertion_depth(robot),  # m below the box top at the end (negative: above)
@@ -142,6 +147,7 @@ class PegInsertionTask(Task):
             "insertion_reward": self.insertion_reward,
             "force_objective": self.force_objective,
         }
+        return {name: finite_or_none(value) for name, value in values.items()}
 
     def failure(self, robot: RobotBackend, tree_failed: bool) -> str:
         if tree_failed:

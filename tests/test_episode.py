@@ -1,12 +1,16 @@
-"""Episodes on MuJoCo: the baseline inserts, doing nothing does not, and seeds reproduce exactly."""
+"""Episodes: the baseline inserts, doing nothing does not, seeds reproduce exactly, and a simulation
+that blows up ends its episode with that reason on every engine."""
 
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import numpy as np
+import pytest
 
-from btmg_cli.episode import draw_setup
+from backends import BACKENDS
+from btmg_cli.episode import EpisodeRunner, draw_setup
 
 
 def test_default_parameters_insert_the_peg(mujoco_runner, baseline):
@@ -57,3 +61,22 @@ def test_default_parameters_insert_in_at_least_four_of_the_first_five_seeds(mujo
     assert sum(r.success for r in results) >= 4, [r.failure_reason for r in results]
     # different seeds really are different episodes
     assert len({(r.box_offset, r.start_configuration) for r in results}) == 5
+
+
+@pytest.mark.parametrize("backend", sorted(BACKENDS))
+def test_a_nan_in_the_state_ends_the_episode_as_diverged_and_the_next_one_runs(baseline, backend, tmp_path, monkeypatch):  # noqa: E501
+    """The test hook is the robot interface's own set_arm_state: a NaN velocity at t = 0.5 s."""
+    monkeypatch.chdir(tmp_path)  # MuJoCo would write MUJOCO_LOG.TXT here
+    short = dataclasses.replace(baseline, episode_duration=1.5)
+    runner = EpisodeRunner(short, backend)
+
+    def inject(robot):
+        if abs(robot.time - 0.5) < 1e-6:
+            robot.set_arm_state(robot.states[0].q.copy(), np.full(7, np.nan))
+
+    diverged = runner.run(0, after_tick=inject)
+    assert not diverged.success and diverged.failure_reason.startswith("simulation diverged at t = 0.50 s")
+    assert diverged.simulated_time == pytest.approx(0.5)
+    json.dumps(diverged.to_json(), allow_nan=False)  # strict JSON: nothing NaN or infinite
+    assert runner.run(0).to_json() == EpisodeRunner(short, backend).run(0).to_json()  # the next one is clean
+    assert not list(tmp_path.iterdir())
