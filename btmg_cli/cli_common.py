@@ -26,9 +26,23 @@ ScenariosOption = Annotated[
 
 
 def fail(message: str) -> NoReturn:
-    """Report bad input in one line and exit with code 2."""
-    errors.print(f"error: {message}", markup=False, highlight=False, soft_wrap=True)
+    """Report bad input in one line and exit with code 2 (a newline in a quoted value is shown as \\n)."""
+    one_line = message.replace("\r", "\\r").replace("\n", "\\n")
+    errors.print(f"error: {one_line}", markup=False, highlight=False, soft_wrap=True)
     raise typer.Exit(code=2)
+
+
+def check_output_folder(path: Path, option: str) -> None:
+    """Before any work: `path` is, or can be made, a folder this process can write into."""
+    if path.exists() and not path.is_dir():
+        fail(f"{option} {path}: is a file; expected a folder for the results")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".btmg-write-check"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as error:
+        fail(f"{option} {path}: cannot write there ({error.strerror or error}); expected a writable folder")
 
 
 def load_scenario(path: Path, name: str, overrides: list[str]) -> Scenario:

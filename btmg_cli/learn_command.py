@@ -17,12 +17,21 @@ from btmg_cli.cli_common import (
     BUNDLED_SCENARIOS,
     ScenariosOption,
     check_backend,
+    check_output_folder,
     console,
+    errors,
     fail,
     load_scenario,
 )
 from btmg_cli.executors import make_executor
-from btmg_cli.learning import LearnConfig, Learner, RunFolder, default_initial
+from btmg_cli.learning import (
+    CheckpointError,
+    LearnConfig,
+    Learner,
+    RunFolder,
+    default_initial,
+    evaluation_check,
+)
 from btmg_cli.scenarios import OPTIMIZERS, ScenarioError
 from btmg_cli.success_rates import format_rate
 from skills.parameters import ParameterSpec
@@ -116,16 +125,22 @@ def learn_command(
             fail(f"--resume: {folder.config} not found; expected the folder of an earlier btmg learn run")
         try:
             config = folder.read_config()
-        except (ValueError, TypeError, KeyError) as error:
-            fail(f"{folder.config}: not a btmg learn configuration ({error})")
+        except (OSError, CheckpointError) as error:
+            fail(str(error))
         if scenario != config.scenario:
             fail(f"--resume: {folder.config} is a run of scenario {config.scenario}, not {scenario}")
         if param:
             fail("--resume: --param cannot change a run's parameters; start a new run with another --out")
         config = resumed_config(config, given, folder)
         chosen = load_scenario(Path(config.scenarios_file), config.scenario, [])
+        if set(config.parameters) != set(chosen.parameters):
+            expected = ", ".join(chosen.parameters)
+            fail(f"{folder.config}: parameters: expected those of scenario {chosen.name}: {expected}")
         chosen = chosen.with_parameters(config.parameters)
-        done = len(RunFolder.read(folder.evaluations))
+        try:
+            done = len(RunFolder.read(folder.evaluations, evaluation_check(config), warning))
+        except CheckpointError as error:
+            fail(str(error))
         console.print(f"resuming [bold]{out}[/]: {done} evaluations done")
     else:
         chosen = load_scenario(scenarios, scenario, param or [])
@@ -158,6 +173,7 @@ def learn_command(
         folder = RunFolder(out)
         if folder.evaluations.exists():
             fail(f"--out {out}: holds an earlier run; pass --resume to continue it or choose another folder")
+        check_output_folder(out, "--out")
         folder.write_config(config)
         console.print(f"learning [bold]{chosen.name}[/] on {config.backend}; results in [bold]{out}[/]")
     console.print(config.plan(), markup=False, highlight=False)
@@ -190,7 +206,10 @@ def learn_command(
                     f" {state['most']}/{config.evals}",
                 )
 
-            learner = Learner(config, chosen, specs, folder, executor, on_record)
+            try:
+                learner = Learner(config, chosen, specs, folder, executor, on_record, warn=warning)
+            except CheckpointError as error:
+                fail(str(error))
             for record in learner.records:
                 on_record(record)
             pareto = learner.run()
@@ -225,6 +244,10 @@ def resumed_config(config: LearnConfig, given: dict[str, Any], folder: RunFolder
     folder.write_config(config)
     console.print("extending the run: " + ", ".join(f"{k} {stored[k]} -> {v}" for k, v in extended.items()))
     return config
+
+
+def warning(message: str) -> None:
+    errors.print(f"warning: {message}", markup=False, highlight=False, soft_wrap=True)
 
 
 def check_config(config: LearnConfig) -> None:

@@ -22,7 +22,9 @@ Files in the run folder (JSON, readable by any tool):
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 import os
 import platform
 import time
@@ -56,6 +58,16 @@ BEST_RULE_WITHOUT_HELD_OUT = (
     "no held-out episodes (--held-out 0): highest 95% Wilson lower bound of the learning insert rate,"
     " then the lowest force cost"
 )
+
+
+class CheckpointError(ValueError):
+    """A run folder's file is not what btmg learn wrote: the message names the file, line and key."""
+
+
+def _expect(source: str, data: dict[str, Any], names: tuple[str, ...], kind: type) -> None:
+    for name in names:
+        if not isinstance(data[name], kind):
+            raise CheckpointError(f"{source}: {name}: expected a {kind.__name__}, got {data[name]!r}")
 
 
 def derived_seed(seed: int, *key: int) -> int:
@@ -100,7 +112,40 @@ class LearnConfig:
         return asdict(self)
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> LearnConfig:
+    def from_json(cls, data: Any, source: str = "config.json") -> LearnConfig:
+        """A configuration as written by btmg learn; CheckpointError naming the key otherwise."""
+        if not isinstance(data, dict):
+            raise CheckpointError(f"{source}: expected a JSON object of learning settings")
+        names = [f.name for f in dataclasses.fields(cls)]
+        for name in names:
+            if name not in data:
+                raise CheckpointError(f"{source}: {name}: missing; expected the settings btmg learn wrote")
+        for name in data:
+            if name not in names:
+                raise CheckpointError(f"{source}: {name}: unknown key; expected only {', '.join(names)}")
+        _expect(source, data, ("scenario", "scenarios_file", "backend", "optimizer", "success_rule"), str)
+        _expect(source, data, ("common_seeds", "start_from_hand_set"), bool)
+        for name, low in (("iterations", 1), ("initial", 1), ("evals", 1), ("repetitions", 1), ("held_out", 0),
+                          ("min_inserts", 1), ("seed", 0)):  # fmt: skip
+            value = data[name]
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise CheckpointError(f"{source}: {name}: expected an integer >= {low}, got {value!r}")
+        if data["optimizer"] not in PROPOSERS:
+            expected = ", ".join(PROPOSERS)
+            raise CheckpointError(f"{source}: optimizer: expected one of {expected}, got {data['optimizer']!r}")
+        if data["initial"] > data["iterations"] or data["min_inserts"] > data["evals"]:
+            raise CheckpointError(f"{source}: initial and min_inserts: expected at most iterations and evals")
+        target = data["success_target"]
+        if isinstance(target, bool) or not isinstance(target, int | float) or not 0.0 < target < 1.0:
+            raise CheckpointError(f"{source}: success_target: expected a number in (0, 1), got {target!r}")
+        parameters = data["parameters"]
+        if not isinstance(parameters, dict) or not all(
+            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in parameters.values()
+        ):
+            raise CheckpointError(f"{source}: parameters: expected a table of finite numbers")
+        learnable = data["learnable"]
+        if not isinstance(learnable, list) or not learnable or any(name not in parameters for name in learnable):
+            raise CheckpointError(f"{source}: learnable: expected a non-empty list of names from parameters")
         return cls(**data)
 
     def episode_seeds(self, repetition: int, iteration: int) -> list[int]:
@@ -177,7 +222,11 @@ class RunFolder:
         os.replace(temporary, self.config)
 
     def read_config(self) -> LearnConfig:
-        return LearnConfig.from_json(json.loads(self.config.read_text()))
+        try:
+            data = json.loads(self.config.read_bytes().decode("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as error:
+            raise CheckpointError(f"{self.config}: not a JSON file ({error})") from None
+        return LearnConfig.from_json(data, str(self.config))
 
     @staticmethod
     def append(path: Path, record: dict[str, Any]) -> None:
@@ -187,24 +236,111 @@ class RunFolder:
             os.fsync(stream.fileno())
 
     @staticmethod
-    def read(path: Path) -> list[dict[str, Any]]:
-        """Complete records; a line cut short by a kill is dropped (and removed from the file)."""
+    def read(
+        path: Path,
+        check: Callable[[Any, str], None] = lambda record, where: None,
+        warn: Callable[[str], None] = lambda message: None,
+    ) -> list[dict[str, Any]]:
+        """Every record, each passed to `check` (which raises CheckpointError naming the line).
+
+        Only a last line without its newline, the signature of a kill, is dropped (and removed
+        from the file, with a warning); anything else that is not a record is an error, so a
+        resume never silently recomputes or mislabels work.
+        """
         if not path.exists():
             return []
-        text = path.read_text()
+        raw = path.read_bytes()
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as error:
+            line = raw[: error.start].count(b"\n") + 1
+            raise CheckpointError(f"{path}: line {line}: not UTF-8 text; expected one JSON record per line") from None
+        lines = text.splitlines(keepends=True)
         records, kept = [], 0
-        for line in text.splitlines(keepends=True):
-            if not line.endswith("\n"):
+        for number, line in enumerate(lines, 1):
+            if number == len(lines) and not line.endswith("\n"):
+                warn(f"{path}: line {number} was cut short (an interrupted write); dropped, it will be redone")
                 break
             try:
-                records.append(json.loads(line))
-            except json.JSONDecodeError:
-                break
-            kept += len(line)
-        if kept != len(text):
-            with path.open("r+") as stream:
+                record = json.loads(line)
+            except json.JSONDecodeError as error:
+                raise CheckpointError(f"{path}: line {number}: not a JSON record ({error.msg})") from None
+            check(record, f"{path}: line {number}")
+            records.append(record)
+            kept += len(line.encode("utf-8"))
+        if kept != len(raw):
+            with path.open("r+b") as stream:
                 stream.truncate(kept)
         return records
+
+
+def _number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _index(value: Any, limit: int) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and 0 <= value < limit
+
+
+def _check_episodes(episodes: Any, where: str, config: LearnConfig, count: int | None) -> None:
+    if not isinstance(episodes, list) or (count is not None and len(episodes) != count) or not episodes:
+        expected = "a non-empty list" if count is None else f"a list of {count}"
+        raise CheckpointError(f"{where}: episodes: expected {expected} episode results")
+    for episode in episodes:
+        if not isinstance(episode, dict) or not all(key in episode for key in ("seed", "success", "force_objective")):
+            raise CheckpointError(f"{where}: episodes: expected episode results with seed, success, force_objective")
+        if episode.get("scenario") != config.scenario or episode.get("backend") != config.backend:
+            raise CheckpointError(
+                f"{where}: episodes of {episode.get('scenario')!r} on {episode.get('backend')!r}; config.json"
+                f" says {config.scenario!r} on {config.backend!r}"
+            )
+
+
+def evaluation_check(config: LearnConfig) -> Callable[[Any, str], None]:
+    """What a line of evaluations.jsonl must hold, for this run's settings; duplicates too."""
+    seen: set[tuple[int, int]] = set()
+    numbers = ("insertion_reward", "force_objective", "force_cost")
+
+    def check(record: Any, where: str) -> None:
+        if not isinstance(record, dict):
+            raise CheckpointError(f"{where}: expected a JSON object (one evaluated parameter set)")
+        for key in ("repetition", "iteration", "parameters", "successes", "successful", "episodes", *numbers):
+            if key not in record:
+                raise CheckpointError(f"{where}: {key}: missing; expected a record btmg learn wrote")
+        if not _index(record["repetition"], config.repetitions) or not _index(record["iteration"], config.iterations):
+            raise CheckpointError(
+                f"{where}: repetition, iteration: expected indices below {config.repetitions} and"
+                f" {config.iterations}, got {record['repetition']!r}, {record['iteration']!r}"
+            )
+        parameters = record["parameters"]
+        if not isinstance(parameters, dict) or set(parameters) != set(config.parameters):
+            raise CheckpointError(f"{where}: parameters: expected values of {', '.join(config.parameters)}")
+        for key, value in [*parameters.items(), *((key, record[key]) for key in numbers)]:
+            if not _number(value):
+                raise CheckpointError(f"{where}: {key}: expected a finite number, got {value!r}")
+        if not _index(record["successes"], config.evals + 1) or not isinstance(record["successful"], bool):
+            raise CheckpointError(
+                f"{where}: successes, successful: expected a count of at most {config.evals} and a boolean"
+            )
+        _check_episodes(record["episodes"], where, config, config.evals)
+        key = (record["repetition"], record["iteration"])
+        if key in seen:
+            raise CheckpointError(f"{where}: repetition {key[0]}, iteration {key[1]} a second time")
+        seen.add(key)
+
+    return check
+
+
+def held_out_check(config: LearnConfig) -> Callable[[Any, str], None]:
+    def check(record: Any, where: str) -> None:
+        if not isinstance(record, dict) or not all(
+            isinstance(record.get(key), int) and not isinstance(record.get(key), bool)
+            for key in ("repetition", "iteration", "first_seed_index")
+        ):
+            raise CheckpointError(f"{where}: expected a held-out record: repetition, iteration, first_seed_index")
+        _check_episodes(record.get("episodes"), where, config, None)
+
+    return check
 
 
 PolicyKey = tuple[int, int]  # (repetition, iteration)
@@ -221,8 +357,11 @@ class Learner:
         folder: RunFolder,
         executor: EpisodeExecutor,
         on_record: Callable[[dict[str, Any]], None] = lambda record: None,
+        warn: Callable[[str], None] = lambda message: None,
     ) -> None:
+        """Reads the checkpoint: CheckpointError (one line, naming file and line) if it is not sound."""
         self.config = config
+        self.warn = warn
         self.scenario = scenario
         self.specs = tuple(spec for spec in specs if spec.name in config.learnable)
         self.folder = folder
@@ -231,7 +370,9 @@ class Learner:
         self.proposer = PROPOSERS[config.optimizer](
             self.specs, config.reference_point(scenario), config.success_target
         )
-        self.records = RunFolder.read(folder.evaluations)
+        self.records = RunFolder.read(folder.evaluations, evaluation_check(config), warn)
+        for repetition in range(config.repetitions):
+            self.repetition_records(repetition)
         self.optimizer_seconds: list[float] = []
 
     # ------------------------------------------------------------------ learning
@@ -244,7 +385,10 @@ class Learner:
     def repetition_records(self, repetition: int) -> list[dict[str, Any]]:
         done = [r for r in self.records if r["repetition"] == repetition]
         if [r["iteration"] for r in done] != list(range(len(done))):
-            raise ValueError(f"{self.folder.evaluations}: repetition {repetition} has gaps in its iterations")
+            raise CheckpointError(
+                f"{self.folder.evaluations}: repetition {repetition}: iterations {[r['iteration'] for r in done]};"
+                " expected 0, 1, 2, ... in order (a line is missing or out of place)"
+            )
         return done
 
     def learn_repetitions(self) -> None:
@@ -373,7 +517,7 @@ class Learner:
         entrants = {(r["repetition"], r["iteration"]): r["parameters"] for r in self.entrants()}
         entrants[HAND_SET] = self.config.parameters
         cache: dict[PolicyKey, list[dict[str, Any]]] = {}
-        for line in RunFolder.read(self.folder.held_out):
+        for line in RunFolder.read(self.folder.held_out, held_out_check(self.config), self.warn):
             key = (line["repetition"], line["iteration"])
             if line["first_seed_index"] == len(cache.get(key, [])):
                 cache.setdefault(key, []).extend(line["episodes"])

@@ -21,6 +21,7 @@ from btmg_cli.cli_common import (
     BUNDLED_SCENARIOS,
     ScenariosOption,
     check_backend,
+    check_output_folder,
     console,
     errors,
     fail,
@@ -184,6 +185,8 @@ def compare_backends(
     if unknown or not names:
         fail(f"--backends {backends}: expected a comma-separated subset of {', '.join(sorted(BACKENDS))}")
     seeds = list(range(seed, seed + episodes))
+    if out is not None:
+        check_output_folder(out, "--out")
     if not as_json:
         console.print(
             f"[bold]{chosen.name}[/]: {len(seeds)} episodes per engine, seeds {seeds[0]}..{seeds[-1]}"

@@ -403,3 +403,49 @@ def test_repetitions_run_together_and_each_is_the_run_of_it_alone(reference_run,
     assert order == [0, 0, 0, 1, 1, 1, 0, 1, 0, 1]  # both initial designs, then the repetitions take turns
     alone, _ = results(reference)
     assert [r for r in runs["1"] if r["repetition"] == 0] == alone
+
+
+def corrupted_copy(reference: Path, tmp_path: Path, edit) -> Path:
+    out = tmp_path / "edited"
+    out.mkdir()
+    for name in ("config.json", "evaluations.jsonl"):
+        (out / name).write_bytes((reference / name).read_bytes())
+    edit(out)
+    return out
+
+
+def replace_line(out: Path, index: int, text: bytes) -> None:
+    lines = (out / "evaluations.jsonl").read_bytes().splitlines(keepends=True)
+    lines[index] = text
+    (out / "evaluations.jsonl").write_bytes(b"".join(lines))
+
+
+def edit_config(out: Path, **changes) -> None:
+    config = json.loads((out / "config.json").read_text()) | changes
+    (out / "config.json").write_text(json.dumps(config))
+
+
+@pytest.mark.parametrize(
+    ("edit", "fragment"),
+    [
+        (lambda out: replace_line(out, 1, b"\xff\xfe garbage\n"), "evaluations.jsonl: line 2: not UTF-8 text"),
+        (lambda out: replace_line(out, 1, b"{}\n"), "evaluations.jsonl: line 2: repetition: missing"),
+        (lambda out: replace_line(out, 1, b"[1, 2]\n"), "evaluations.jsonl: line 2: expected a JSON object"),
+        (lambda out: replace_line(out, 1, b"garbage\n"), "evaluations.jsonl: line 2: not a JSON record"),
+        (lambda out: replace_line(out, 2, (out / "evaluations.jsonl").read_bytes().splitlines(keepends=True)[1]),
+         "evaluations.jsonl: line 3: repetition 0, iteration 1 a second time"),
+        (lambda out: edit_config(out, optimizer="cma"), "config.json: optimizer: expected one of bo"),
+        (lambda out: edit_config(out, iterations="4"), "config.json: iterations: expected an integer >= 1"),
+        (lambda out: edit_config(out, budget=3), "config.json: budget: unknown key"),
+        (lambda out: edit_config(out, parameters={"force": 8.0}), "config.json: learnable: expected"),
+        (lambda out: edit_config(out, scenario="static-recovery"), "of scenario static-recovery, not baseline"),
+    ],
+)  # fmt: skip
+def test_a_damaged_run_folder_is_refused_in_one_line_and_left_as_it_was(reference_run, tmp_path, edit, fragment):
+    _, reference = reference_run
+    out = corrupted_copy(reference, tmp_path, edit)
+    before = (out / "evaluations.jsonl").read_bytes()
+    refused = resume(out)
+    assert refused.returncode == 2 and "Traceback" not in refused.stderr, refused.stderr
+    assert fragment in refused.stderr and len(refused.stderr.strip().splitlines()) == 1, refused.stderr
+    assert (out / "evaluations.jsonl").read_bytes() == before
