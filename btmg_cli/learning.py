@@ -144,7 +144,11 @@ class LearnConfig:
         ):
             raise CheckpointError(f"{source}: parameters: expected a table of finite numbers")
         learnable = data["learnable"]
-        if not isinstance(learnable, list) or not learnable or any(name not in parameters for name in learnable):
+        if (
+            not isinstance(learnable, list)
+            or not learnable
+            or any(not isinstance(name, str) or name not in parameters for name in learnable)
+        ):
             raise CheckpointError(f"{source}: learnable: expected a non-empty list of names from parameters")
         return cls(**data)
 
@@ -287,8 +291,15 @@ def _check_episodes(episodes: Any, where: str, config: LearnConfig, count: int |
         expected = "a non-empty list" if count is None else f"a list of {count}"
         raise CheckpointError(f"{where}: episodes: expected {expected} episode results")
     for episode in episodes:
-        if not isinstance(episode, dict) or not all(key in episode for key in ("seed", "success", "force_objective")):
-            raise CheckpointError(f"{where}: episodes: expected episode results with seed, success, force_objective")
+        if (
+            not isinstance(episode, dict)
+            or not isinstance(episode.get("seed"), int)
+            or not isinstance(episode.get("success"), bool)
+            or not all(_number(episode.get(key)) for key in ("force_objective", "insertion_reward"))
+        ):
+            raise CheckpointError(
+                f"{where}: episodes: expected episode results (an integer seed, a boolean success, finite objectives)"
+            )
         if episode.get("scenario") != config.scenario or episode.get("backend") != config.backend:
             raise CheckpointError(
                 f"{where}: episodes of {episode.get('scenario')!r} on {episode.get('backend')!r}; config.json"
