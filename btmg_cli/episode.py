@@ -75,11 +75,12 @@ class EpisodeResult:
             "seed": self.seed,
             "parameters": dict(self.parameters),
             "success": self.success,
-            "time_to_success": self.time_to_success,
+            # engines add the step to the clock, so 3.7 s arrives as 3.6999999999997; a nanosecond is exact enough
+            "time_to_success": None if self.time_to_success is None else round(self.time_to_success, 9),
             "recoveries_run": list(self.recoveries_run),
             "failure_reason": self.failure_reason,
             "tree_status": self.tree_status,
-            "simulated_time": self.simulated_time,
+            "simulated_time": round(self.simulated_time, 9),
         }
         return fields | {
             name: list(value) if isinstance(value, tuple) else value for name, value in self.measurements.items()

@@ -67,7 +67,7 @@ def options(
 @app.command()
 def run(
     scenario: Annotated[str, typer.Argument(help="Scenario name from the scenario file, e.g. baseline.")],
-    backend: Annotated[str, typer.Option(help="Physics engine.")] = DEFAULT_BACKEND,
+    backend: Annotated[str, typer.Option(help=f"Physics engine: {', '.join(sorted(BACKENDS))}.")] = DEFAULT_BACKEND,
     seed: Annotated[int, typer.Option(min=0, help="Seed of the first episode; episode i uses seed + i.")] = 0,
     episodes: Annotated[int, typer.Option(min=1, help="Number of episodes.")] = 1,
     param: Annotated[
@@ -93,6 +93,8 @@ def run(
         except ScenarioError as error:
             fail(str(error))
         chosen = chosen.with_parameters(learned)
+        for where in learned_elsewhere(params, chosen.name, backend):
+            errors.print(f"warning: {params} was learned {where}", markup=False, highlight=False, soft_wrap=True)
     try:
         chosen = chosen.with_parameters(parse_param_overrides(param or [], scenario_specs(chosen)))
     except ScenarioError as error:
@@ -118,8 +120,24 @@ def run(
         "parameters: " + ", ".join(f"{name} = {value:g}" for name, value in chosen.parameters.items())
     )
     if runner.tree is not None:
+        last = results[-1].seed
+        console.print(f"tree of the last episode (seed {last}):" if len(results) > 1 else f"tree (seed {last}):")
         console.print(render(runner.tree.root, show_ticks=True))
     print_results(results)
+
+
+def learned_elsewhere(path: Path, scenario: str, backend: str) -> list[str]:
+    """What differs between where a pareto.json was learned and where it is replayed."""
+    try:
+        pareto = json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return []
+    found = []
+    for key, here in (("scenario", scenario), ("backend", backend)):
+        there = pareto.get(key)
+        if isinstance(there, str) and there != here:
+            found.append(f"on {key} {there}, and is replayed on {here}")
+    return found
 
 
 def results_table(results: list[EpisodeResult]) -> Table:
@@ -135,7 +153,7 @@ def results_table(results: list[EpisodeResult]) -> Table:
             f"{r.box_offset[0] * 1000:+.1f},{r.box_offset[1] * 1000:+.1f}",
             "[green]yes[/]" if r.success else "[red]no[/]",
             "-" if r.time_to_success is None else f"{r.time_to_success:.1f}",
-            "-" if r.insertion_depth is None else f"{r.insertion_depth * 1000:.1f}",
+            "-" if r.insertion_depth is None else f"{r.insertion_depth * 1000 + 0.0:.1f}".replace("-0.0", "0.0"),
             f"{r.contact_force_integral:.1f}",
             f"{r.commanded_force_integral:.1f}",
             f"{r.insertion_reward:.1f}",

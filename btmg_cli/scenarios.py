@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import difflib
 import json
 import math
 import re
@@ -664,7 +665,9 @@ def get_scenario(scenarios: Mapping[str, Scenario], name: str, source: str) -> S
         pass
     if not scenarios:
         raise ScenarioError(f"{source}: unknown scenario {json.dumps(name)}; none defined")
-    raise ScenarioError(f"{source}: unknown scenario {json.dumps(name)}; expected one of {_names(scenarios)}")
+    close = difflib.get_close_matches(name, list(scenarios), n=1)
+    hint = f"did you mean {close[0]}? " if close else ""
+    raise ScenarioError(f"{source}: unknown scenario {json.dumps(name)}; {hint}expected one of {_names(scenarios)}")
 
 
 def parse_param_overrides(values: Iterable[str], specs: tuple[ParameterSpec, ...]) -> dict[str, float]:

@@ -150,3 +150,9 @@ def test_the_bundled_scenarios_ship_inside_the_package() -> None:
 
     packaged = Path(__file__).resolve().parent.parent / "btmg_cli" / "scenarios.toml"
     assert packaged.read_text() == SCENARIOS_FILE.read_text() and BUNDLED_SCENARIOS.read_text() == packaged.read_text()
+
+
+def test_a_misspelled_scenario_gets_a_suggestion() -> None:
+    result = btmg("run", "basline")
+    assert result.returncode == 2 and "did you mean baseline?" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1

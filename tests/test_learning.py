@@ -449,3 +449,15 @@ def test_a_damaged_run_folder_is_refused_in_one_line_and_left_as_it_was(referenc
     assert refused.returncode == 2 and "Traceback" not in refused.stderr, refused.stderr
     assert fragment in refused.stderr and len(refused.stderr.strip().splitlines()) == 1, refused.stderr
     assert (out / "evaluations.jsonl").read_bytes() == before
+
+
+def test_replaying_on_another_engine_warns_that_the_policy_was_learned_elsewhere(reference_run):
+    scenarios, out = reference_run
+    result = subprocess.run(
+        [sys.executable, "-m", "btmg_cli.main", "run", "baseline", "--scenarios", str(scenarios),
+         "--params", str(out / "pareto.json"), "--backend", "pybullet", "--json"],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert "was learned on backend mujoco, and is replayed on pybullet" in result.stderr
+    assert json.loads(result.stdout)["backend"] == "pybullet"
