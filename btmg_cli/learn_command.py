@@ -317,7 +317,7 @@ def read_learned_parameters(path: Path, pick: str, specs: tuple[ParameterSpec, .
         pareto = json.loads(Path(path).read_text())
     except FileNotFoundError as error:
         raise ScenarioError(f"--params {path}: file not found") from error
-    except (OSError, json.JSONDecodeError) as error:
+    except (OSError, ValueError) as error:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
         raise ScenarioError(f"--params {path}: not a JSON file ({error})") from error
     candidates = pareto.get("policies") if isinstance(pareto, dict) else None
     if not isinstance(candidates, list) or not candidates:

@@ -156,3 +156,11 @@ def test_a_misspelled_scenario_gets_a_suggestion() -> None:
     result = btmg("run", "basline")
     assert result.returncode == 2 and "did you mean baseline?" in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
+
+
+def test_a_params_file_that_is_not_text_fails_in_one_line(tmp_path: Path) -> None:
+    path = tmp_path / "pareto.json"
+    path.write_bytes(b'{"best": 0, "policies": [\xff]}')
+    result = btmg("run", "baseline", "--params", str(path))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert f"--params {path}: not a JSON file" in result.stderr
