@@ -242,14 +242,15 @@ class _Range:
 
     def expectation(self) -> str:
         noun = "an integer" if self.integer else "a number"
+        bound = (lambda x: str(int(x))) if self.integer else _fmt
         if self.low is not None and self.high is not None:
             left = "(" if self.low_open else "["
             right = ")" if self.high_open else "]"
-            text = f"{noun} in {left}{_fmt(self.low)}, {_fmt(self.high)}{right}"
+            text = f"{noun} in {left}{bound(self.low)}, {bound(self.high)}{right}"
         elif self.low is not None:
-            text = f"{noun} {'>' if self.low_open else '>='} {_fmt(self.low)}"
+            text = f"{noun} {'>' if self.low_open else '>='} {bound(self.low)}"
         elif self.high is not None:
-            text = f"{noun} {'<' if self.high_open else '<='} {_fmt(self.high)}"
+            text = f"{noun} {'<' if self.high_open else '<='} {bound(self.high)}"
         else:
             text = noun
         return f"{text} {self.unit}" if self.unit else text
@@ -274,7 +275,7 @@ SINGLE_ARM_SCENE = "single-arm"
 
 _EPISODE_DURATION = _Range(0.0, 600.0, low_open=True, unit="s")
 _INSERTION_DEPTH = _Range(0.0, 0.09, low_open=True, unit="m")
-_COUNT = _Range(1, None, integer=True)
+_COUNT = _Range(1, 1_000_000, integer=True)  # episodes, iterations, repetitions: more is a typo, not a plan
 _SIGMA = _Range(0.0, 0.05, unit="m")
 _TRUNCATION = _Range(0.5, 10.0, unit="sigmas")  # below half a sigma the rejection sampler crawls
 _WEIGHT = _Range(0.0, 1e6)  # large enough for any scaling, small enough that sums stay finite

@@ -284,7 +284,7 @@ def test_unknown_key_in_nested_subtable(tmp_path: Path) -> None:
         ("episode_duration", "a number in (0, 600] s"),
         ("insertion_depth", "a number in (0, 0.09] m"),
         ("min_inserts_for_success", "an integer in [1, 5] (at most evaluations), a fraction in (0, 1]"),
-        ("evaluations", "an integer >= 1"),
+        ("evaluations", "an integer in [1, 1000000]"),
     ],
 )
 def test_missing_required_key(tmp_path: Path, key: str, expectation: str) -> None:
@@ -349,7 +349,7 @@ def test_parameter_bounds_are_inclusive(tmp_path: Path) -> None:
         ("", "episode_duration = 600.5", "episode_duration", "a number in (0, 600] s"),
         ("", "insertion_depth = 0.1", "insertion_depth", "a number in (0, 0.09] m, got 0.1"),
         ("", "insertion_depth = -0.01", "insertion_depth", "a number in (0, 0.09] m"),
-        ("", "evaluations = 0", "evaluations", "an integer >= 1, got 0"),
+        ("", "evaluations = 0", "evaluations", "an integer in [1, 1000000], got 0"),
         ("", "min_inserts_for_success = 0", "min_inserts_for_success", "an integer in [1, 5]"),
         (
             "randomization",
@@ -457,7 +457,7 @@ def test_wrong_type_message_states_expectation(tmp_path: Path) -> None:
         f'{FILE}: baseline.episode_duration: expected a number in (0, 600] s, got the string "abc"'
     )
     text = replace_line(MINIMAL, "evaluations", "evaluations = 5.0")
-    assert error_of(tmp_path, text) == (f"{FILE}: baseline.evaluations: expected an integer >= 1, got 5.0")
+    assert error_of(tmp_path, text) == (f"{FILE}: baseline.evaluations: expected an integer in [1, 1000000], got 5.0")
 
 
 def test_multiline_string_value_still_gives_one_line(tmp_path: Path) -> None:
