@@ -10,7 +10,7 @@ episodes; then, per optimizer, the median and spread over seeds of fresh success
 hypervolume, and a two-sided Mann-Whitney U test of bo against random.
 
     python benchmarks/generalization.py [--scenario baseline] [--backend mujoco] [--seeds 0 1 2 3 4]
-        [--optimizers bo random] [--fresh 50] [--jobs 2] [--out runs/generalization] [--common-seeds]
+        [--optimizers bo random] [--fresh 50] [--jobs 2] [--out runs/generalization] [--fresh-seeds]
         [-- extra btmg learn options]
 
 Writes `results.json` and `runs.csv` in --out. Runs with --jobs learning runs at once, one
@@ -46,7 +46,7 @@ def learn(args: argparse.Namespace, optimizer: str, seed: int) -> Path:
         return out
     command = [sys.executable, "-m", "btmg_cli.main", "learn", args.scenario, "--backend", args.backend]
     command += ["--optimizer", optimizer, "--seed", str(seed), "--out", str(out), *args.learn_options]
-    command += ["--common-seeds"] if args.common_seeds else []
+    command += ["--fresh-seeds"] if args.fresh_seeds else []
     command += ["--resume"] if (out / "config.json").exists() else []
     subprocess.run(command, cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
     return out
@@ -88,7 +88,7 @@ def main() -> None:
     parser.add_argument("--optimizers", nargs="+", default=["bo", "random"])
     parser.add_argument("--fresh", type=int, default=50, help="fresh episodes per policy")
     parser.add_argument("--jobs", type=int, default=2, help="learning runs at once")
-    parser.add_argument("--common-seeds", action="store_true", help="learn with the paper's common seeds")
+    parser.add_argument("--fresh-seeds", action="store_true", help="learn on fresh boxes per evaluation")
     parser.add_argument("--out", type=Path, default=Path("runs/generalization"))
     parser.add_argument("learn_options", nargs="*", help="after --: more btmg learn options")
     args = parser.parse_args()

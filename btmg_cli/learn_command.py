@@ -85,7 +85,7 @@ def learn_command(
         typer.Option(
             "--common-seeds/--fresh-seeds",
             help="Every candidate of a repetition meets the same boxes (the paper's protocol), or each"
-            " evaluation draws fresh ones [default: fresh-seeds].",
+            " evaluation draws fresh ones [default: common-seeds, which generalized better].",
             show_default=False,
         ),
     ] = None,
@@ -160,7 +160,7 @@ def learn_command(
             min_inserts=chosen.success_rule.required(evals_),
             success_rule=chosen.success_rule.text,
             success_target=learning.success_target,
-            common_seeds=bool(common_seeds),
+            common_seeds=True if common_seeds is None else common_seeds,
             start_from_hand_set=True if start_from_hand_set is None else start_from_hand_set,
             seed=seed or 0,
             parameters=dict(chosen.parameters),

@@ -2,11 +2,12 @@
 
 Protocol: per repetition, `iterations` parameter sets, the first `initial` the initial design
 (the scenario's hand-set parameters, unless `start_from_hand_set` is off, then random draws),
-each evaluated on `evals` episodes. By default every evaluation draws its own randomization (seeds
-from run seed, repetition, iteration and episode index), so a policy's objectives are noisy
-samples of what it does on the randomization, which is what the Gaussian processes model;
-`common_seeds` is the paper's protocol instead, every candidate of a repetition meeting the same
-`evals` boxes and starts. A candidate is successful (the paper's rule) if it inserts in at least
+each evaluated on `evals` episodes. By default (`common_seeds`, the paper's protocol) every
+candidate of a repetition meets the same `evals` boxes and starts, so candidates are compared
+on equal terms; without it every evaluation draws its own randomization (seeds from run seed,
+repetition, iteration and episode index) and the Gaussian processes see noisier samples.
+Measured on the baseline, learning on common boxes and then racing on held-out ones
+generalized better (README). A candidate is successful (the paper's rule) if it inserts in at least
 `min_inserts` of its episodes. After learning, a race on held-out episodes (`held_out.py`,
 seeds never used in learning) among the successful policies picks the best.
 

@@ -204,11 +204,12 @@ def test_a_learning_run_writes_its_files(reference_run):
     assert [r["iteration"] for r in records] == list(range(5))
     assert [r["proposed_by"] for r in records] == ["hand-set"] + ["initial"] * 2 + ["bo"] * 2
     assert records[0]["parameters"] == json.loads((out / "config.json").read_text())["parameters"]
-    # every evaluation draws its own boxes and starts, none of them a held-out episode
-    seeds = [e["seed"] for r in records for e in r["episodes"]]
+    # every candidate meets the same boxes and starts (the default), none of them a held-out episode
+    per_record = [[e["seed"] for e in r["episodes"]] for r in records]
+    assert all(s == per_record[0] for s in per_record) and len(set(per_record[0])) == 2
     held_out = [json.loads(line) for line in (out / "heldout.jsonl").read_text().splitlines()]
     held_out_seeds = {e["seed"] for line in held_out for e in line["episodes"]}
-    assert len(set(seeds)) == len(seeds) == 10 and held_out_seeds and not held_out_seeds & set(seeds)
+    assert held_out_seeds and not held_out_seeds & set(per_record[0])
     # pareto.json lists every successful policy, the front is theirs, and the best is one of them
     successful = [r for r in records if r["successful"]]
     assert len(pareto["policies"]) == len(successful) > 0
@@ -338,7 +339,7 @@ def test_resume_with_a_larger_budget_gives_the_run_started_with_it(reference_run
 @pytest.mark.parametrize(
     ("extra", "named"),
     [(("--evals", "3"), "--evals 3 (the run has 2)"), (("--iterations", "4"), "--iterations 4 (the run has 5)"),
-     (("--optimizer", "random"), "--optimizer 'random'"), (("--common-seeds",), "--common-seeds True")],
+     (("--optimizer", "random"), "--optimizer 'random'"), (("--fresh-seeds",), "--common-seeds False")],
 )  # fmt: skip
 def test_resume_refuses_changed_settings_naming_them(reference_run, extra, named):
     _, out = reference_run
@@ -363,14 +364,14 @@ def test_a_resumed_race_reuses_its_episodes_and_ends_the_same(reference_run, tmp
     assert (out / "heldout.jsonl").read_text() == (reference / "heldout.jsonl").read_text()
 
 
-def test_common_seeds_give_every_candidate_the_same_boxes(reference_run, tmp_path):
+def test_fresh_seeds_give_every_evaluation_its_own_boxes(reference_run, tmp_path):
     scenarios, _ = reference_run
-    done = learn(scenarios, tmp_path / "common", "--common-seeds", "--held-out", "0")
+    done = learn(scenarios, tmp_path / "fresh", "--fresh-seeds", "--held-out", "0")
     assert done.returncode == 0, done.stderr
-    records, pareto = results(tmp_path / "common")
-    seeds = [[e["seed"] for e in r["episodes"]] for r in records]
-    assert all(s == seeds[0] for s in seeds) and len(set(seeds[0])) == 2
-    assert "same boxes for every candidate" in done.stdout
+    records, pareto = results(tmp_path / "fresh")
+    seeds = [e["seed"] for r in records for e in r["episodes"]]
+    assert len(set(seeds)) == len(seeds) == 10
+    assert "fresh boxes each" in done.stdout
     assert pareto["best_selection"]["rule"].startswith("no held-out episodes")
     assert (pareto["best"] is None) == (not pareto["policies"])
 
