@@ -12,6 +12,7 @@ from btmg_cli.scenarios import Scenario, load_scenarios
 from recovery import RECOVERIES, recovery_parameters
 from skills.parameters import ParameterSpec
 from skills.registry import SKILLS, skill_parameters
+from skills.task import Task
 
 
 def load_catalogued_scenarios(path: str | Path) -> dict[str, Scenario]:
@@ -29,3 +30,8 @@ def learnable_names(scenario: Scenario) -> list[str]:
     if scenario.learning.learn is not None:
         return list(scenario.learning.learn)
     return [spec.name for spec in scenario_specs(scenario) if spec.learnable]
+
+
+def scenario_task(scenario: Scenario) -> Task:
+    """The scenario's task, built without an engine: what its results mean and how to judge them."""
+    return SKILLS[scenario.skill].task(SCENES[scenario.scene](), scenario)

@@ -1,7 +1,8 @@
 """Run one scenario with the same parameters and seeds on several engines, and say how far they agree.
 
-The seeds fix the randomization, so every engine meets the same box offsets and start
-configurations; differences in the results are differences of the engines.
+The seeds fix the randomization, so every engine meets the same randomized episodes;
+differences in the results are differences of the engines. What is compared besides success
+and speed is the task's `comparison_metrics`.
 """
 
 from __future__ import annotations
@@ -16,37 +17,41 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from backends import BackendUnavailable, backend_info
+from btmg_cli.catalog import scenario_task
 from btmg_cli.episode import EpisodeResult
 from btmg_cli.executors import EpisodeJob, make_executor
 from btmg_cli.scenarios import Scenario
+from skills.task import Metric
 
 
 @dataclass(frozen=True)
 class EngineSummary:
+    """One engine's episodes summarized: the loop's own figures and the task's `comparison_metrics`."""
+
     backend: str
     engine_version: str
     episodes: int
     success_rate: float
     median_time_to_success: float | None  # s, over the successful episodes
-    mean_insertion_depth: float | None  # m, over the episodes that have one
-    mean_contact_force: float  # N, time average of |Fx|+|Fy|+|Fz|
-    max_contact_force: float  # N
-    mean_insertion_reward: float
-    mean_force_objective: float
+    metrics: dict[str, float | None]  # the task's metrics by name; None where no episode has a value
     speed: float  # simulated seconds per wall second
 
+    def value(self, metric: str) -> float | None:
+        return self.metrics[metric] if metric in self.metrics else getattr(self, metric)
 
-# metric name -> how it is shown
-METRICS = {
+    def to_json(self) -> dict:
+        """Flat: the task's metrics sit beside the loop's figures, as summary.json always had them."""
+        loop = asdict(self)
+        del loop["metrics"], loop["speed"]
+        return loop | self.metrics | {"speed": self.speed}
+
+
+# what every comparison shows besides the task's metrics: name -> label
+LOOP_METRICS = {
     "success_rate": "success rate",
     "median_time_to_success": "median time to success (s)",
-    "mean_insertion_depth": "mean insertion depth",
-    "mean_contact_force": "mean contact force (N)",
-    "max_contact_force": "max contact force (N)",
-    "mean_insertion_reward": "mean insertion reward",
-    "mean_force_objective": "mean force objective",
-    "speed": "speed (sim s / wall s)",
 }
+SPEED_METRIC = {"speed": "speed (sim s / wall s)"}
 
 
 @dataclass(frozen=True)
@@ -65,14 +70,25 @@ class Comparison:
     summaries: list[EngineSummary]
     unavailable: dict[str, str]  # backend -> reason
     episodes: dict[str, list[EpisodeResult]]
+    task_metrics: tuple[Metric, ...] = ()
+
+    def metric_labels(self) -> dict[str, str]:
+        """Every metric compared, in the order shown: the loop's, the task's, then the speed."""
+        return LOOP_METRICS | {m.name: m.label for m in self.task_metrics} | SPEED_METRIC
+
+    def show(self, metric: str, value: float) -> str:
+        if metric == "success_rate":
+            return f"{value * 100:.0f}%"
+        task_metric = next((m for m in self.task_metrics if m.name == metric), None)
+        return task_metric.show(value) if task_metric is not None else f"{value:.2f}"
 
     def largest_differences(self) -> list[PairwiseDifference]:
         """Per metric, the pair of engines that disagree most."""
         largest = []
-        for metric in METRICS:
+        for metric in self.metric_labels():
             pairs = []
             for a, b in itertools.combinations(self.summaries, 2):
-                va, vb = getattr(a, metric), getattr(b, metric)
+                va, vb = a.value(metric), b.value(metric)
                 if va is not None and vb is not None:
                     pairs.append(PairwiseDifference(metric, a.backend, b.backend, abs(va - vb)))
             if pairs:
@@ -84,19 +100,31 @@ class Comparison:
             "scenario": self.scenario,
             "parameters": self.parameters,
             "seeds": self.seeds,
-            "engines": [asdict(s) for s in self.summaries],
+            "engines": [s.to_json() for s in self.summaries],
             "unavailable": self.unavailable,
             "largest_differences": [asdict(d) for d in self.largest_differences()],
         }
 
 
-def _mean_of_known(values) -> float | None:
-    """The mean of the values that exist (a diverged episode has no final depth)."""
+def aggregate(metric: Metric, results: list[EpisodeResult]) -> float | None:
+    values = [r.measurements.get(metric.field) for r in results]
     known = [v for v in values if v is not None]
-    return statistics.fmean(known) if known else None
+    if not known:
+        return None
+    if metric.aggregate == "mean_of_known":
+        return statistics.fmean(known)
+    if len(known) < len(values):  # a diverged episode has no value: these aggregates need all
+        return None
+    if metric.aggregate == "mean":
+        return statistics.fmean(known)
+    if metric.aggregate == "max":
+        return max(known)
+    return sum(known) / sum(r.simulated_time for r in results)  # per_simulated_second
 
 
-def summarize(backend: str, results: list[EpisodeResult], wall_time: float) -> EngineSummary:
+def summarize(
+    backend: str, results: list[EpisodeResult], wall_time: float, metrics: tuple[Metric, ...]
+) -> EngineSummary:
     successes = [r for r in results if r.success]
     simulated = sum(r.simulated_time for r in results)
     return EngineSummary(
@@ -107,11 +135,7 @@ def summarize(backend: str, results: list[EpisodeResult], wall_time: float) -> E
         median_time_to_success=(
             statistics.median(r.time_to_success for r in successes) if successes else None
         ),
-        mean_insertion_depth=_mean_of_known(r.insertion_depth for r in results),
-        mean_contact_force=sum(r.contact_force_integral for r in results) / simulated,
-        max_contact_force=max(r.max_contact_force for r in results),
-        mean_insertion_reward=statistics.fmean(r.insertion_reward for r in results),
-        mean_force_objective=statistics.fmean(r.force_objective for r in results),
+        metrics={metric.name: aggregate(metric, results) for metric in metrics},
         speed=simulated / wall_time,
     )
 
@@ -119,7 +143,8 @@ def summarize(backend: str, results: list[EpisodeResult], wall_time: float) -> E
 def compare(scenario: Scenario, backends: list[str], seeds: list[int], workers: int = 1) -> Comparison:
     """Each engine's episodes on `workers` processes (the learner's executors): the same results
     for any number of workers; `speed` is then simulated seconds per wall second of the pool."""
-    comparison = Comparison(scenario.name, dict(scenario.parameters), seeds, [], {}, {})
+    metrics = scenario_task(scenario).comparison_metrics
+    comparison = Comparison(scenario.name, dict(scenario.parameters), seeds, [], {}, {}, metrics)
     jobs = [EpisodeJob(dict(scenario.parameters), seed) for seed in seeds]
     for backend in backends:
         info = backend_info(backend)
@@ -141,7 +166,7 @@ def compare(scenario: Scenario, backends: list[str], seeds: list[int], workers: 
             executor.close()
         wall = time.perf_counter() - start
         comparison.episodes[backend] = results
-        comparison.summaries.append(summarize(backend, results, wall))
+        comparison.summaries.append(summarize(backend, results, wall, metrics))
     return comparison
 
 
@@ -166,13 +191,15 @@ def write(comparison: Comparison, folder: Path) -> list[Path]:
 
 
 def flatten(row: dict) -> dict:
-    """One CSV row: nested parameters become parameter.NAME columns, the offset two columns."""
+    """One CSV row: nested parameters become parameter.NAME columns, a vector of up to three
+    numbers NAME_x, NAME_y (, NAME_z), a longer one NAME_0, NAME_1, ..."""
     flat = {}
     for key, value in row.items():
         if key == "parameters":
             flat.update({f"parameter.{name}": v for name, v in value.items()})
-        elif key == "box_offset":
-            flat["box_offset_x"], flat["box_offset_y"] = value
+        elif isinstance(value, list | tuple):
+            suffixes = "xyz" if len(value) <= 3 else [str(i) for i in range(len(value))]
+            flat.update({f"{key}_{suffix}": v for suffix, v in zip(suffixes, value, strict=False)})
         elif key != "extra":
             flat[key] = value
     return flat

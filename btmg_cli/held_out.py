@@ -1,28 +1,44 @@
 """The race that picks a learning run's best policy on fresh episodes it never learned from.
 
-Contract: `race(entrants, budget, evaluate)` gives every entrant a first batch of held-out
-episodes, then repeatedly drops each one whose 95% upper bound of insert rate falls below the
-leader's lower bound and gives the survivors another batch, until `budget` episodes are spent.
-Every entrant meets the same held-out seeds in the same order (seed index 0, 1, ...), so a
-comparison between two policies is on the same boxes. The winner has the highest lower bound,
-then the lowest force. `evaluate` is given (key, first seed index, count) triples and returns
-the episodes: the learner serves them from heldout.jsonl when it already has them, so a killed
-or extended run repeats exactly the race an uninterrupted one runs.
+Contract: `race(entrants, budget, evaluate, objective, target)` gives every entrant a first
+batch of held-out episodes, then after each batch drops
+
+- the unreliable: a runner whose 95% Wilson upper bound of success rate falls below the
+  leader's lower bound (or below `target`, once some runner can still reach it), and
+- the dominated: a runner that succeeded no more often than another on the same episodes and
+  scored a lower `objective` on them (a paired t-test at 95% on the per-episode differences),
+
+and gives the survivors another batch, until `budget` episodes are spent (a last survivor gets
+the rest). The winner has the highest lower bound *capped at the target*, then the highest mean
+objective: reliability comes first until it is credibly at the target, and beyond it a gentler
+policy is worth more than a still more reliable one, as in the learner's own constraint.
+Every entrant meets the same held-out seeds in the same order (seed index 0, 1, ...), so every
+comparison is on the same episodes. `evaluate` is given (key, first seed index, count) triples and
+returns the episodes: the learner serves them from heldout.jsonl when it already has them, so a
+killed or extended run repeats exactly the race an uninterrupted one runs.
 
 Why a race: the learning estimate of a policy (3-5 episodes) is too noisy to pick by, and the
-(reward, force) front favours speed over reliability; spending the held-out budget where it
+(reward, cost) front favours speed over reliability; spending the held-out budget where it
 still decides something finds the reliable policy at a fraction of the cost of testing all.
+Why paired: much of an episode's cost is its randomization (how hard that episode's set-up
+is), the same for every runner on the same seed; the difference of two policies on the same
+episodes is far less noisy than either's mean.
 """
 
 from __future__ import annotations
 
+import math
+import statistics
 from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from scipy.stats import t as student_t
+
 from btmg_cli.success_rates import wilson_interval
 
 FIRST_BATCH = 5  # held-out episodes every entrant gets before any is dropped
+CONFIDENCE = 0.95  # of the reliability intervals and the paired test
 Key = Hashable
 Evaluate = Callable[[list[tuple[Key, int, int]]], dict[Key, list[dict[str, Any]]]]
 
@@ -32,6 +48,7 @@ class Runner:
     key: Key
     episodes: list[dict[str, Any]] = field(default_factory=list)
     dropped_in_round: int | None = None
+    dropped_because: str | None = None  # "unreliable" or "dominated"
 
     @property
     def successes(self) -> int:
@@ -40,18 +57,57 @@ class Runner:
     def interval(self) -> tuple[float, float]:
         return wilson_interval(self.successes, len(self.episodes))
 
-    def force_cost(self) -> float:
-        return -sum(e["force_objective"] for e in self.episodes) / max(1, len(self.episodes))
+    def mean(self, field: str) -> float:
+        return sum(e[field] for e in self.episodes) / max(1, len(self.episodes))
 
 
 @dataclass
 class RaceResult:
     runners: list[Runner]
     winner: Key | None
-    rounds: list[dict[str, Any]]  # per round: episodes per runner, who ran, who was dropped
+    rounds: list[dict[str, Any]]  # per round: episodes per runner, who ran, who was dropped and why
 
 
-def race(entrants: Sequence[Key], budget: int, evaluate: Evaluate, first_batch: int = FIRST_BATCH) -> RaceResult:
+def clearly_better(a: Runner, b: Runner, objective: str) -> bool:
+    """`a` scored a higher `objective` than `b` on the same episodes, at 95% (paired t-test)."""
+    n = min(len(a.episodes), len(b.episodes))
+    if n < 2:
+        return False
+    differences = [ea[objective] - eb[objective] for ea, eb in zip(a.episodes[:n], b.episodes[:n], strict=True)]
+    mean, spread = statistics.fmean(differences), statistics.stdev(differences)
+    if spread == 0.0:
+        return mean > 0.0
+    return mean - student_t.ppf(0.5 + CONFIDENCE / 2, n - 1) * spread / math.sqrt(n) > 0.0
+
+
+def dominated(runner: Runner, others: Sequence[Runner], objective: str) -> bool:
+    return any(
+        other is not runner and other.successes >= runner.successes and clearly_better(other, runner, objective)
+        for other in others
+    )
+
+
+def unreliable(runner: Runner, alive: Sequence[Runner], target: float) -> bool:
+    leader_low = max(r.interval()[0] for r in alive)
+    target_reachable = any(r.interval()[1] >= target for r in alive)
+    high = runner.interval()[1]
+    return high < leader_low or (target_reachable and high < target)
+
+
+def standing(runner: Runner, objective: str, target: float) -> tuple[float, float]:
+    """Sort key of the final ranking: lower bound capped at the target, then the objective."""
+    return -min(runner.interval()[0], target), -runner.mean(objective)
+
+
+def race(
+    entrants: Sequence[Key],
+    budget: int,
+    evaluate: Evaluate,
+    objective: str,
+    target: float,
+    first_batch: int = FIRST_BATCH,
+) -> RaceResult:
+    """`objective` is an episode result field, higher is better (the task's second objective)."""
     runners = [Runner(key) for key in entrants]
     alive = list(runners)
     spent, rounds = 0, []
@@ -64,12 +120,27 @@ def race(entrants: Sequence[Key], budget: int, evaluate: Evaluate, first_batch: 
         for runner in alive:
             runner.episodes.extend(results[runner.key])
         spent += per * len(alive)
-        leader_low = max(r.interval()[0] for r in alive)
-        dropped = [r for r in alive if r.interval()[1] < leader_low]
-        for runner in dropped:
-            runner.dropped_in_round = len(rounds)
-        rounds.append({"episodes_each": per, "runners": len(alive), "dropped": len(dropped)})
+        # both rules judge against the field as it stood after this batch, so the order of
+        # the runners does not matter
+        verdicts = {
+            id(r): "unreliable" if unreliable(r, alive, target) else "dominated" if dominated(r, alive, objective)
+            else None
+            for r in alive
+        }  # fmt: skip
+        if all(verdicts.values()):  # a cycle of paired wins: keep the field rather than drop everyone
+            verdicts = {key: None if verdict == "dominated" else verdict for key, verdict in verdicts.items()}
+        for runner in alive:
+            if verdicts[id(runner)] is not None:
+                runner.dropped_in_round, runner.dropped_because = len(rounds), verdicts[id(runner)]
+        rounds.append(
+            {
+                "episodes_each": per,
+                "runners": len(alive),
+                "dropped_unreliable": sum(v == "unreliable" for v in verdicts.values()),
+                "dropped_dominated": sum(v == "dominated" for v in verdicts.values()),
+            }
+        )
         alive = [r for r in alive if r.dropped_in_round is None]
     ranked = [r for r in (alive or runners) if r.episodes]
-    winner = min(ranked, key=lambda r: (-r.interval()[0], r.force_cost())).key if ranked else None
+    winner = min(ranked, key=lambda r: standing(r, objective, target)).key if ranked else None
     return RaceResult(runners, winner, rounds)

@@ -12,7 +12,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from backends import DEFAULT_BACKEND
-from btmg_cli.catalog import learnable_names, scenario_specs
+from btmg_cli.catalog import learnable_names, scenario_specs, scenario_task
 from btmg_cli.cli_common import (
     BUNDLED_SCENARIOS,
     ScenariosOption,
@@ -35,6 +35,7 @@ from btmg_cli.learning import (
 from btmg_cli.scenarios import OPTIMIZERS, ScenarioError
 from btmg_cli.success_rates import format_rate
 from skills.parameters import ParameterSpec
+from skills.task import Objectives
 
 OBJECTIVES_HELP = (
     "Objectives (README, Objectives), with the scenario's weights (baseline's in brackets): insertion"
@@ -138,7 +139,8 @@ def learn_command(
             fail(f"{folder.config}: parameters: expected those of scenario {chosen.name}: {expected}")
         chosen = chosen.with_parameters(config.parameters)
         try:
-            done = len(RunFolder.read(folder.evaluations, evaluation_check(config), warning))
+            objectives = scenario_task(chosen).objectives
+            done = len(RunFolder.read(folder.evaluations, evaluation_check(config, objectives), warning))
         except CheckpointError as error:
             fail(str(error))
         console.print(f"resuming [bold]{out}[/]: {done} evaluations done")
@@ -157,7 +159,7 @@ def learn_command(
             evals=evals_,
             repetitions=repetitions or learning.repetitions,
             held_out=learning.held_out_episodes if held_out is None else held_out,
-            min_inserts=chosen.success_rule.required(evals_),
+            min_successes=chosen.success_rule.required(evals_),
             success_rule=chosen.success_rule.text,
             success_target=learning.success_target,
             common_seeds=True if common_seeds is None else common_seeds,
@@ -176,7 +178,8 @@ def learn_command(
         check_output_folder(out, "--out")
         folder.write_config(config)
         console.print(f"learning [bold]{chosen.name}[/] on {config.backend}; results in [bold]{out}[/]")
-    console.print(config.plan(), markup=False, highlight=False)
+    objectives = scenario_task(chosen).objectives
+    console.print(config.plan(objectives.success_verb), markup=False, highlight=False)
     check_backend(config.backend)
     specs = scenario_specs(chosen)
     executor = make_executor(chosen, config.backend, workers)
@@ -202,7 +205,7 @@ def learn_command(
                 progress.update(
                     tasks[r],
                     completed=record["iteration"] + 1,
-                    description=f"repetition {r + 1}: {state['successful']} successful, most inserts"
+                    description=f"repetition {r + 1}: {state['successful']} successful, most successes"
                     f" {state['most']}/{config.evals}",
                 )
 
@@ -215,8 +218,8 @@ def learn_command(
             pareto = learner.run()
     finally:
         executor.close()
-    console.print(pareto_table(pareto))
-    console.print(against_hand_set(pareto), markup=False, highlight=False)
+    console.print(pareto_table(pareto, objectives))
+    console.print(against_hand_set(pareto, objectives), markup=False, highlight=False)
     console.print(f"wrote {folder.path / 'pareto.json'}, pareto.png, pareto.svg, summary.json, evaluations.jsonl")
 
 
@@ -259,11 +262,12 @@ def check_config(config: LearnConfig) -> None:
         fail(f"scenario {config.scenario}: declares no learnable parameters")
 
 
-def pareto_table(pareto: dict[str, Any]) -> Table:
+def pareto_table(pareto: dict[str, Any], o: Objectives) -> Table:
     policies = pareto["policies"]
-    table = Table(title="Successful policies on the front, in the race, and the best (sorted by force)")
+    table = Table(title="Successful policies on the front, in the race, and the best (sorted by cost)")
     names = list(policies[0]["parameters"]) if policies else []
-    for column in ("#", "rep", *names, "reward", "force", "inserts", "held-out inserts", "held-out force"):
+    columns = ("reward", "cost", "successes", "held-out successes", "held-out cost")
+    for column in ("#", "rep", *names, *columns):
         table.add_column(column, justify="right")
     shown = 0
     for index, p in enumerate(policies):
@@ -277,11 +281,11 @@ def pareto_table(pareto: dict[str, Any]) -> Table:
             f"{index}{marker}",
             str(p["repetition"] + 1),
             *(f"{p['parameters'][n]:.4g}" for n in names),
-            f"{p['insertion_reward']:.0f}",
-            f"{p['force_objective']:.0f}",
+            f"{p[o.reward]:.0f}",
+            f"{p[o.cost]:.0f}",
             f"{p['successes']}/{p['evaluations']}",
             "-" if held is None else format_rate(held["successes"], held["evaluations"]),
-            "-" if held is None else f"{-held['force_cost']:.0f}",
+            "-" if held is None else f"{held[o.cost]:.0f}",
         )
     hv = ", ".join(f"{v:.4g}" for v in pareto["hypervolume_of_successful"].values())
     ref = pareto["reference_point"]
@@ -289,12 +293,12 @@ def pareto_table(pareto: dict[str, Any]) -> Table:
     table.caption = (
         f"{len(policies)} successful policies ({len(policies) - shown} more in pareto.json); best {best},"
         f" {pareto['best_selection']['rule']}. Hypervolume of the front per repetition: {hv}"
-        f" (reference: reward {ref['insertion_reward']:g}, force cost {ref['force_cost']:g})"
+        f" (reference: reward {ref[o.reward]:g}, cost {ref[o.cost]:g}). reward: {o.reward_label}; cost: {o.cost_label}"
     )
     return table
 
 
-def against_hand_set(pareto: dict[str, Any]) -> str:
+def against_hand_set(pareto: dict[str, Any], o: Objectives) -> str:
     """The best beside the hand-set parameters on the same held-out episodes: the question a user asks first."""
     if pareto["best"] is None:
         return "no successful policy: the hand-set parameters stay the best known"
@@ -303,11 +307,10 @@ def against_hand_set(pareto: dict[str, Any]) -> str:
     if best is None or hand_set is None:
         return "no held-out episodes (--held-out 0): the best was not compared with the hand-set parameters"
     return (
-        f"on the same {best['evaluations']} held-out episodes: best #{pareto['best']} inserted"
-        f" {format_rate(best['successes'], best['evaluations'])}, contact-force integral"
-        f" {best['contact_force_integral']:.1f} N s; the hand-set parameters"
-        f" {format_rate(hand_set['successes'], hand_set['evaluations'])},"
-        f" {hand_set['contact_force_integral']:.1f} N s"
+        f"on the same {best['evaluations']} held-out episodes: best #{pareto['best']} {o.success_verb}"
+        f" {format_rate(best['successes'], best['evaluations'])}, {o.measured_label} {best[o.measured]:.1f};"
+        f" the hand-set parameters {format_rate(hand_set['successes'], hand_set['evaluations'])},"
+        f" {hand_set[o.measured]:.1f}"
     )
 
 

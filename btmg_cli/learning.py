@@ -3,13 +3,16 @@
 Protocol: per repetition, `iterations` parameter sets, the first `initial` the initial design
 (the scenario's hand-set parameters, unless `start_from_hand_set` is off, then random draws),
 each evaluated on `evals` episodes. By default (`common_seeds`, the paper's protocol) every
-candidate of a repetition meets the same `evals` boxes and starts, so candidates are compared
+candidate of a repetition meets the same `evals` randomized episodes, so candidates are compared
 on equal terms; without it every evaluation draws its own randomization (seeds from run seed,
 repetition, iteration and episode index) and the Gaussian processes see noisier samples.
-Measured on the baseline, learning on common boxes and then racing on held-out ones
-generalized better (README). A candidate is successful (the paper's rule) if it inserts in at least
-`min_inserts` of its episodes. After learning, a race on held-out episodes (`held_out.py`,
+Measured on the baseline, learning on common episodes and then racing on held-out ones
+generalized better (README). A candidate is successful (the paper's rule) if it succeeds in at
+least `min_successes` of its episodes. After learning, a race on held-out episodes (`held_out.py`,
 seeds never used in learning) among the successful policies picks the best.
+
+The two objectives and what success means are the scenario's task's (`skills/task.py`): the
+learner reads result fields by the names the task declares and knows no skill.
 
 Files in the run folder (JSON, readable by any tool):
 - config.json: what was asked; `--resume` reads it back.
@@ -36,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from btmg_cli.catalog import scenario_task
 from btmg_cli.executors import EpisodeExecutor, EpisodeJob
 from btmg_cli.held_out import FIRST_BATCH, RaceResult, race
 from btmg_cli.optimizers import PROPOSERS, Observation, random_parameters
@@ -43,21 +47,22 @@ from btmg_cli.pareto import hypervolume, pareto_mask
 from btmg_cli.scenarios import Scenario
 from btmg_cli.success_rates import rate_json, wilson_interval
 from skills.parameters import ParameterSpec
+from skills.task import Objectives
 
 # what the seed is split into: each kind of randomness has its own stream
 SEED_EPISODE, SEED_PROPOSAL, SEED_HELD_OUT, SEED_FRESH = 0, 1, 2, 3
 # episode seeds of each kind live in their own quarter of [0, 2**32): a held-out or fresh seed
 # is never a learning seed, whatever the budgets
 SEED_KIND_SHIFT = 30
-# hypervolume reference: no reward, and the force cost of pressing 20 N for the whole episode
-REFERENCE_FORCE = 20.0  # N
 BEST_RULE = (
-    "raced on held-out episodes among the successful policies: highest 95% Wilson lower bound of the"
-    " held-out insert rate, then the lowest held-out force cost"
+    "raced on held-out episodes among the successful policies, dropping the unreliable and those another"
+    " beat on cost with at least as many successes on the same episodes (paired t-test, 95%): highest 95%"
+    " Wilson lower bound of the held-out success rate, counted only up to the success target, then the"
+    " lowest held-out cost"
 )
 BEST_RULE_WITHOUT_HELD_OUT = (
-    "no held-out episodes (--held-out 0): highest 95% Wilson lower bound of the learning insert rate,"
-    " then the lowest force cost"
+    "no held-out episodes (--held-out 0): highest 95% Wilson lower bound of the learning success rate,"
+    " then the lowest cost"
 )
 
 
@@ -100,9 +105,9 @@ class LearnConfig:
     evals: int
     repetitions: int
     held_out: int  # held-out episodes per repetition, spent by the race
-    min_inserts: int  # of `evals`: the scenario's success rule at this number of episodes
+    min_successes: int  # of `evals`: the scenario's success rule at this number of episodes
     success_rule: str  # the rule as the scenario gave it ("3 of 5")
-    success_target: float  # insert probability the optimizer aims at
+    success_target: float  # success probability the optimizer aims at
     common_seeds: bool
     start_from_hand_set: bool  # the first point of each repetition's initial design is the scenario's
     seed: int
@@ -127,15 +132,15 @@ class LearnConfig:
         _expect(source, data, ("scenario", "scenarios_file", "backend", "optimizer", "success_rule"), str)
         _expect(source, data, ("common_seeds", "start_from_hand_set"), bool)
         for name, low in (("iterations", 1), ("initial", 1), ("evals", 1), ("repetitions", 1), ("held_out", 0),
-                          ("min_inserts", 1), ("seed", 0)):  # fmt: skip
+                          ("min_successes", 1), ("seed", 0)):  # fmt: skip
             value = data[name]
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise CheckpointError(f"{source}: {name}: expected an integer >= {low}, got {value!r}")
         if data["optimizer"] not in PROPOSERS:
             expected = ", ".join(PROPOSERS)
             raise CheckpointError(f"{source}: optimizer: expected one of {expected}, got {data['optimizer']!r}")
-        if data["initial"] > data["iterations"] or data["min_inserts"] > data["evals"]:
-            raise CheckpointError(f"{source}: initial and min_inserts: expected at most iterations and evals")
+        if data["initial"] > data["iterations"] or data["min_successes"] > data["evals"]:
+            raise CheckpointError(f"{source}: initial and min_successes: expected at most iterations and evals")
         target = data["success_target"]
         if isinstance(target, bool) or not isinstance(target, int | float) or not 0.0 < target < 1.0:
             raise CheckpointError(f"{source}: success_target: expected a number in (0, 1), got {target!r}")
@@ -161,12 +166,7 @@ class LearnConfig:
     def held_out_seeds(self, count: int) -> list[int]:
         return [episode_seed(SEED_HELD_OUT, self.seed, j) for j in range(count)]
 
-    def reference_point(self, scenario: Scenario) -> tuple[float, float]:
-        """(insertion reward, force cost) below and beyond which nothing counts."""
-        cost = scenario.objectives.force_weight * REFERENCE_FORCE * scenario.episode_duration
-        return 0.0, cost
-
-    def plan(self) -> str:
+    def plan(self, success_verb: str = "succeeded") -> str:
         """What the run will do, said before it starts."""
         guided = self.iterations - self.initial
         start = "the hand-set parameters, then " if self.start_from_hand_set else ""
@@ -177,7 +177,7 @@ class LearnConfig:
             steps = f"{start}{random_count} random (initial design), then {guided} guided by {self.optimizer}"
             if guided > 0:
                 steps += " (one in ten of those a random pick)"
-        seeds = "the same boxes for every candidate (--common-seeds)" if self.common_seeds else "fresh boxes each"
+        seeds = "the same episodes for every candidate (--common-seeds)" if self.common_seeds else "fresh episodes each"
         race = (
             f"then {self.held_out} held-out episodes per repetition race the successful policies for the best"
             if self.held_out
@@ -185,28 +185,29 @@ class LearnConfig:
         )
         return (
             f"{self.repetitions} repetition(s) of {self.iterations} iterations: {steps}; {self.evals} episodes"
-            f" per set, {seeds}; successful: {self.min_inserts} of {self.evals} inserted"
-            f" (min_inserts_for_success {self.success_rule}); target insert rate {self.success_target:g}; {race}"
+            f" per set, {seeds}; successful: {self.min_successes} of {self.evals} {success_verb}"
+            f" (the scenario's rule: {self.success_rule}); target success rate {self.success_target:g}; {race}"
         )
 
 
-def summarize_episodes(episodes: list[dict[str, Any]], min_inserts: int) -> dict[str, Any]:
+def summarize_episodes(episodes: list[dict[str, Any]], min_successes: int, objectives: Objectives) -> dict[str, Any]:
+    """A policy's means over its episodes, under the task's names (reward, objective, cost, measured)."""
     successes = sum(bool(e["success"]) for e in episodes)
-    force_objective = float(np.mean([e["force_objective"] for e in episodes]))
+    objective = float(np.mean([e[objectives.objective] for e in episodes]))
     return {
-        "insertion_reward": float(np.mean([e["insertion_reward"] for e in episodes])),
-        "force_objective": force_objective,
-        "force_cost": -force_objective,
-        "contact_force_integral": float(np.mean([e["contact_force_integral"] for e in episodes])),
+        objectives.reward: float(np.mean([e[objectives.reward] for e in episodes])),
+        objectives.objective: objective,
+        objectives.cost: -objective,
+        objectives.measured: float(np.mean([e[objectives.measured] for e in episodes])),
         "successes": successes,
         "evaluations": len(episodes),
         "success_rate": rate_json(successes, len(episodes)),
-        "successful": successes >= min_inserts,
+        "successful": successes >= min_successes,
     }
 
 
-def held_out_summary(episodes: list[dict[str, Any]]) -> dict[str, Any]:
-    summary = summarize_episodes(episodes, 0)
+def held_out_summary(episodes: list[dict[str, Any]], objectives: Objectives) -> dict[str, Any]:
+    summary = summarize_episodes(episodes, 0, objectives)
     del summary["successful"]
     return summary
 
@@ -287,7 +288,9 @@ def _index(value: Any, limit: int) -> bool:
     return isinstance(value, int) and not isinstance(value, bool) and 0 <= value < limit
 
 
-def _check_episodes(episodes: Any, where: str, config: LearnConfig, count: int | None) -> None:
+def _check_episodes(
+    episodes: Any, where: str, config: LearnConfig, objectives: Objectives, count: int | None
+) -> None:
     if not isinstance(episodes, list) or (count is not None and len(episodes) != count) or not episodes:
         expected = "a non-empty list" if count is None else f"a list of {count}"
         raise CheckpointError(f"{where}: episodes: expected {expected} episode results")
@@ -296,7 +299,7 @@ def _check_episodes(episodes: Any, where: str, config: LearnConfig, count: int |
             not isinstance(episode, dict)
             or not isinstance(episode.get("seed"), int)
             or not isinstance(episode.get("success"), bool)
-            or not all(_number(episode.get(key)) for key in ("force_objective", "insertion_reward"))
+            or not all(_number(episode.get(key)) for key in (objectives.reward, objectives.objective))
         ):
             raise CheckpointError(
                 f"{where}: episodes: expected episode results (an integer seed, a boolean success, finite objectives)"
@@ -308,10 +311,10 @@ def _check_episodes(episodes: Any, where: str, config: LearnConfig, count: int |
             )
 
 
-def evaluation_check(config: LearnConfig) -> Callable[[Any, str], None]:
+def evaluation_check(config: LearnConfig, objectives: Objectives) -> Callable[[Any, str], None]:
     """What a line of evaluations.jsonl must hold, for this run's settings; duplicates too."""
     seen: set[tuple[int, int]] = set()
-    numbers = ("insertion_reward", "force_objective", "force_cost")
+    numbers = (objectives.reward, objectives.objective, objectives.cost)
 
     def check(record: Any, where: str) -> None:
         if not isinstance(record, dict):
@@ -334,7 +337,7 @@ def evaluation_check(config: LearnConfig) -> Callable[[Any, str], None]:
             raise CheckpointError(
                 f"{where}: successes, successful: expected a count of at most {config.evals} and a boolean"
             )
-        _check_episodes(record["episodes"], where, config, config.evals)
+        _check_episodes(record["episodes"], where, config, objectives, config.evals)
         key = (record["repetition"], record["iteration"])
         if key in seen:
             raise CheckpointError(f"{where}: repetition {key[0]}, iteration {key[1]} a second time")
@@ -343,14 +346,14 @@ def evaluation_check(config: LearnConfig) -> Callable[[Any, str], None]:
     return check
 
 
-def held_out_check(config: LearnConfig) -> Callable[[Any, str], None]:
+def held_out_check(config: LearnConfig, objectives: Objectives) -> Callable[[Any, str], None]:
     def check(record: Any, where: str) -> None:
         if not isinstance(record, dict) or not all(
             isinstance(record.get(key), int) and not isinstance(record.get(key), bool)
             for key in ("repetition", "iteration", "first_seed_index")
         ):
             raise CheckpointError(f"{where}: expected a held-out record: repetition, iteration, first_seed_index")
-        _check_episodes(record.get("episodes"), where, config, None)
+        _check_episodes(record.get("episodes"), where, config, objectives, None)
 
     return check
 
@@ -375,14 +378,17 @@ class Learner:
         self.config = config
         self.warn = warn
         self.scenario = scenario
+        task = scenario_task(scenario)
+        self.objectives = task.objectives
+        self.reference = task.hypervolume_reference(scenario.episode_duration)
         self.specs = tuple(spec for spec in specs if spec.name in config.learnable)
         self.folder = folder
         self.executor = executor
         self.on_record = on_record
         self.proposer = PROPOSERS[config.optimizer](
-            self.specs, config.reference_point(scenario), config.success_target
+            self.specs, self.reference, config.success_target
         )
-        self.records = RunFolder.read(folder.evaluations, evaluation_check(config), warn)
+        self.records = RunFolder.read(folder.evaluations, evaluation_check(config, self.objectives), warn)
         for repetition in range(config.repetitions):
             self.repetition_records(repetition)
         self.optimizer_seconds: list[float] = []
@@ -450,8 +456,8 @@ class Learner:
         learnable = {name: record["parameters"][name] for name in self.config.learnable}
         return Observation(
             learnable,
-            record["insertion_reward"],
-            record["force_cost"],
+            record[self.objectives.reward],
+            record[self.objectives.cost],
             record["successes"],
             record["evaluations"],
             record["successful"],
@@ -476,7 +482,7 @@ class Learner:
                 "iteration": iteration,
                 "proposed_by": source,
                 "parameters": {**self.config.parameters, **values},
-                **summarize_episodes(episodes, self.config.min_inserts),
+                **summarize_episodes(episodes, self.config.min_successes, self.objectives),
                 "optimizer_seconds": optimizer_seconds,
                 "evaluation_seconds": time.perf_counter() - start,
                 "episodes": episodes,
@@ -492,10 +498,10 @@ class Learner:
 
     def front_keys(self) -> set[PolicyKey]:
         """Per repetition, the successful policies no other successful one dominates."""
-        keys = set()
+        keys, reward, cost = set(), self.objectives.reward, self.objectives.cost
         for repetition in range(self.config.repetitions):
             mine = [r for r in self.successful_policies() if r["repetition"] == repetition]
-            mask = pareto_mask([r["insertion_reward"] for r in mine], [r["force_cost"] for r in mine])
+            mask = pareto_mask([r[reward] for r in mine], [r[cost] for r in mine])
             keys |= {(r["repetition"], r["iteration"]) for r, optimal in zip(mine, mask, strict=True) if optimal}
         return keys
 
@@ -504,7 +510,7 @@ class Learner:
         return [r for r in self.successful_policies() if r["proposed_by"] != HAND_SET_SOURCE]
 
     def entrants(self) -> list[dict[str, Any]]:
-        """Per repetition, the successful policies with the most learning inserts (then least force),
+        """Per repetition, the successful policies with the most learning successes (then least cost),
         as many as leave three quarters of the held-out budget for the survivors of the first batch.
 
         Few entrants with many episodes each: near-perfect policies are told apart only by tens of
@@ -514,7 +520,7 @@ class Learner:
         chosen = []
         for repetition in range(self.config.repetitions):
             mine = [r for r in self.learned_successful_policies() if r["repetition"] == repetition]
-            mine.sort(key=lambda r: (-r["successes"], r["force_cost"], r["iteration"]))
+            mine.sort(key=lambda r: (-r["successes"], r[self.objectives.cost], r["iteration"]))
             chosen += mine[:per_repetition]
         return chosen
 
@@ -522,14 +528,14 @@ class Learner:
         """The held-out race, and the hand-set parameters on the winner's held-out episodes.
 
         The hand-set policy is a reference, not an entrant: whether learning beat it is what a
-        user asks first, answered on the same boxes. Episodes already in heldout.jsonl are reused.
+        user asks first, answered on the same episodes. Episodes already in heldout.jsonl are reused.
         """
         if self.config.held_out == 0:
             return None, []
         entrants = {(r["repetition"], r["iteration"]): r["parameters"] for r in self.entrants()}
         entrants[HAND_SET] = self.config.parameters
         cache: dict[PolicyKey, list[dict[str, Any]]] = {}
-        for line in RunFolder.read(self.folder.held_out, held_out_check(self.config), self.warn):
+        for line in RunFolder.read(self.folder.held_out, held_out_check(self.config, self.objectives), self.warn):
             key = (line["repetition"], line["iteration"])
             if line["first_seed_index"] == len(cache.get(key, [])):
                 cache.setdefault(key, []).extend(line["episodes"])
@@ -549,15 +555,17 @@ class Learner:
                 cache.setdefault(key, []).extend(episodes)
             return {key: cache[key][first : first + count] for key, first, count in requests}
 
-        result = race([key for key in entrants if key != HAND_SET], budget, evaluate)
+        contenders = [key for key in entrants if key != HAND_SET]
+        result = race(contenders, budget, evaluate, self.objectives.objective, self.config.success_target)
         if result.winner is None:
             return result, []
         winner = next(r for r in result.runners if r.key == result.winner)
         return result, evaluate([(HAND_SET, 0, len(winner.episodes))])[HAND_SET]
 
     def best_without_held_out(self) -> PolicyKey | None:
+        cost = self.objectives.cost
         ranked = [
-            (-wilson_interval(r["successes"], r["evaluations"])[0], r["force_cost"], r["repetition"], r["iteration"])
+            (-wilson_interval(r["successes"], r["evaluations"])[0], r[cost], r["repetition"], r["iteration"])
             for r in self.learned_successful_policies()
         ]
         return min(ranked)[2:] if ranked else None
@@ -568,7 +576,7 @@ class Learner:
     ) -> dict[str, Any]:
         from btmg_cli.plots import plot_pareto
 
-        reference = self.config.reference_point(self.scenario)
+        reference, o = self.reference, self.objectives
         front = self.front_keys()
         runners = {} if selection is None else {runner.key: runner for runner in selection.runners}
         policies = []
@@ -577,7 +585,10 @@ class Learner:
             runner = runners.get(key)
             held_out = None
             if runner is not None:
-                held_out = held_out_summary(runner.episodes) | {"dropped_in_round": runner.dropped_in_round}
+                held_out = held_out_summary(runner.episodes, o) | {
+                    "dropped_in_round": runner.dropped_in_round,
+                    "dropped_because": runner.dropped_because,
+                }
             policies.append(
                 {
                     name: r[name]
@@ -586,10 +597,10 @@ class Learner:
                         "iteration",
                         "proposed_by",
                         "parameters",
-                        "insertion_reward",
-                        "force_objective",
-                        "force_cost",
-                        "contact_force_integral",
+                        o.reward,
+                        o.objective,
+                        o.cost,
+                        o.measured,
                         "successes",
                         "evaluations",
                         "success_rate",
@@ -597,7 +608,7 @@ class Learner:
                 }
                 | {"on_front": key in front, "held_out": held_out}
             )
-        policies.sort(key=lambda p: (p["force_cost"], -p["insertion_reward"], p["repetition"], p["iteration"]))
+        policies.sort(key=lambda p: (p[o.cost], -p[o.reward], p["repetition"], p["iteration"]))
         best_key = self.best_without_held_out() if selection is None else selection.winner
         best = next(
             (i for i, p in enumerate(policies) if (p["repetition"], p["iteration"]) == best_key), None
@@ -606,18 +617,18 @@ class Learner:
         for repetition in range(self.config.repetitions):
             mine = [p for p in policies if p["repetition"] == repetition and p["on_front"]]
             hypervolumes[str(repetition)] = hypervolume(
-                [p["insertion_reward"] for p in mine], [p["force_cost"] for p in mine], reference
+                [p[o.reward] for p in mine], [p[o.cost] for p in mine], reference
             )
         pareto = {
             "scenario": self.config.scenario,
             "backend": self.config.backend,
             "optimizer": self.config.optimizer,
             "objectives": {
-                "insertion_reward": "maximize: summed per 10 Hz sample (README, Objectives)",
-                "force_cost": "minimize: force_weight x contact-force integral (N s); = -force_objective",
+                o.reward: f"maximize: {o.reward_label} (README, Objectives)",
+                o.cost: f"minimize: {o.cost_label}; = -{o.objective}",
             },
-            "success_rule": f"{self.config.min_inserts} of {self.config.evals} learning episodes inserted",
-            "reference_point": {"insertion_reward": reference[0], "force_cost": reference[1]},
+            "success_rule": f"{self.config.min_successes} of {self.config.evals} learning episodes {o.success_verb}",
+            "reference_point": {o.reward: reference[0], o.cost: reference[1]},
             "hypervolume_of_successful": hypervolumes,
             "best": best,
             "best_selection": {
@@ -628,13 +639,13 @@ class Learner:
             },
             "hand_set": {
                 "parameters": self.config.parameters,
-                "held_out": held_out_summary(hand_set) if hand_set else None,
+                "held_out": held_out_summary(hand_set, o) if hand_set else None,
                 "note": "the scenario's parameters on the best's held-out episodes (the same seeds)",
             },
             "policies": policies,
         }
         (self.folder.path / "pareto.json").write_text(json.dumps(pareto, indent=2, allow_nan=False) + "\n")
-        plot_pareto(self.records, pareto, self.folder.path / "pareto", title=self.title())
+        plot_pareto(self.records, pareto, self.objectives, self.folder.path / "pareto", title=self.title())
         summary = self.summary(pareto, seconds)
         (self.folder.path / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
         return pareto

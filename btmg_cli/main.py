@@ -27,7 +27,7 @@ from btmg_cli.cli_common import (
     fail,
     load_scenario,
 )
-from btmg_cli.compare import METRICS, Comparison, compare, write
+from btmg_cli.compare import Comparison, compare, write
 from btmg_cli.episode import EpisodeResult, EpisodeRunner
 from btmg_cli.learn_command import OBJECTIVES_HELP, learn_command, read_learned_parameters
 from btmg_cli.scenarios import ScenarioError, parse_param_overrides
@@ -229,11 +229,11 @@ def comparison_table(comparison: Comparison) -> Table:
     table.add_column("metric")
     for summary in comparison.summaries:
         table.add_column(f"{summary.backend} {summary.engine_version}", justify="right")
-    for metric, label in METRICS.items():
+    for metric, label in comparison.metric_labels().items():
         cells = []
         for summary in comparison.summaries:
-            value = getattr(summary, metric)
-            cells.append("-" if value is None else format_metric(metric, value))
+            value = summary.value(metric)
+            cells.append("-" if value is None else comparison.show(metric, value))
         table.add_row(label, *cells)
     return table
 
@@ -244,19 +244,11 @@ def differences_table(comparison: Comparison) -> Table:
         table.add_column(column, justify="right" if column == "difference" else "left")
     for difference in comparison.largest_differences():
         table.add_row(
-            METRICS[difference.metric],
+            comparison.metric_labels()[difference.metric],
             f"{difference.first} vs {difference.second}",
-            format_metric(difference.metric, difference.difference),
+            comparison.show(difference.metric, difference.difference),
         )
     return table
-
-
-def format_metric(metric: str, value: float) -> str:
-    if metric == "success_rate":
-        return f"{value * 100:.0f}%"
-    if metric == "mean_insertion_depth":
-        return f"{value * 1000:.1f} mm"
-    return f"{value:.2f}"
 
 
 @app.command("list")

@@ -1,23 +1,23 @@
 """Proposers of the next parameter set: two Bayesian optimizers and random search.
 
 Contract: a proposer is built from the learnable parameters' bounds, the hypervolume reference
-point and the success target (the insert probability a policy should reach), and proposes
-from the history of evaluated sets: their two objectives (insertion reward, to raise; force
-cost, to lower) and their inserts out of episodes. A proposal is a pure function of
+point and the success target (the success probability a policy should reach), and proposes
+from the history of evaluated sets: their two objectives (the task's reward, to raise; its
+cost, to lower) and their successes out of episodes. A proposal is a pure function of
 (history, seed): that is what makes an interrupted run resume to the same result, and 1 or N
 workers give the same answers.
 
 `bo` (default): constrained expected hypervolume improvement (Emmerich 2006, Gardner 2014).
-One Gaussian process per objective and one for reliability (a transformed insert fraction);
+One Gaussian process per objective and one for reliability (a transformed success fraction);
 a candidate's score is the expected hypervolume it adds to the front of successful policies
-times the probability that its insert rate reaches the target. The front it improves on is the
+times the probability that its success rate reaches the target. The front it improves on is the
 GP's mean at the successful policies, not their noisy observations: each observation is a few
-episodes of freshly randomized boxes, so a lucky one would otherwise set a bar no policy meets.
+episodes of fresh randomization, so a lucky one would otherwise set a bar no policy meets.
 
 `parego`: ParEGO (Knowles 2006) as HyperMapper does it: random Tchebyshev weights each
 iteration, expected improvement on the scalarized, normalized objectives, plus a penalty in
-proportion to how far a policy's insert rate falls short of the target, so that doing nothing
-(no force, no insertion, trivially Pareto-optimal) never wins.
+proportion to how far a policy's success rate falls short of the target, so that doing nothing
+(no cost, no reward, trivially Pareto-optimal) never wins.
 
 Both make one iteration in ten (drawn from the iteration's seed) a uniform random pick, which
 keeps the GP from settling on one corner. `random` is the baseline every result is compared with.
@@ -43,14 +43,14 @@ DEFAULT_SUCCESS_TARGET = 0.9
 @dataclass(frozen=True)
 class Observation:
     parameters: dict[str, float]  # the learnable ones
-    reward: float  # insertion reward, higher is better
-    cost: float  # force cost (minus the force objective), lower is better
-    successes: int  # episodes in which it inserted
+    reward: float  # the task's reward, higher is better
+    cost: float  # the task's cost (minus its second objective), lower is better
+    successes: int  # episodes in which it succeeded
     evaluations: int  # episodes it ran
     successful: bool  # the scenario's learning rule (e.g. 3 of 5)
 
     def shortfall(self, target: float) -> float:
-        """How far the insert fraction falls short of `target`, as a share of it (0 when reached)."""
+        """How far the success fraction falls short of `target`, as a share of it (0 when reached)."""
         return max(0.0, target - self.successes / self.evaluations) / target
 
 
@@ -61,13 +61,13 @@ class Proposer(Protocol):
 
 
 def reliability_score(successes: np.ndarray, evaluations: np.ndarray) -> np.ndarray:
-    """What the reliability GP models: the log-odds of the insert fraction, smoothed so 0 and n are finite."""
+    """What the reliability GP models: the log-odds of the success fraction, smoothed so 0 and n are finite."""
     fraction = (successes + 0.5) / (evaluations + 1.0)
     return np.log(fraction / (1.0 - fraction))
 
 
 def reliability_threshold(target: float, evaluations: int) -> float:
-    """The mean score of a policy that inserts with probability `target` exactly.
+    """The mean score of a policy that succeeds with probability `target` exactly.
 
     The smoothed log-odds of k of n is a biased estimate of the log-odds of the rate (5 of 5 is
     only 2.4, and a 90% policy scores 4 of 5 a third of the time), so the GP's mean is compared

@@ -1,7 +1,7 @@
-"""Pareto sets and hypervolume of the two objectives: insertion reward (up) and force cost (down).
+"""Pareto sets and hypervolume of the two objectives: the task's reward (up) and its cost (down).
 
 The hypervolume is measured against an explicit reference point and only over the policies
-that count as successful: doing nothing (no force, no insertion) costs nothing and is
+that count as successful: doing nothing (no effort, no progress) costs nothing and is
 trivially Pareto-optimal, so a front that includes it says nothing about learning.
 """
 

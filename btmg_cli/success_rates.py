@@ -1,4 +1,4 @@
-"""Insert rates as a user should read them: a count of episodes with a 95% Wilson score interval.
+"""Success rates as a user should read them: a count of episodes with a 95% Wilson score interval.
 
 Five episodes say little (5 of 5 is 57-100% at 95%), so every rate btmg reports carries its
 interval; the held-out race compares policies by these bounds.

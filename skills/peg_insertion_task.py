@@ -32,7 +32,10 @@ from backends.robot_interface import RobotBackend
 from backends.scene import EpisodeSetup, SceneDescription
 from skills.controller import CartesianImpedanceController
 from skills.motion_nodes import insertion_depth, lateral_error, peg_tip
-from skills.task import Task
+from skills.task import Metric, Objectives, Task
+
+# hypervolume reference: no reward, and the force cost of pressing this hard for the whole episode
+REFERENCE_FORCE = 20.0  # N
 
 
 @dataclass(frozen=True)
@@ -75,7 +78,23 @@ def finite_or_none(value: Any) -> Any:
 class PegInsertionTask(Task):
     """The peg in the hole: measured on the free or welded peg's tip, against the real box."""
 
-    objectives = ("insertion_reward", "force_objective")
+    objectives = Objectives(
+        reward="insertion_reward",
+        objective="force_objective",
+        cost="force_cost",
+        measured="contact_force_integral",
+        reward_label="insertion reward (sum over 10 Hz samples), higher is better",
+        cost_label="force cost: force_weight x contact-force integral (N s), lower is gentler",
+        measured_label="contact-force integral (N s)",
+        success_verb="inserted",
+    )
+    comparison_metrics = (
+        Metric("mean_insertion_depth", "mean insertion depth", "insertion_depth", "mean_of_known", 1000.0, "mm"),
+        Metric("mean_contact_force", "mean contact force (N)", "contact_force_integral", "per_simulated_second"),
+        Metric("max_contact_force", "max contact force (N)", "max_contact_force", "max"),
+        Metric("mean_insertion_reward", "mean insertion reward", "insertion_reward", "mean"),
+        Metric("mean_force_objective", "mean force objective", "force_objective", "mean"),
+    )
 
     def __init__(
         self,
@@ -94,6 +113,9 @@ class PegInsertionTask(Task):
 
     def draw_setup(self, seed: int) -> EpisodeSetup:
         return draw_setup(self.randomization, seed)
+
+    def hypervolume_reference(self, episode_duration: float) -> tuple[float, float]:
+        return 0.0, self.weights.force_weight * REFERENCE_FORCE * episode_duration
 
     def begin_values(self, setup: EpisodeSetup, goal: np.ndarray) -> None:
         self.setup = setup

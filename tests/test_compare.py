@@ -2,11 +2,19 @@
 
 from __future__ import annotations
 
-from btmg_cli.compare import METRICS, Comparison, EngineSummary
+from btmg_cli.compare import Comparison, EngineSummary
+from skills.peg_insertion_task import PegInsertionTask
 
 
 def summary(backend: str, success_rate: float, force: float, time: float | None) -> EngineSummary:
-    return EngineSummary(backend, "1.0", 10, success_rate, time, 0.04, force, 2 * force, 5000.0, -900.0, 15.0)
+    metrics = {
+        "mean_insertion_depth": 0.04,
+        "mean_contact_force": force,
+        "max_contact_force": 2 * force,
+        "mean_insertion_reward": 5000.0,
+        "mean_force_objective": -900.0,
+    }
+    return EngineSummary(backend, "1.0", 10, success_rate, time, metrics, 15.0)
 
 
 def test_largest_differences_name_the_pair_that_disagrees_most():
@@ -17,9 +25,10 @@ def test_largest_differences_name_the_pair_that_disagrees_most():
         [summary("a", 0.9, 5.0, 4.0), summary("b", 0.6, 5.5, None), summary("c", 0.8, 7.0, 6.0)],
         {},
         {},
+        PegInsertionTask.comparison_metrics,
     )
     by_metric = {d.metric: d for d in comparison.largest_differences()}
-    assert set(by_metric) == set(METRICS)
+    assert set(by_metric) == set(comparison.metric_labels())
     rate = by_metric["success_rate"]
     assert (rate.first, rate.second) == ("a", "b") and abs(rate.difference - 0.3) < 1e-12
     force = by_metric["mean_contact_force"]

@@ -19,6 +19,7 @@ from btmg_cli.episode import draw_setup
 from btmg_cli.learn_command import read_learned_parameters
 from btmg_cli.learning import CheckpointError, LearnConfig, evaluation_check, held_out_check
 from btmg_cli.scenarios import ScenarioError
+from skills.peg_insertion_task import PegInsertionTask
 from tests.conftest import SCENARIOS_FILE
 
 VALUES = [
@@ -120,7 +121,12 @@ def test_mutated_run_state_is_read_or_refused_in_one_line(learned_files, case):
     except CheckpointError as error:
         assert "\n" not in str(error), f"case {case}"
         parsed = LearnConfig.from_json(json.loads((run / "config.json").read_text()))
-    for name, check in (("evaluations.jsonl", evaluation_check(parsed)), ("heldout.jsonl", held_out_check(parsed))):
+    objectives = PegInsertionTask.objectives
+    checks = (
+        ("evaluations.jsonl", evaluation_check(parsed, objectives)),
+        ("heldout.jsonl", held_out_check(parsed, objectives)),
+    )
+    for name, check in checks:
         line = json.loads((run / name).read_text().splitlines()[0])
         try:
             check(mutate_json(rng, line), f"{name}: line 1")

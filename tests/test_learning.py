@@ -141,7 +141,7 @@ def coin_policies(rates: dict[str, float]):
 
 def test_race_drops_the_unreliable_and_spends_the_budget_on_the_rest():
     evaluate, asked = coin_policies({"always": 1.0, "often": 0.95, "half": 0.5, "never": 0.0})
-    result = race(["never", "half", "often", "always"], 60, evaluate)
+    result = race(["never", "half", "often", "always"], 60, evaluate, "force_objective", 0.9)
     runners = {r.key: r for r in result.runners}
     assert asked[0] == [(key, 0, 5) for key in ("never", "half", "often", "always")]  # the same seeds for all
     assert runners["never"].dropped_in_round == 0  # 0 of 5 is below 5 of 5's lower bound at once
@@ -159,7 +159,55 @@ def test_race_breaks_a_tie_in_reliability_by_the_lower_force():
     def gentle(requests):
         return {key: [e | {"force_objective": -forces[key]} for e in eps] for key, eps in evaluate(requests).items()}
 
-    assert race(["a", "b"], 20, gentle).winner == "b"
+    assert race(["a", "b"], 20, gentle, "force_objective", 0.9).winner == "b"
+
+
+def with_costs(evaluate, mean_cost: dict[str, float], spread: float = 30.0):
+    """Episodes whose cost is mostly the box's (the same on a seed for every policy) plus the policy's own."""
+    box = np.random.default_rng(1).normal(0.0, spread, 1000)
+
+    def costed(requests):
+        episodes = evaluate(requests)
+        return {
+            key: [e | {"force_objective": -(mean_cost[key] + box[first + i])} for i, e in enumerate(eps)]
+            for (key, first, _), eps in zip(requests, episodes.values(), strict=True)
+        }
+
+    return costed
+
+
+def test_race_drops_a_policy_beaten_on_cost_on_the_same_episodes_at_once():
+    evaluate, _ = coin_policies({"gentle": 1.0, "rough": 1.0})
+    costs = with_costs(evaluate, {"gentle": 90.0, "rough": 100.0})
+    result = race(["rough", "gentle"], 100, costs, "force_objective", 0.9)
+    runners = {r.key: r for r in result.runners}
+    # a 10 N s difference under 30 N s of box-to-box spread: paired, five episodes tell them apart
+    assert (runners["rough"].dropped_in_round, runners["rough"].dropped_because) == (0, "dominated")
+    assert result.winner == "gentle" and len(runners["gentle"].episodes) == 95
+
+
+def test_race_prefers_reliability_until_the_target_is_credible_then_the_gentler_policy():
+    def evaluate(requests):  # the gentle policy fails on every 40th box, from the third on: 97.5%
+        return {
+            key: [{"success": key == "sure" or j % 40 != 2} for j in range(first, first + count)]
+            for key, first, count in requests
+        }
+
+    costs = with_costs(evaluate, {"sure": 100.0, "gentle": 90.0})
+    for budget, winner in ((30, "sure"), (200, "gentle")):
+        result = race(["sure", "gentle"], budget, costs, "force_objective", 0.9)
+        gentle = next(r for r in result.runners if r.key == "gentle")
+        assert gentle.dropped_in_round is None  # never beaten on both counts
+        assert result.winner == winner, budget
+    # with 100 episodes each the gentle policy's lower bound is past the target: cost decides
+    assert wilson_interval(gentle.successes, len(gentle.episodes))[0] >= 0.9
+
+
+def test_race_drops_what_cannot_reach_the_target_once_another_can():
+    evaluate, _ = coin_policies({"good": 1.0, "fair": 0.6})
+    result = race(["fair", "good"], 40, evaluate, "force_objective", 0.9)
+    fair = next(r for r in result.runners if r.key == "fair")
+    assert fair.dropped_because == "unreliable" and result.winner == "good"
 
 
 def short_scenarios(tmp_path: Path) -> Path:
@@ -371,7 +419,7 @@ def test_fresh_seeds_give_every_evaluation_its_own_boxes(reference_run, tmp_path
     records, pareto = results(tmp_path / "fresh")
     seeds = [e["seed"] for r in records for e in r["episodes"]]
     assert len(set(seeds)) == len(seeds) == 10
-    assert "fresh boxes each" in done.stdout
+    assert "fresh episodes each" in done.stdout
     assert pareto["best_selection"]["rule"].startswith("no held-out episodes")
     assert (pareto["best"] is None) == (not pareto["policies"])
 
