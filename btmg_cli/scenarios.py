@@ -641,12 +641,48 @@ def load_scenarios(
 
     if not document:
         raise ScenarioError(f"{source}: expected at least one scenario table (e.g. [baseline]), found none")
-    scenarios: dict[str, Scenario] = {}
     for name, table in document.items():
         if not isinstance(table, dict):
             raise check.wrong(_dotted(name), "a table (a scenario, e.g. [name])", table)
+    scenarios: dict[str, Scenario] = {}
+    for name in document:
+        table = _inherited(check, document, name)
         scenarios[name] = _parse_scenario(check, name, table, skill_parameters, recovery_parameters, scenes)
     return scenarios
+
+
+def _inherited(check: _Checker, document: Mapping[str, Any], name: str) -> dict[str, Any]:
+    """Scenario `name` with what it `extends` filled in: its own keys win, tables merge key by key.
+
+    The chain is followed to its root (a scenario that extends nothing), so a scenario states
+    only what differs from the one it extends; the merged table is validated as if written out.
+    """
+    chain = [name]
+    while "extends" in document[chain[-1]]:
+        parent = document[chain[-1]]["extends"]
+        key = _dotted(chain[-1], "extends")
+        others = [n for n in document if n != chain[-1]]
+        if not isinstance(parent, str) or parent not in others:
+            choices = f"one of {_names(others)}" if others else "and the file has no other"
+            raise check.wrong(key, f"the name of another scenario in this file, {choices}", parent)
+        if parent in chain:
+            cycle = " -> ".join([*chain, parent])
+            raise check.fail(key, f"expected scenarios that do not extend each other in a circle, got {cycle}")
+        chain.append(parent)
+    merged: dict[str, Any] = {}
+    for ancestor in reversed(chain):
+        merged = _merge(merged, {k: v for k, v in document[ancestor].items() if k != "extends"})
+    return merged
+
+
+def _merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
+    merged = dict(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = _merge(merged[key], value)
+        else:
+            merged[key] = value
+    return merged
 
 
 def _syntax_error_message(source: str, exc: tomllib.TOMLDecodeError) -> str:

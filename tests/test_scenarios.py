@@ -713,3 +713,45 @@ def test_files_no_parser_should_swallow_fail_in_one_line(tmp_path: Path, text: s
 def test_an_episode_shorter_than_one_tree_period_is_refused(tmp_path: Path) -> None:
     message = error_of(tmp_path, replace_line(MINIMAL, "episode_duration", "episode_duration = 0.01"))
     assert f"{FILE}: baseline.episode_duration: expected at least one tree period (1 / tree_rate = 0.1 s)" in message
+
+
+def test_a_scenario_extends_another_and_states_only_what_differs(tmp_path: Path) -> None:
+    text = MINIMAL + """
+[gentle]
+extends = "baseline"
+description = "the baseline, pressing less"
+[gentle.parameters]
+force = 4.0
+[gentle.timing]
+tree_rate = 20.0
+
+[gentler]
+extends = "gentle"
+episode_duration = 9.0
+"""
+    scenarios = load(tmp_path, text)
+    base, gentle, gentler = scenarios["baseline"], scenarios["gentle"], scenarios["gentler"]
+    assert gentle.parameters == {**base.parameters, "force": 4.0}  # tables merge key by key
+    assert gentle.timing == dataclasses.replace(base.timing, tree_rate=20.0)
+    assert (gentle.insertion_depth, gentle.evaluations) == (base.insertion_depth, base.evaluations)
+    # a chain is followed to its root
+    assert gentler.parameters["force"] == 4.0 and gentler.timing.tree_rate == 20.0
+    assert gentler.episode_duration == 9.0 and gentler.description == "the baseline, pressing less"
+
+
+@pytest.mark.parametrize(
+    ("extra", "expected"),
+    [
+        ('[b]\nextends = "nowhere"\n', "b.extends: expected the name of another scenario in this file, one of"),
+        ('[b]\nextends = 3\n', "b.extends: expected the name of another scenario in this file, one of baseline, got 3"),
+        ('[b]\nextends = "b"\n', "b.extends: expected the name of another scenario in this file"),
+        (
+            '[b]\nextends = "c"\n[c]\nextends = "b"\n',
+            "c.extends: expected scenarios that do not extend each other in a circle, got b -> c -> b",
+        ),
+        ('[b]\nextends = "baseline"\nepisode_duration = -1.0\n', "b.episode_duration: expected a number in (0, 600] s"),
+    ],
+)
+def test_a_bad_extends_is_one_line_naming_the_key(tmp_path: Path, extra: str, expected: str) -> None:
+    message = error_of(tmp_path, MINIMAL + "\n" + extra)
+    assert f"{FILE}: {expected}" in message and "\n" not in message
