@@ -99,6 +99,15 @@ def learn_command(
             show_default=False,
         ),
     ] = None,
+    batch: Annotated[
+        int | None,
+        typer.Option(
+            min=1,
+            help="Guided parameter sets proposed at once per repetition (constant liar), so batch x evals"
+            " episodes fill the workers [default: 1, the paper's one at a time].",
+            show_default=False,
+        ),
+    ] = None,
     workers: Annotated[int, typer.Option(min=1, help="Processes running episodes in parallel.")] = 1,
     seed: Annotated[int | None, typer.Option(min=0, help="Seed of the whole run [default: 0].")] = None,
     optimizer: Annotated[
@@ -116,7 +125,7 @@ def learn_command(
         "backend": backend, "iterations": iterations, "evals": evals, "repetitions": repetitions,
         "initial": initial, "held_out": held_out, "common_seeds": common_seeds, "seed": seed,
         "start_from_hand_set": start_from_hand_set,
-        "optimizer": optimizer,
+        "optimizer": optimizer, "batch": batch,
     }  # fmt: skip
     if resume:
         if out is None:
@@ -163,6 +172,7 @@ def learn_command(
             success_rule=chosen.success_rule.text,
             success_target=learning.success_target,
             common_seeds=True if common_seeds is None else common_seeds,
+            batch=batch or 1,
             start_from_hand_set=True if start_from_hand_set is None else start_from_hand_set,
             seed=seed or 0,
             parameters=dict(chosen.parameters),

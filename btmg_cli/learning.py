@@ -109,6 +109,7 @@ class LearnConfig:
     success_rule: str  # the rule as the scenario gave it ("3 of 5")
     success_target: float  # success probability the optimizer aims at
     common_seeds: bool
+    batch: int  # guided proposals per round and repetition (constant liar beyond the first)
     start_from_hand_set: bool  # the first point of each repetition's initial design is the scenario's
     seed: int
     parameters: dict[str, float]  # the starting (and fixed, for non-learnable) values
@@ -132,7 +133,7 @@ class LearnConfig:
         _expect(source, data, ("scenario", "scenarios_file", "backend", "optimizer", "success_rule"), str)
         _expect(source, data, ("common_seeds", "start_from_hand_set"), bool)
         for name, low in (("iterations", 1), ("initial", 1), ("evals", 1), ("repetitions", 1), ("held_out", 0),
-                          ("min_successes", 1), ("seed", 0)):  # fmt: skip
+                          ("min_successes", 1), ("seed", 0), ("batch", 1)):  # fmt: skip
             value = data[name]
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise CheckpointError(f"{source}: {name}: expected an integer >= {low}, got {value!r}")
@@ -177,6 +178,8 @@ class LearnConfig:
             steps = f"{start}{random_count} random (initial design), then {guided} guided by {self.optimizer}"
             if guided > 0:
                 steps += " (one in ten of those a random pick)"
+            if guided > 1 and self.batch > 1:
+                steps += f", {self.batch} at a time"
         seeds = "the same episodes for every candidate (--common-seeds)" if self.common_seeds else "fresh episodes each"
         race = (
             f"then {self.held_out} held-out episodes per repetition race the successful policies for the best"
@@ -359,6 +362,7 @@ def held_out_check(config: LearnConfig, objectives: Objectives) -> Callable[[Any
 
 
 PolicyKey = tuple[int, int]  # (repetition, iteration)
+Proposal = tuple[dict[str, float], str, float]  # learnable values, who proposed them, optimizer seconds
 HAND_SET: PolicyKey = (-1, -1)  # the scenario's parameters, in heldout.jsonl
 HAND_SET_SOURCE = "hand-set"  # proposed_by of the initial design's first point
 
@@ -430,15 +434,49 @@ class Learner:
             for repetition in range(cfg.repetitions):
                 records = self.repetition_records(repetition)
                 if len(records) < cfg.iterations:
-                    history = [self.observation(r) for r in records]
-                    batch.append((repetition, len(records), self.propose(repetition, len(records), history)))
+                    batch += [(repetition, i, proposal) for i, proposal in self.propose_batch(repetition, records)]
             if not batch:
                 return
             self.evaluate(batch)
 
-    def propose(
-        self, repetition: int, iteration: int, history: list[Observation]
-    ) -> tuple[dict[str, float], str, float]:
+    def batch_start(self, iteration: int) -> int:
+        """The first iteration of the guided batch `iteration` belongs to: batches are fixed from
+        the end of the initial design, so they do not depend on the budget (a run extended to
+        more iterations proposes what a run started with them does)."""
+        initial, q = self.config.initial, self.config.batch
+        return iteration if iteration < initial else initial + (iteration - initial) // q * q
+
+    def propose_batch(self, repetition: int, records: list[dict[str, Any]]) -> list[tuple[int, Proposal]]:
+        """The unevaluated iterations of the batch that holds the next one, each proposed from the
+        history before the batch plus a constant lie for every earlier member (Ginsbourger et al.
+        2010, CL-mean: the history's mean objectives and success count), so the batch is a pure
+        function of that history and the seed, whichever of its members are already done."""
+        cfg, done = self.config, len(records)
+        start = self.batch_start(done)
+        history = [self.observation(r) for r in records[:start]]
+        members = range(start, min(start + cfg.batch, cfg.iterations))
+        proposals = []
+        for iteration in members:
+            proposal = self.propose(repetition, iteration, history)
+            if iteration >= done:
+                proposals.append((iteration, proposal))
+            history = history + [self.lie(proposal[0], history)]
+        return proposals
+
+    def lie(self, values: dict[str, float], history: list[Observation]) -> Observation:
+        if not history:
+            return Observation(values, 0.0, 0.0, 0, self.config.evals, False)
+        successes = round(float(np.mean([o.successes / o.evaluations for o in history])) * self.config.evals)
+        return Observation(
+            values,
+            float(np.mean([o.reward for o in history])),
+            float(np.mean([o.cost for o in history])),
+            successes,
+            self.config.evals,
+            successes >= self.config.min_successes,
+        )
+
+    def propose(self, repetition: int, iteration: int, history: list[Observation]) -> Proposal:
         seed = derived_seed(self.config.seed, SEED_PROPOSAL, repetition, iteration)
         start = time.perf_counter()
         if iteration == 0 and self.config.start_from_hand_set:
@@ -463,7 +501,7 @@ class Learner:
             record["successful"],
         )
 
-    def evaluate(self, batch: list[tuple[int, int, tuple[dict[str, float], str, float]]]) -> None:
+    def evaluate(self, batch: list[tuple[int, int, Proposal]]) -> None:
         """(repetition, iteration, proposal) triples: their episodes run together, records are
         appended in batch order as their episodes complete."""
         if not batch:

@@ -510,3 +510,28 @@ def test_replaying_on_another_engine_warns_that_the_policy_was_learned_elsewhere
     assert result.returncode == 0, result.stderr
     assert "was learned on backend mujoco, and is replayed on pybullet" in result.stderr
     assert json.loads(result.stdout)["backend"] == "pybullet"
+
+
+def test_a_batch_of_proposals_fills_the_workers_and_resumes_exactly(reference_run, tmp_path):
+    scenarios, reference = reference_run
+    args = [sys.executable, "-m", "btmg_cli.main", "learn", "baseline", "--scenarios", str(scenarios), "--batch", "2"]
+    args += ["--iterations", "7", "--initial", "3", "--evals", "2", "--seed", "1"]
+    one, two = tmp_path / "one", tmp_path / "two"
+    for out, workers in ((one, "1"), (two, "2")):
+        done = subprocess.run([*args, "--out", str(out), "--workers", workers], cwd=ROOT, capture_output=True,
+                              text=True, timeout=600)  # fmt: skip
+        assert done.returncode == 0, done.stderr
+    assert "2 at a time" in done.stdout
+    records, _ = results(one)
+    assert results(one) == results(two)
+    assert [r["proposed_by"] for r in records] == ["hand-set"] + ["initial"] * 2 + ["bo"] * 4
+    # a batch's first member sees the same history as a one-at-a-time run's: the same proposal
+    assert records[3]["parameters"] == results(reference)[0][3]["parameters"]
+    # killed after the first member of the last batch: the second is proposed as before
+    lines = (one / "evaluations.jsonl").read_text().splitlines(keepends=True)
+    (one / "evaluations.jsonl").write_text("".join(lines[:-1]))
+    for name in ("pareto.json", "summary.json", "heldout.jsonl"):
+        (one / name).unlink()
+    resumed = resume(one)
+    assert resumed.returncode == 0, resumed.stderr
+    assert results(one) == results(two)
