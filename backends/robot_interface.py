@@ -16,6 +16,10 @@ Conventions (the same on every engine):
 - Object poses: the peg's pose is that of its tip face (centre, z out of the tip), wherever the
   peg is; a box obstacle's is its centre.
 
+After construction a backend is in the nominal episode: as after `reset(EpisodeSetup((0, 0), 0))`
+(box at its nominal position, arms at their first start configurations at rest, time 0, every
+`RobotState` filled), on every engine.
+
 Why a state buffer: the controller runs at 500 Hz and must not allocate or call back into the
 engine piecemeal. A backend fills one preallocated `RobotState` in place after every control
 period; the controller reads it directly. Everything slower (object poses, contact wrench)
@@ -31,6 +35,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from backends.scene import EpisodeSetup, SceneDescription
+
+ARM_JOINTS = 7  # joints of each arm; a state, a torque row and a Jacobian have this many columns
 
 
 class RobotState:
@@ -80,6 +86,18 @@ def rotation_to_quaternion(rotation: np.ndarray) -> np.ndarray:
     return quat if quat[0] >= 0 else -quat
 
 
+def quaternion_to_rotation(quaternion: tuple[float, float, float, float]) -> np.ndarray:
+    """3x3 rotation matrix of a unit quaternion (w, x, y, z)."""
+    w, x, y, z = quaternion
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
 @dataclass(frozen=True)
 class Pose:
     """A position and a (w, x, y, z) quaternion in the world frame."""
@@ -95,7 +113,11 @@ class SimulationDiverged(RuntimeError):
 
 
 class RobotBackend(ABC):
-    """A physics engine seen through the robot interface. Holds no skill logic."""
+    """A physics engine seen through the robot interface. Holds no skill logic.
+
+    After construction the backend is reset to the nominal episode (see the module docstring);
+    the engine adapters get this, and the rest of what they share, from `EngineAdapter`.
+    """
 
     #: registry name, e.g. "mujoco"
     name: str = ""
@@ -104,7 +126,7 @@ class RobotBackend(ABC):
         self.scene = scene
         self.physics_dt = physics_dt
         self.arm_names = scene.arm_names
-        self.states = tuple(RobotState(n_joints=7) for _ in self.arm_names)
+        self.states = tuple(RobotState(n_joints=ARM_JOINTS) for _ in self.arm_names)
         self.state = self.states[0]
         # closing force per finger (N) commanded to each arm's gripper; 0 means open
         self.gripper_force = np.zeros(len(self.arm_names))

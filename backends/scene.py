@@ -152,6 +152,7 @@ class ParallelGripper:
     max_opening: float = 0.10  # m between the inner faces
     palm_mass: float = 0.4
     finger_mass: float = 0.05
+    finger_damping: float = 20.0  # N s/m per finger joint, viscous (each engine applies it its own way)
     max_force: float = 20.0  # N per finger: 2 x 20 N x friction 1.0 lifts 4 kg, not the 5 kg push obstacle
     friction: float = 1.0  # pair coefficient between a finger and a held object
     # m: torsional friction of a finger's contact, the torque about its normal per newton of
