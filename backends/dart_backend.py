@@ -124,13 +124,15 @@ from __future__ import annotations
 import math
 import tempfile
 import xml.etree.ElementTree as ElementTree
+from collections.abc import Iterator
 from pathlib import Path
 
 import dartpy as dart
 import numpy as np
 from scipy.spatial import ConvexHull
 
-from backends.robot_interface import Pose, RobotBackend, rotation_to_quaternion
+from backends.engine_adapter import ArmLayout, EngineAdapter, EpisodeStart, PegStart
+from backends.robot_interface import ARM_JOINTS, Pose, quaternion_to_rotation, rotation_to_quaternion
 from backends.robot_model import (
     FINGER_JOINTS,
     FINGER_LINKS,
@@ -142,13 +144,11 @@ from backends.robot_model import (
     urdf_with_gripper,
     urdf_with_peg,
 )
-from backends.scene import EpisodeSetup, Obstacle, SceneDescription
+from backends.scene import Obstacle, SceneDescription
 
-ARM_JOINTS = 7
 _LINEAR_FIRST = np.array([3, 4, 5, 0, 1, 2])
 ROOT_LINK_MASS = 1.0  # kg, given to a massless root link (welded: no effect on the dynamics)
 PEG_NAME = "peg"  # skeleton, body and shape name of the free peg (dual-arm scene)
-FINGER_DAMPING = 20.0  # N s/m per finger joint, applied explicitly (see the module docstring)
 # finger coupling gains per physics step, k dt^2 / m and (c_finger + c) dt / m: 5e4 N/m and 40 N s/m
 # at 1 ms; explicit and stable (needs the first below 4 - 2x the second), the difference decays ~2x per step
 COUPLING_STEP_STIFFNESS = 1.0
@@ -164,35 +164,32 @@ GRIP_LAYER = 30e-6  # m: the depth a closing finger keeps in what it presses (se
 FINGER_IMPACT_SPEED = 0.05
 
 
-class DartBackend(RobotBackend):
+class DartBackend(EngineAdapter):
     name = "dart"
+    BUILD_ORDER = ("arms", "peg", "table", "box", "obstacles")
 
-    def __init__(self, scene: SceneDescription, physics_dt: float) -> None:
-        super().__init__(scene, physics_dt)
-        self._dual = scene.gripper is not None
-        if self._dual:
-            if scene.helper is None:
-                raise ValueError("the gripper scene needs the helper arm")
-            arms = range(len(self.arm_names))
-            self._arm_templates = [load_gripper_arm(scene, arm) for arm in arms]
-            self._tcp_points = [np.array([0.0, 0.0, scene.tcp_offset(arm), 1.0]) for arm in arms]
-            self._tcp_offsets = [point[:3].copy() for point in self._tcp_points]
-            self._forces = [np.zeros(template.getNumDofs()) for template in self._arm_templates]
-            self._finger_command = [0.0 for _ in arms]
-            self._jacobian = np.zeros((6, ARM_JOINTS))
-            self._arm_dofs = list(range(ARM_JOINTS))
-            self._peg_tip = np.array([0.0, 0.0, scene.peg.length / 2, 1.0])  # in the peg body frame
-            mass = scene.gripper.finger_mass
-            self._coupling_stiffness = COUPLING_STEP_STIFFNESS * mass / physics_dt**2
-            self._coupling_damping = max(COUPLING_STEP_DAMPING * mass / physics_dt - FINGER_DAMPING, 0.0)
+    def _prepare(self) -> None:
+        scene = self.scene
+        self._arm_templates = [load_arm(scene, layout) for layout in self.layouts]
+        # per arm: the body the TCP is fixed on (the welded peg, or the flange) and its offset there
+        self._tcp_links = [FLANGE_LINK if layout.gripper else PEG_LINK for layout in self.layouts]
+        self._tcp_offsets = [
+            np.array([0.0, 0.0, layout.tcp_offset if layout.gripper else scene.peg.length / 2])
+            for layout in self.layouts
+        ]
+        self._tcp_points = [np.append(offset, 1.0) for offset in self._tcp_offsets]  # homogeneous
+        self._forces = [np.zeros(template.getNumDofs()) for template in self._arm_templates]
+        self._arm_dofs = list(range(ARM_JOINTS))
+        self._peg_tip = np.array([0.0, 0.0, scene.peg.length / 2, 1.0])  # in the peg body's frame
+        gripper = scene.gripper
+        if gripper is not None:
+            mass = gripper.finger_mass
+            self._coupling_stiffness = COUPLING_STEP_STIFFNESS * mass / self.physics_dt**2
+            damping = COUPLING_STEP_DAMPING * mass / self.physics_dt - gripper.finger_damping
+            self._coupling_damping = max(damping, 0.0)
             # m per physics step; the push-out balances it at GRIP_LAYER of depth (it must stay below the
             # push-out's cap, or the depth would grow: at dt = 1 ms the step is 0.3 um, the cap 1 um)
-            self._grip_layer_step = min(CONTACT_ERP * GRIP_LAYER, 0.5 * CONTACT_MAX_ERV * physics_dt)
-        else:
-            self._arm_template = load_arm(scene)
-            self._tcp_offset = np.array([0.0, 0.0, scene.peg.length / 2])  # in the peg body frame
-            self._tcp_point = np.append(self._tcp_offset, 1.0)  # homogeneous
-        self.reset(EpisodeSetup(box_offset=(0.0, 0.0), start_configuration=0))
+            self._grip_layer_step = min(CONTACT_ERP * GRIP_LAYER, 0.5 * CONTACT_MAX_ERV * self.physics_dt)
 
     @staticmethod
     def engine_version() -> str:
@@ -200,7 +197,8 @@ class DartBackend(RobotBackend):
 
     # ------------------------------------------------------------------ world
 
-    def _new_world(self) -> dart.simulation.World:
+    def _begin_episode(self, start: EpisodeStart) -> None:
+        """A new world for the episode: handles to everything the interface reads are cached here."""
         scene = self.scene
         world = dart.simulation.World()
         world.setTimeStep(self.physics_dt)
@@ -209,173 +207,118 @@ class DartBackend(RobotBackend):
         options = world.getDeactivationOptions()
         options.mEnabled = False
         world.setDeactivationOptions(options)
-        return world
-
-    def _build(self, setup: EpisodeSetup) -> None:
-        """A new world for `setup`: handles to everything the interface reads are cached here."""
-        scene = self.scene
-        world = self._new_world()
-
-        arm = self._arm_template.clone()
-        arm.setName("arm")
-        configure_arm(arm, scene)
-        table = build_table(scene)
-        box = build_box(scene, setup.box_position(scene))
-        obstacles = {
-            obstacle.name: build_obstacle(obstacle, np.asarray(obstacle.position, dtype=float), obstacle.friction)
-            for obstacle in scene.obstacles
-        }
-        world.addSkeleton(arm)
-        world.addSkeleton(table)
-        world.addSkeleton(box)
-        for skeleton in obstacles.values():
-            world.addSkeleton(skeleton)
-        collision_filter = world.getConstraintSolver().getCollisionOption().collisionFilter
-        collision_filter.addBodyNodePairToBlackList(arm.getRootBodyNode(), table.getRootBodyNode())
-
-        arm.setPositions(np.asarray(scene.start_configurations[setup.start_configuration], dtype=float))
-        arm.setVelocities(np.zeros(ARM_JOINTS))
-
+        if scene.gripper is not None:  # for the grasps (see the module docstring)
+            world.getConstraintSolver().setSplitImpulseEnabled(True)
         self.world = world
-        self.arm = arm
-        self._peg = arm.getBodyNode(PEG_LINK)
-        self._peg_shape_name = peg_collision_shape(self._peg).getName()
-        self._bodies = {"box": box.getRootBodyNode()}
-        self._bodies.update({name: skeleton.getRootBodyNode() for name, skeleton in obstacles.items()})
-
-    def _build_dual(self, setup: EpisodeSetup) -> None:
-        """The dual-arm world for `setup`: two gripper arms, the free peg, table, box, obstacles."""
-        scene = self.scene
-        gripper, helper, peg_spec = scene.gripper, scene.helper, scene.peg
-        world = self._new_world()
-        world.getConstraintSolver().setSplitImpulseEnabled(True)
-
-        bases = ((scene.robot_base, 0.0), (helper.base_position, helper.base_yaw))
-        arms = []
-        for name, template, (base, yaw) in zip(self.arm_names, self._arm_templates, bases, strict=True):
-            arm = template.clone()
-            arm.setName(name)
-            configure_gripper_arm(arm, scene, np.asarray(base, dtype=float), yaw)
-            arms.append(arm)
-        peg = build_peg(scene)
-        table = build_table(scene)
-        box = build_box(scene, setup.box_position(scene))
-        obstacles = {
-            obstacle.name: build_obstacle(obstacle, setup.obstacle_position(scene, obstacle), gripper.friction)
-            for obstacle in scene.obstacles
-        }
-        for skeleton in (*arms, peg, table, box, *obstacles.values()):
-            world.addSkeleton(skeleton)
+        self.arms: list[dart.dynamics.Skeleton] = []
+        self._bodies: dict[str, dart.dynamics.BodyNode] = {}
+        self._build_scene(start)
         collision_filter = world.getConstraintSolver().getCollisionOption().collisionFilter
-        for arm in arms:
-            collision_filter.addBodyNodePairToBlackList(arm.getRootBodyNode(), table.getRootBodyNode())
+        for arm in self.arms:
+            collision_filter.addBodyNodePairToBlackList(arm.getRootBodyNode(), self._table.getRootBodyNode())
 
-        # arms at their start configurations, fingers open, everything at rest
-        starts = (scene.start_configurations[setup.start_configuration], helper.start_configuration)
-        for arm, start in zip(arms, starts, strict=True):
-            q = np.full(arm.getNumDofs(), gripper.max_opening / 2)
-            q[:ARM_JOINTS] = start
-            arm.setPositions(q)
-            arm.setVelocities(np.zeros(arm.getNumDofs()))
-        self.gripper_force[:] = 0.0
-        centre = np.eye(4)
-        if scene.peg_on_table is None:  # in the peg arm's hand, nominal grasp, fingers touching it, holding
-            centre[2, 3] = peg_spec.flange_offset + peg_spec.length / 2
-            centre = arms[0].getBodyNode(FLANGE_LINK).getTransform().matrix() @ centre
-            for joint in FINGER_JOINTS:
-                arms[0].getJoint(joint).setPosition(0, peg_spec.diameter / 2)
-            self.gripper_force[0] = gripper.max_force
-        else:  # upright on its tip on the table: tip face down, so its z axis (out of the tip) down
-            centre[:3, :3] = np.diag([1.0, -1.0, -1.0])
-            centre[:3, 3] = (*scene.peg_on_table, peg_spec.length / 2)
-        peg.setPositions(dart.dynamics.FreeJoint.convertToPositions(dart.math.Isometry3(centre)))
-        peg.setVelocities(np.zeros(6))
-
-        self.world = world
-        self.arms = arms
-        self.arm = arms[0]
-        self._flanges = [arm.getBodyNode(FLANGE_LINK) for arm in arms]
+        self.arm = self.arms[0]
+        self._tcp_bodies = [arm.getBodyNode(link) for arm, link in zip(self.arms, self._tcp_links, strict=True)]
+        self._flanges = [arm.getBodyNode(FLANGE_LINK) for arm in self.arms]
+        if self.peg_welded:
+            self._peg = self.arm.getBodyNode(PEG_LINK)
+        self._peg_shapes = {(self._peg.getSkeleton().getName(), node.getName()) for node in shape_nodes(self._peg)}
+        grippers = [self.arms[arm] for arm in self.gripper_arms]  # every arm of a gripper scene, or none
         # the fingers' DegreeOfFreedom handles: ~20x faster to call from Python than their Joints
         self._finger_dofs = [
-            tuple(arm.getDof(arm.getJoint(name).getIndexInSkeleton(0)) for name in FINGER_JOINTS) for arm in arms
+            tuple(arm.getDof(arm.getJoint(name).getIndexInSkeleton(0)) for name in FINGER_JOINTS) for arm in grippers
         ]
         self._finger_shapes = [
             tuple(
                 frozenset((arm.getName(), node.getName()) for node in shape_nodes(arm.getBodyNode(link)))
                 for link in FINGER_LINKS
             )
-            for arm in arms
+            for arm in grippers
         ]
-        self._finger_velocities = [[0.0, 0.0] for _ in arms]  # at the previous physics step
-        self._peg = peg.getRootBodyNode()
+        self._finger_velocities = [[0.0, 0.0] for _ in self._finger_dofs]  # at the previous physics step
         self._gripper_shapes = {
             (arm.getName(), node.getName())
-            for arm in arms
+            for arm in grippers
             for link in (PALM_LINK, *FINGER_LINKS)
             for node in shape_nodes(arm.getBodyNode(link))
         }
-        self._bodies = {"box": box.getRootBodyNode()}
-        self._bodies.update({name: skeleton.getRootBodyNode() for name, skeleton in obstacles.items()})
 
-    def reset(self, setup: EpisodeSetup) -> None:
-        if self._dual:
-            self._build_dual(setup)
-            self._refresh_states()
-        else:
-            self._build(setup)
-            self._refresh_state()
+    def _build_arm(self, layout: ArmLayout) -> None:
+        arm = self._arm_templates[layout.index].clone()
+        arm.setName(layout.name)
+        configure_arm(arm, self.scene, layout)
+        self.world.addSkeleton(arm)
+        self.arms.append(arm)
 
-    def set_arm_state(self, q: np.ndarray, dq: np.ndarray, arm: int = 0) -> None:
-        if self._dual:
-            skeleton = self.arms[arm]
+    def _build_peg(self) -> None:
+        peg = build_peg(self.scene)
+        self.world.addSkeleton(peg)
+        self._peg_skeleton = peg
+        self._peg = peg.getRootBodyNode()
+
+    def _build_table(self) -> None:
+        self._table = build_table(self.scene)
+        self.world.addSkeleton(self._table)
+
+    def _build_box(self, position: np.ndarray) -> None:
+        box = build_box(self.scene, position)
+        self.world.addSkeleton(box)
+        self._bodies["box"] = box.getRootBodyNode()
+
+    def _build_obstacle(self, obstacle: Obstacle, position: np.ndarray) -> None:
+        # under the minimum rule an object that meets the fingers at theirs carries it (module docstring)
+        gripper = self.scene.gripper
+        friction = obstacle.friction if gripper is None else gripper.friction
+        skeleton = build_obstacle(obstacle, position, friction)
+        self.world.addSkeleton(skeleton)
+        self._bodies[obstacle.name] = skeleton.getRootBodyNode()
+
+    def _set_joints(self, arm: int, q: np.ndarray, dq: np.ndarray, finger_opening: float | None) -> None:
+        skeleton = self.arms[arm]
+        if finger_opening is None:
             skeleton.setPositions(self._arm_dofs, np.asarray(q, dtype=float))
             skeleton.setVelocities(self._arm_dofs, np.asarray(dq, dtype=float))
-            self._refresh_states()
             return
-        if arm != 0:
-            raise IndexError(f"arm {arm}: this scene has only the peg arm")
-        self.arm.setPositions(np.asarray(q, dtype=float))
-        self.arm.setVelocities(np.asarray(dq, dtype=float))
-        self._refresh_state()
+        positions = np.full(skeleton.getNumDofs(), finger_opening)
+        positions[:ARM_JOINTS] = q
+        velocities = np.zeros(skeleton.getNumDofs())
+        velocities[:ARM_JOINTS] = dq
+        skeleton.setPositions(positions)
+        skeleton.setVelocities(velocities)
+
+    def _place_peg(self, start: PegStart) -> None:
+        pose = np.eye(4)
+        pose[:3, :3] = quaternion_to_rotation(start.quaternion)
+        pose[:3, 3] = start.position
+        if start.held_by is not None:
+            pose = self._flanges[start.held_by].getTransform().matrix() @ pose
+        self._peg_skeleton.setPositions(dart.dynamics.FreeJoint.convertToPositions(dart.math.Isometry3(pose)))
+        self._peg_skeleton.setVelocities(np.zeros(6))
 
     # ------------------------------------------------------------------ stepping
 
-    def advance(self, joint_torques: np.ndarray, physics_steps: int) -> None:
-        self.check_finite()
-        self.replay(joint_torques, physics_steps)
-        if self._dual:
-            self._refresh_states()
-        else:
-            self._refresh_state()
-
     def replay(self, joint_torques: np.ndarray, physics_steps: int) -> None:
-        step = self.world.step
-        if self._dual:
-            self._hold_torques(joint_torques)
-            actuate = self._actuate_fingers
-            for _ in range(physics_steps):
-                actuate()
-                step(False)
-            return
-        self.arm.setForces(np.reshape(joint_torques, ARM_JOINTS))  # (7,) or (1, 7): a view
-        for _ in range(physics_steps):
-            step(False)
-
-    def _hold_torques(self, joint_torques: np.ndarray) -> None:
-        """Both arms' joint torques for the period, and each gripper's commanded finger force."""
-        torques = np.reshape(joint_torques, (len(self.arms), ARM_JOINTS))
-        max_force = self.scene.gripper.max_force
+        torques = np.reshape(joint_torques, self._torque_shape)
         for arm, (skeleton, forces) in enumerate(zip(self.arms, self._forces, strict=True)):
             forces[:ARM_JOINTS] = torques[arm]
-            skeleton.setForces(forces)  # the finger entries are set at every physics step
-            force = self.gripper_force[arm]
-            self._finger_command[arm] = -force if force > 0.0 else max_force
+            skeleton.setForces(forces)  # a gripper's finger entries are set at every physics step
+        self._update_finger_commands()
+        step = self.world.step
+        if not self._finger_dofs:
+            for _ in range(physics_steps):
+                step(False)
+            return
+        actuate = self._actuate_fingers
+        for _ in range(physics_steps):
+            actuate()
+            step(False)
 
     def _actuate_fingers(self) -> None:
         """This physics step's finger forces (command, viscous damping, symmetric coupling) and, for a
         closing gripper, the grip layer's step and the settling of an impact (see the module docstring)."""
         stiffness, damping, layer = self._coupling_stiffness, self._coupling_damping, self._grip_layer_step
-        for arm, ((left, right), command) in enumerate(zip(self._finger_dofs, self._finger_command, strict=True)):
+        finger_damping = self.scene.gripper.finger_damping
+        for arm, ((left, right), command) in enumerate(zip(self._finger_dofs, self.finger_commands, strict=True)):
             s_left = left.getPosition()
             s_right = right.getPosition()
             v_left = left.getVelocity()
@@ -393,8 +336,8 @@ class DartBackend(RobotBackend):
             previous[0] = v_left
             previous[1] = v_right
             coupling = 0.5 * (stiffness * (s_left - s_right) + damping * (v_left - v_right))
-            left.setForce(command - FINGER_DAMPING * v_left - coupling)
-            right.setForce(command - FINGER_DAMPING * v_right + coupling)
+            left.setForce(command - finger_damping * v_left - coupling)
+            right.setForce(command - finger_damping * v_right + coupling)
 
     def _impact_excess(self, arm: int) -> tuple[float, float]:
         """How far (m) each finger of `arm` is deeper than the grip layer in what its inner face hit.
@@ -419,39 +362,24 @@ class DartBackend(RobotBackend):
                     depths[finger] = max(depths[finger], float(contact.penetrationDepth))
         return max(depths[0] - GRIP_LAYER, 0.0), max(depths[1] - GRIP_LAYER, 0.0)
 
-    def _refresh_state(self) -> None:
-        s, arm, peg = self.state, self.arm, self._peg
-        s.q[:] = arm.getPositions()
-        s.dq[:] = arm.getVelocities()
-        # DART's Jacobian is [angular; linear]: one take reorders it to [linear; angular]
-        np.take(peg.getWorldJacobian(self._tcp_offset), _LINEAR_FIRST, axis=0, out=s.jacobian)
-        s.mass_matrix[:] = arm.getMassMatrix()
-        s.bias[:] = arm.getCoriolisAndGravityForces()
-        transform = peg.getTransform().matrix()  # world frame; getWorldTransform is much slower
-        s.tcp_rotation[:] = transform[:3, :3]
-        np.dot(transform[:3], self._tcp_point, out=s.tcp_position)
-        np.dot(s.jacobian, s.dq, out=s.tcp_twist)
-
     def _refresh_states(self) -> None:
-        """Both arms' states; the finger DOFs (7, 8) are not part of them."""
-        n, jacobian = ARM_JOINTS, self._jacobian
-        for s, arm, flange, offset, point in zip(
-            self.states, self.arms, self._flanges, self._tcp_offsets, self._tcp_points, strict=True
+        """Every arm's state; a gripper's finger DOFs (7, 8) are not part of it."""
+        n = ARM_JOINTS
+        for s, arm, body, offset, point in zip(
+            self.states, self.arms, self._tcp_bodies, self._tcp_offsets, self._tcp_points, strict=True
         ):
             s.q[:] = arm.getPositions()[:n]
             s.dq[:] = arm.getVelocities()[:n]
-            jacobian[:] = flange.getWorldJacobian(offset)[:, :n]
-            np.take(jacobian, _LINEAR_FIRST, axis=0, out=s.jacobian)
+            # DART's Jacobian is [angular; linear]: one take reorders it to [linear; angular]
+            np.take(body.getWorldJacobian(offset)[:, :n], _LINEAR_FIRST, axis=0, out=s.jacobian)
             s.mass_matrix[:] = arm.getMassMatrix()[:n, :n]
             s.bias[:] = arm.getCoriolisAndGravityForces()[:n]
-            transform = flange.getTransform().matrix()
+            transform = body.getTransform().matrix()  # world frame; getWorldTransform is much slower
             s.tcp_rotation[:] = transform[:3, :3]
             np.dot(transform[:3], point, out=s.tcp_position)
             np.dot(s.jacobian, s.dq, out=s.tcp_twist)
 
-    def finger_positions(self, arm: int) -> tuple[float, float]:
-        if not self._dual:
-            return super().finger_positions(arm)
+    def _finger_positions(self, arm: int) -> tuple[float, float]:
         left, right = self._finger_dofs[arm]
         return float(left.getPosition()), float(right.getPosition())
 
@@ -461,62 +389,30 @@ class DartBackend(RobotBackend):
 
     # ------------------------------------------------------------------ scene queries
 
-    def object_pose(self, name: str) -> Pose:
-        if name == "peg":
-            if not self._dual:
-                return Pose(self.state.tcp_position.copy(), self.state.tcp_quaternion())
-            transform = self._peg.getTransform().matrix()
-            return Pose(transform[:3] @ self._peg_tip, rotation_to_quaternion(transform[:3, :3]))
-        body = self._bodies.get(name)
-        if body is None:
-            raise KeyError(f"no object named {name!r} in the scene")
-        transform = body.getTransform().matrix()
+    def _free_peg_pose(self) -> Pose:
+        transform = self._peg.getTransform().matrix()
+        return Pose(transform[:3] @ self._peg_tip, rotation_to_quaternion(transform[:3, :3]))
+
+    def _body_pose(self, name: str) -> Pose:
+        transform = self._bodies[name].getTransform().matrix()
         return Pose(transform[:3, 3].copy(), rotation_to_quaternion(transform[:3, :3]))
 
-    def peg_contact_wrench(self) -> np.ndarray:
+    def _peg_contacts(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
         # The contacts of the last physics step (found at the state it started from) with the
-        # forces the solver applied in it, under the torques being held. Zero before the first
+        # forces the solver applied in it, under the torques being held. None before the first
         # step after a reset.
-        if self._dual:
-            return self._free_peg_wrench()
-        wrench = np.zeros(6)
-        tcp = self.state.tcp_position
-        peg_name = self._peg_shape_name
-        peg_skeleton = self.arm.getName()
-        result = self.world.getLastCollisionResult()
-        for i in range(result.getNumContacts()):
-            contact = result.getContact(i)
-            if is_shape(contact.collisionObject1, peg_name, peg_skeleton):
-                sign = 1.0  # the stored force acts on the first object
-            elif is_shape(contact.collisionObject2, peg_name, peg_skeleton):
-                sign = -1.0
-            else:
-                continue
-            force = sign * np.asarray(contact.force)
-            wrench[:3] += force
-            wrench[3:] += np.cross(np.asarray(contact.point) - tcp, force)
-        return wrench
-
-    def _free_peg_wrench(self) -> np.ndarray:
-        """What everything but the grippers (fingers and palms of both arms) exerts on the free peg, about its tip."""
-        wrench = np.zeros(6)
-        tip = self._peg.getTransform().matrix()[:3] @ self._peg_tip
         result = self.world.getLastCollisionResult()
         for i in range(result.getNumContacts()):
             contact = result.getContact(i)
             first, second = shape_key(contact.collisionObject1), shape_key(contact.collisionObject2)
-            if first[0] == PEG_NAME:
+            if first in self._peg_shapes:
                 sign, other = 1.0, second  # the stored force acts on the first object
-            elif second[0] == PEG_NAME:
+            elif second in self._peg_shapes:
                 sign, other = -1.0, first
             else:
                 continue
-            if other in self._gripper_shapes:
-                continue
-            force = sign * np.asarray(contact.force)
-            wrench[:3] += force
-            wrench[3:] += np.cross(np.asarray(contact.point) - tip, force)
-        return wrench
+            if other not in self._gripper_shapes:
+                yield sign * np.asarray(contact.force), np.asarray(contact.point)
 
 
 def shape_key(collision_object: dart.collision.CollisionObject) -> tuple[str, str]:
@@ -530,14 +426,6 @@ def shape_key(collision_object: dart.collision.CollisionObject) -> tuple[str, st
 
 def shape_nodes(body: dart.dynamics.BodyNode) -> list[dart.dynamics.ShapeNode]:
     return [body.getShapeNode(index) for index in range(body.getNumShapeNodes())]
-
-
-def is_shape(collision_object: dart.collision.CollisionObject, name: str, skeleton: str) -> bool:
-    frame = collision_object.getShapeFrame()
-    if frame.getName() != name:
-        return False
-    node = frame.asShapeNode()
-    return node is not None and node.getSkeleton().getName() == skeleton
 
 
 # ---------------------------------------------------------------------- model building
@@ -560,38 +448,36 @@ def _load_fixed_root(text: str, what: str) -> dart.dynamics.Skeleton:
     return skeleton
 
 
-def load_arm(scene: SceneDescription) -> dart.dynamics.Skeleton:
-    """The arm with the peg from the URDF text, fixed root, TCP link removed (served as an offset)."""
-    arm = _load_fixed_root(urdf_with_peg(scene, joint_damping=0.0), "the arm")
-    if arm.getNumDofs() != ARM_JOINTS:
-        raise RuntimeError(f"expected {ARM_JOINTS} arm DOFs, DART made {arm.getNumDofs()}")
-    if arm.getBodyNode(FLANGE_LINK) is None or arm.getBodyNode(PEG_LINK) is None:
-        raise RuntimeError("the arm's URDF lacks the flange or the peg link")
-    return arm
-
-
-def load_gripper_arm(scene: SceneDescription, arm: int) -> dart.dynamics.Skeleton:
-    """Arm `arm` with its parallel gripper from the URDF text, fixed root, TCP link removed.
-
-    DOFs: the 7 arm joints, then the left and the right finger.
-    """
-    skeleton = _load_fixed_root(urdf_with_gripper(scene, arm, joint_damping=0.0), "the gripper arm")
-    if skeleton.getNumDofs() != ARM_JOINTS + len(FINGER_JOINTS):
-        raise RuntimeError(f"expected {ARM_JOINTS} arm and 2 finger DOFs, DART made {skeleton.getNumDofs()}")
-    for index, name in enumerate(FINGER_JOINTS):
+def load_arm(scene: SceneDescription, layout: ArmLayout) -> dart.dynamics.Skeleton:
+    """An arm from the URDF text, fixed root, TCP link removed (served as an offset): with the welded
+    peg, or with its parallel gripper (DOFs: the 7 arm joints, then the left and the right finger)."""
+    if not layout.gripper:
+        text, links, joints = urdf_with_peg(scene, joint_damping=0.0), (FLANGE_LINK, PEG_LINK), ()
+    else:
+        text = urdf_with_gripper(scene, layout.index, joint_damping=0.0)
+        links, joints = (FLANGE_LINK, PALM_LINK, *FINGER_LINKS), FINGER_JOINTS
+    skeleton = _load_fixed_root(text, layout.name)
+    if skeleton.getNumDofs() != ARM_JOINTS + len(joints):
+        raise RuntimeError(
+            f"expected {ARM_JOINTS + len(joints)} DOFs of {layout.name}, DART made {skeleton.getNumDofs()}"
+        )
+    for link in links:
+        if skeleton.getBodyNode(link) is None:
+            raise RuntimeError(f"the URDF of {layout.name} lacks the link {link}")
+    for index, name in enumerate(joints):
         if skeleton.getJoint(name).getIndexInSkeleton(0) != ARM_JOINTS + index:
             raise RuntimeError(f"finger joint {name} is not DOF {ARM_JOINTS + index}")
     return skeleton
 
 
-def configure_gripper_arm(arm: dart.dynamics.Skeleton, scene: SceneDescription, base: np.ndarray, yaw: float) -> None:
-    """Fixed base at `base` turned by `yaw` about z; no DART damping (the fingers' is explicit);
-    every limit enforced; both fingers force-driven; restitution 0 and the friction of the module
-    docstring on every surface."""
+def configure_arm(arm: dart.dynamics.Skeleton, scene: SceneDescription, layout: ArmLayout) -> None:
+    """Fixed base where the layout says; no DART damping (a gripper's is explicit); every limit
+    enforced; fingers force-driven; no self-collision; restitution 0 and the friction of the
+    module docstring on every surface."""
     placement = dart.math.Isometry3()
-    c, s = math.cos(yaw), math.sin(yaw)
+    c, s = math.cos(layout.base_yaw), math.sin(layout.base_yaw)
     placement.set_rotation(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]))
-    placement.set_translation(base)
+    placement.set_translation(np.asarray(layout.base_position, dtype=float))
     arm.getRootJoint().setTransformFromParentBodyNode(placement)
     for index in range(arm.getNumJoints()):
         joint = arm.getJoint(index)
@@ -599,19 +485,20 @@ def configure_gripper_arm(arm: dart.dynamics.Skeleton, scene: SceneDescription, 
             joint.setDampingCoefficient(dof, 0.0)
         if joint.getNumDofs() > 0:
             joint.setLimitEnforcement(True)
-    # DartLoader made the right finger a MIMIC of the left; the coupling is explicit instead
-    for name in FINGER_JOINTS:
-        arm.getJoint(name).setActuatorType(dart.dynamics.ActuatorType.FORCE)
+    friction = {PEG_LINK: scene.peg.friction}
+    if layout.gripper:
+        # DartLoader made the right finger a MIMIC of the left; the coupling is explicit instead
+        for name in FINGER_JOINTS:
+            arm.getJoint(name).setActuatorType(dart.dynamics.ActuatorType.FORCE)
+        friction = dict.fromkeys((PALM_LINK, *FINGER_LINKS), scene.gripper.friction)
     arm.disableSelfCollisionCheck()
-    gripper_links = {PALM_LINK, *FINGER_LINKS}
     for index in range(arm.getNumBodyNodes()):
         body = arm.getBodyNode(index)
-        friction = scene.gripper.friction if body.getName() in gripper_links else ARM_LINK_FRICTION
         for node in shape_nodes(body):
             if node.hasDynamicsAspect():
                 aspect = node.getDynamicsAspect()
                 aspect.setRestitutionCoeff(0.0)
-                aspect.setFrictionCoeff(friction)
+                aspect.setFrictionCoeff(friction.get(body.getName(), ARM_LINK_FRICTION))
 
 
 def build_peg(scene: SceneDescription) -> dart.dynamics.Skeleton:
@@ -690,39 +577,6 @@ def write_stl(path: Path, triangles: np.ndarray) -> None:
 
 
 _STL_RECORD = np.dtype([("normal", "<f4", 3), ("vertices", "<f4", (3, 3)), ("attribute", "<u2")])
-
-
-def configure_arm(arm: dart.dynamics.Skeleton, scene: SceneDescription) -> None:
-    """Fixed base at the scene's robot base, no damping, enforced limits, contact properties."""
-    root = arm.getRootJoint()
-    base = dart.math.Isometry3()
-    base.set_translation(np.asarray(scene.robot_base, dtype=float))
-    root.setTransformFromParentBodyNode(base)
-    for index in range(arm.getNumJoints()):
-        joint = arm.getJoint(index)
-        for dof in range(joint.getNumDofs()):
-            joint.setDampingCoefficient(dof, 0.0)
-        if joint.getNumDofs() > 0:
-            joint.setLimitEnforcement(True)
-    arm.disableSelfCollisionCheck()
-    peg = arm.getBodyNode(PEG_LINK)
-    for index in range(arm.getNumBodyNodes()):
-        body = arm.getBodyNode(index)
-        for shape_index in range(body.getNumShapeNodes()):
-            node = body.getShapeNode(shape_index)
-            if node.hasDynamicsAspect():
-                aspect = node.getDynamicsAspect()
-                aspect.setRestitutionCoeff(0.0)
-                if body.getName() == peg.getName():
-                    aspect.setFrictionCoeff(scene.peg.friction)
-
-
-def peg_collision_shape(peg: dart.dynamics.BodyNode) -> dart.dynamics.ShapeNode:
-    for index in range(peg.getNumShapeNodes()):
-        node = peg.getShapeNode(index)
-        if node.hasCollisionAspect():
-            return node
-    raise RuntimeError("the peg has no collision shape")
 
 
 def _add_box_shape(
