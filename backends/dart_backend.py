@@ -29,9 +29,10 @@ Engine facts this module handles (both scenes):
 - Jacobians come angular rows first from DART; they are reordered to linear rows first.
 - Torques are held by setting the skeletons' joint forces once per control period and stepping
   with `step(resetCommand=False)`, which keeps them for the period's physics steps.
-- `reset` builds a new world (the arms are cloned from the skeletons loaded once): DART's worlds
-  and collision detectors keep caches across steps, and a new world makes every episode start
-  from exactly the same engine state.
+- `reset` builds a new world from `EngineAdapter`'s element builders, skeletons added in
+  BUILD_ORDER (the arms are cloned from the skeletons loaded once): DART's worlds and collision
+  detectors keep caches across steps, and a new world makes every episode start from exactly
+  the same engine state. One code path builds one arm with the welded peg or two with grippers.
 - Contact forces: after a step, each contact of the last collision result holds the force on
   its first collision object (normal from the second object to the first); the peg's wrench
   flips the sign where the peg is the second object.
@@ -141,8 +142,7 @@ from backends.robot_model import (
     PEG_LINK,
     TCP_LINK,
     peg_inertia,
-    urdf_with_gripper,
-    urdf_with_peg,
+    urdf_for_arm,
 )
 from backends.scene import Obstacle, SceneDescription
 
@@ -217,11 +217,8 @@ class DartBackend(EngineAdapter):
         for arm in self.arms:
             collision_filter.addBodyNodePairToBlackList(arm.getRootBodyNode(), self._table.getRootBodyNode())
 
-        self.arm = self.arms[0]
         self._tcp_bodies = [arm.getBodyNode(link) for arm, link in zip(self.arms, self._tcp_links, strict=True)]
         self._flanges = [arm.getBodyNode(FLANGE_LINK) for arm in self.arms]
-        if self.peg_welded:
-            self._peg = self.arm.getBodyNode(PEG_LINK)
         self._peg_shapes = {(self._peg.getSkeleton().getName(), node.getName()) for node in shape_nodes(self._peg)}
         grippers = [self.arms[arm] for arm in self.gripper_arms]  # every arm of a gripper scene, or none
         # the fingers' DegreeOfFreedom handles: ~20x faster to call from Python than their Joints
@@ -249,6 +246,8 @@ class DartBackend(EngineAdapter):
         configure_arm(arm, self.scene, layout)
         self.world.addSkeleton(arm)
         self.arms.append(arm)
+        if not layout.gripper:
+            self._peg = arm.getBodyNode(PEG_LINK)  # welded to the flange
 
     def _build_peg(self) -> None:
         peg = build_peg(self.scene)
@@ -451,12 +450,10 @@ def _load_fixed_root(text: str, what: str) -> dart.dynamics.Skeleton:
 def load_arm(scene: SceneDescription, layout: ArmLayout) -> dart.dynamics.Skeleton:
     """An arm from the URDF text, fixed root, TCP link removed (served as an offset): with the welded
     peg, or with its parallel gripper (DOFs: the 7 arm joints, then the left and the right finger)."""
-    if not layout.gripper:
-        text, links, joints = urdf_with_peg(scene, joint_damping=0.0), (FLANGE_LINK, PEG_LINK), ()
-    else:
-        text = urdf_with_gripper(scene, layout.index, joint_damping=0.0)
-        links, joints = (FLANGE_LINK, PALM_LINK, *FINGER_LINKS), FINGER_JOINTS
-    skeleton = _load_fixed_root(text, layout.name)
+    links, joints = (
+        ((FLANGE_LINK, PALM_LINK, *FINGER_LINKS), FINGER_JOINTS) if layout.gripper else ((FLANGE_LINK, PEG_LINK), ())
+    )
+    skeleton = _load_fixed_root(urdf_for_arm(scene, layout.index, joint_damping=0.0), layout.name)
     if skeleton.getNumDofs() != ARM_JOINTS + len(joints):
         raise RuntimeError(
             f"expected {ARM_JOINTS + len(joints)} DOFs of {layout.name}, DART made {skeleton.getNumDofs()}"

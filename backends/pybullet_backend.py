@@ -48,7 +48,7 @@ Engine facts this module handles:
   URDF file), so no solver warm start, contact manifold or broadphase order survives from an
   earlier episode; the same setup then gives a bit-identical episode.
 
-Dual-arm scene (`scene.gripper` set; the single-arm scene above is built exactly as before):
+Dual-arm scene (`scene.gripper` set; the same code builds one arm with the welded peg or two with grippers):
 - Two fixed-base bodies from `urdf_with_gripper(scene, 0)` and `(scene, 1)`, the helper's base
   turned by `helper.base_yaw`. Without URDF_USE_SELF_COLLISION an arm's links never touch
   each other; different bodies (the other arm, the peg, obstacles, table, box) do collide.
@@ -117,26 +117,18 @@ import math
 import os
 import tempfile
 import weakref
+from collections.abc import Iterator
 
 import numpy as np
 
+from backends.engine_adapter import ArmLayout, EngineAdapter, EpisodeStart, PegStart
 from backends.quiet_import import import_quietly
-from backends.robot_interface import Pose, RobotBackend, RobotState
-from backends.robot_model import (
-    FINGER_JOINTS,
-    FLANGE_LINK,
-    PALM_LINK,
-    PEG_LINK,
-    TCP_LINK,
-    peg_inertia,
-    urdf_with_gripper,
-    urdf_with_peg,
-)
-from backends.scene import EpisodeSetup, SceneDescription
+from backends.robot_interface import ARM_JOINTS, Pose, RobotState
+from backends.robot_model import FINGER_JOINTS, FLANGE_LINK, PALM_LINK, PEG_LINK, TCP_LINK, peg_inertia, urdf_for_arm
+from backends.scene import Obstacle
 
 p = import_quietly("pybullet")  # it prints a build-time banner when imported
 
-N_ARM_JOINTS = 7
 SOLVER_ITERATIONS = 100  # the default 50 also passes the force checks; 100 costs nothing measurable
 ARM_LINK_FRICTION = 1.0  # MuJoCo's default geom friction, which the arm's links get there
 ZERO_INERTIAL = (
@@ -144,29 +136,19 @@ ZERO_INERTIAL = (
     '<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial>'
 )
 # dual-arm scene (see the module notes)
-FINGER_DAMPING = 20.0  # N s/m per finger joint
 GEAR_MAX_FORCE = 1000.0  # N the finger coupling may exert
 FRICTION_ANCHOR = 1  # finger, palm and peg contacts keep their friction anchors
 NON_CONTACT_INNER_ITERATIONS = 4  # solver passes over joint rows (finger gears, limits) per iteration
 GEAR_ERP = 5.0  # the finger gear removes drift GEAR_ERP times as fast as the global ERP (0.2 per step): at once
-NOMINAL = EpisodeSetup(box_offset=(0.0, 0.0), start_configuration=0)
 
 
-def _with_zero_tcp_inertial(text: str) -> str:
+def _arm_urdf(scene, layout: ArmLayout) -> str:
+    """The arm's URDF (welded peg or gripper) with an explicit zero inertial on its massless TCP link."""
+    text = urdf_for_arm(scene, layout.index, joint_damping=0.0)
     empty = f'<link name="{TCP_LINK}"/>'
     if empty not in text:
         raise ValueError(f"unexpected URDF: no empty {TCP_LINK!r} link")
     return text.replace(empty, f'<link name="{TCP_LINK}">{ZERO_INERTIAL}</link>')
-
-
-def _arm_urdf(scene: SceneDescription) -> str:
-    """`urdf_with_peg` with an explicit zero inertial on the massless TCP link (see the module notes)."""
-    return _with_zero_tcp_inertial(urdf_with_peg(scene, joint_damping=0.0))
-
-
-def _gripper_arm_urdf(scene: SceneDescription, arm: int) -> str:
-    """`urdf_with_gripper` for arm `arm`, with an explicit zero inertial on its TCP link."""
-    return _with_zero_tcp_inertial(urdf_with_gripper(scene, arm, joint_damping=0.0))
 
 
 def _write_urdf(text: str) -> str:
@@ -198,6 +180,11 @@ def _wxyz(quaternion: tuple[float, float, float, float]) -> np.ndarray:
     return np.array([w, x, y, z])
 
 
+def _xyzw(quaternion: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+    w, x, y, z = quaternion
+    return (x, y, z, w)
+
+
 def _check_state_layout(state: RobotState) -> None:
     """`_refresh_states` writes q, dq, jacobian, mass matrix, bias, TCP position and rotation as one run."""
     offset = 0
@@ -219,66 +206,49 @@ def _check_state_layout(state: RobotState) -> None:
 
 
 class _Arm:
-    """One arm of the dual-arm scene: its multibody and the indices the hot path needs."""
+    """One arm's multibody and the indices the hot path needs."""
 
     def __init__(self, client: int, body: int, base_orientation: tuple[float, float, float, float]) -> None:
-        links = {
-            p.getJointInfo(body, j, physicsClientId=client)[12].decode(): j
-            for j in range(p.getNumJoints(body, physicsClientId=client))
-        }
-        joints = {
-            p.getJointInfo(body, j, physicsClientId=client)[1].decode(): j
-            for j in range(p.getNumJoints(body, physicsClientId=client))
-        }
+        infos = [
+            p.getJointInfo(body, j, physicsClientId=client) for j in range(p.getNumJoints(body, physicsClientId=client))
+        ]
+        links = {info[12].decode(): j for j, info in enumerate(infos)}
+        joints = {info[1].decode(): j for j, info in enumerate(infos)}
         self.body = body
         self.links = links
         self.tcp_link = links[TCP_LINK]
         self.flange_link = links[FLANGE_LINK]
-        self.fingers = [joints[name] for name in FINGER_JOINTS]
-        self.gripper_links = frozenset([links[PALM_LINK], *self.fingers])
+        self.fingers = [joints[name] for name in FINGER_JOINTS if name in joints]  # none with the welded peg
+        self.gripper_links = frozenset([links[PALM_LINK], *self.fingers]) if self.fingers else frozenset()
         # every movable joint in index order: the arm's 7, then the fingers (the palm and tcp are fixed)
-        self.dofs = [*range(N_ARM_JOINTS), *self.fingers]
-        if self.dofs != sorted(self.dofs) or self.fingers[0] < N_ARM_JOINTS:
+        self.dofs = [*range(ARM_JOINTS), *self.fingers]
+        if self.dofs != sorted(self.dofs) or (self.fingers and self.fingers[0] < ARM_JOINTS):
             raise ValueError("unexpected URDF: the finger joints do not follow the arm's")
         self.n_dofs = len(self.dofs)
         self.zeros = [0.0] * self.n_dofs
         # PyBullet's calculateJacobian answers in the base frame; None: the base frame is the world's
         rotation = np.array(p.getMatrixFromQuaternion(base_orientation, physicsClientId=client)).reshape(3, 3)
         self.base_rotation = None if np.array_equal(rotation, np.eye(3)) else rotation
-        self.rotated_jacobian = np.zeros((2, 3, N_ARM_JOINTS))
+        self.rotated_jacobian = np.zeros((2, 3, ARM_JOINTS))
 
 
-class PybulletBackend(RobotBackend):
+class PybulletBackend(EngineAdapter):
     name = "pybullet"
+    BUILD_ORDER = ("arms", "table", "box", "peg", "obstacles")
 
-    def __init__(self, scene: SceneDescription, physics_dt: float) -> None:
-        super().__init__(scene, physics_dt)
+    def _prepare(self) -> None:
         self._client = p.connect(p.DIRECT)
-        self._dual = scene.gripper is not None
-        if self._dual:
-            if scene.helper is None:
-                raise ValueError("a scene with a gripper needs the helper arm")
-            texts = [_gripper_arm_urdf(scene, arm) for arm in range(len(self.arm_names))]
-        else:
-            texts = [_arm_urdf(scene)]
-        self._urdf_paths = [_write_urdf(text) for text in texts]
-        self._urdf_path = self._urdf_paths[0]
+        self._urdf_paths = [_write_urdf(_arm_urdf(self.scene, layout)) for layout in self.layouts]
         self._finalizer = weakref.finalize(self, _close, self._client, self._urdf_paths, os.getpid())
-        self._joints = list(range(N_ARM_JOINTS))
-        self._zeros = [0.0] * N_ARM_JOINTS
+        self._joints = list(range(ARM_JOINTS))
         self._steps = 0
         self._bodies: dict[str, int] = {}
-        if self._dual:
-            n_arms = len(self.arm_names)
-            # per control period: each arm's 7 joint torques followed by its two finger forces
-            self._commands = np.zeros((n_arms, N_ARM_JOINTS + 2))
-            self._arm_commands = self._commands[:, :N_ARM_JOINTS]
-            for state in self.states:
-                _check_state_layout(state)
-            self.reset(NOMINAL)
-        else:
-            self._build_world(np.array([*scene.box.nominal_position, 0.0]))
-            self._refresh_state()
+        # per control period: each arm's 7 joint torques followed by its finger forces (if it has a gripper)
+        n_fingers = len(FINGER_JOINTS) if self.gripper_arms else 0
+        self._commands = np.zeros((len(self.layouts), ARM_JOINTS + n_fingers))
+        self._arm_commands = self._commands[:, :ARM_JOINTS]
+        for state in self.states:
+            _check_state_layout(state)
 
     @staticmethod
     def engine_version() -> str:
@@ -286,11 +256,11 @@ class PybulletBackend(RobotBackend):
 
     # ------------------------------------------------------------------ world
 
-    def _build_world(self, box_position: np.ndarray, setup: EpisodeSetup = NOMINAL) -> None:
-        """Empty the physics server and build the scene, the box at `box_position`."""
-        scene, c = self.scene, self._client
+    def _begin_episode(self, start: EpisodeStart) -> None:
+        """Empty the physics server and build the scene for the episode."""
+        c = self._client
         p.resetSimulation(physicsClientId=c)
-        p.setGravity(0.0, 0.0, -scene.gravity, physicsClientId=c)
+        p.setGravity(0.0, 0.0, -self.scene.gravity, physicsClientId=c)
         p.setPhysicsEngineParameter(
             fixedTimeStep=self.physics_dt,
             numSubSteps=0,
@@ -299,121 +269,55 @@ class PybulletBackend(RobotBackend):
             deterministicOverlappingPairs=1,
             physicsClientId=c,
         )
-        if self._dual:
+        if self.gripper_arms:  # the finger gears are joint rows (see the module docstring)
             p.setPhysicsEngineParameter(numNonContactInnerIterations=NON_CONTACT_INNER_ITERATIONS, physicsClientId=c)
-            self._build_arms()
-        else:
-            self._build_arm()
-
-        table = p.createCollisionShape(p.GEOM_BOX, halfExtents=scene.table_half_size, physicsClientId=c)
-        table_body = p.createMultiBody(
-            baseMass=0.0,
-            baseCollisionShapeIndex=table,
-            basePosition=(0.0, 0.0, -scene.table_half_size[2]),
-            physicsClientId=c,
-        )
-        self._set_surface(table_body, scene.table_friction)
-
-        parts = scene.box.primitives()
-        box_shape = p.createCollisionShapeArray(
-            shapeTypes=[p.GEOM_BOX] * len(parts),
-            halfExtents=[part.half_size for part in parts],
-            collisionFramePositions=[part.center for part in parts],
-            collisionFrameOrientations=[_yaw_quaternion(part.yaw) for part in parts],
-            physicsClientId=c,
-        )
-        box_body = p.createMultiBody(
-            baseMass=0.0,
-            baseCollisionShapeIndex=box_shape,
-            basePosition=box_position.tolist(),
-            physicsClientId=c,
-        )
-        self._set_surface(box_body, scene.box.friction)
-        self._bodies = {"box": box_body}
-
-        if self._dual:
-            self._build_peg()
-
-        for obstacle in scene.obstacles:
-            shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=obstacle.half_size, physicsClientId=c)
-            body = p.createMultiBody(
-                baseMass=obstacle.mass,
-                baseCollisionShapeIndex=shape,
-                basePosition=setup.obstacle_position(scene, obstacle).tolist(),
-                physicsClientId=c,
-            )
-            self._set_surface(body, obstacle.friction)
-            p.changeDynamics(body, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
-            self._bodies[obstacle.name] = body
+        self._arms: list[_Arm] = []
+        self._bodies = {}
+        self._build_scene(start)
+        self._hands = {arm.body: arm.gripper_links for arm in self._arms}
         self._steps = 0
 
-    def _build_arm(self) -> None:
-        """The single-arm scene's arm, the peg a fixed link of it."""
+    def _build_arm(self, layout: ArmLayout) -> None:
+        """The arm, the peg a fixed link of it or its gripper's fingers coupled by a gear constraint."""
         scene, c = self.scene, self._client
-        robot = p.loadURDF(
-            self._urdf_path,
-            basePosition=scene.robot_base,
+        orientation = _yaw_quaternion(layout.base_yaw)
+        flags = p.URDF_USE_INERTIA_FROM_FILE
+        if not layout.gripper:
+            flags |= p.URDF_USE_IMPLICIT_CYLINDER  # the peg a true cylinder
+        body = p.loadURDF(
+            self._urdf_paths[layout.index],
+            basePosition=layout.base_position,
+            baseOrientation=orientation,
             useFixedBase=True,
-            flags=p.URDF_USE_INERTIA_FROM_FILE | p.URDF_USE_IMPLICIT_CYLINDER,
+            flags=flags,
             physicsClientId=c,
         )
-        links = {
-            p.getJointInfo(robot, j, physicsClientId=c)[12].decode(): j
-            for j in range(p.getNumJoints(robot, physicsClientId=c))
-        }
-        self._robot, self._peg_link, self._tcp_link = robot, links[PEG_LINK], links[TCP_LINK]
+        arm = _Arm(c, body, orientation)
         arm_friction = ARM_LINK_FRICTION / math.sqrt(scene.box.friction)
-        for link in [-1, *links.values()]:
+        peg_link = arm.links.get(PEG_LINK)
+        gripper = scene.gripper
+        for link in [-1, *arm.links.values()]:
+            hand = link in arm.gripper_links
+            if hand:
+                friction = gripper.friction / math.sqrt(scene.peg.friction)
+            else:
+                friction = math.sqrt(scene.peg.friction) if link == peg_link else arm_friction
             p.changeDynamics(
-                robot,
+                body,
                 link,
                 linearDamping=0.0,
                 angularDamping=0.0,
-                jointDamping=0.0,
-                lateralFriction=math.sqrt(scene.peg.friction) if link == self._peg_link else arm_friction,
+                jointDamping=gripper.finger_damping if link in arm.fingers else 0.0,
+                lateralFriction=friction,
                 rollingFriction=0.0,
-                spinningFriction=0.0,
+                spinningFriction=gripper.torsional_friction / math.sqrt(scene.peg.friction) if hand else 0.0,
                 restitution=0.0,
                 physicsClientId=c,
             )
-        p.setJointMotorControlArray(robot, self._joints, p.VELOCITY_CONTROL, forces=self._zeros, physicsClientId=c)
-
-    def _build_arms(self) -> None:
-        """Both arms of the dual-arm scene, each with its gripper; the fingers coupled by a gear constraint."""
-        scene, c = self.scene, self._client
-        gripper, helper = scene.gripper, scene.helper
-        bases = [(scene.robot_base, (0.0, 0.0, 0.0, 1.0)), (helper.base_position, _yaw_quaternion(helper.base_yaw))]
-        arm_friction = ARM_LINK_FRICTION / math.sqrt(scene.box.friction)
-        hand_friction = gripper.friction / math.sqrt(scene.peg.friction)
-        hand_spinning = gripper.torsional_friction / math.sqrt(scene.peg.friction)
-        self._arms = []
-        for path, (position, orientation) in zip(self._urdf_paths, bases, strict=True):
-            body = p.loadURDF(
-                path,
-                basePosition=position,
-                baseOrientation=orientation,
-                useFixedBase=True,
-                flags=p.URDF_USE_INERTIA_FROM_FILE,
-                physicsClientId=c,
-            )
-            arm = _Arm(c, body, orientation)
-            for link in [-1, *arm.links.values()]:
-                hand = link in arm.gripper_links
-                p.changeDynamics(
-                    body,
-                    link,
-                    linearDamping=0.0,
-                    angularDamping=0.0,
-                    jointDamping=FINGER_DAMPING if link in arm.fingers else 0.0,
-                    lateralFriction=hand_friction if hand else arm_friction,
-                    rollingFriction=0.0,
-                    spinningFriction=hand_spinning if hand else 0.0,
-                    restitution=0.0,
-                    physicsClientId=c,
-                )
-                if hand:
-                    p.changeDynamics(body, link, frictionAnchor=FRICTION_ANCHOR, physicsClientId=c)
-            p.setJointMotorControlArray(body, arm.dofs, p.VELOCITY_CONTROL, forces=arm.zeros, physicsClientId=c)
+            if hand:
+                p.changeDynamics(body, link, frictionAnchor=FRICTION_ANCHOR, physicsClientId=c)
+        p.setJointMotorControlArray(body, arm.dofs, p.VELOCITY_CONTROL, forces=arm.zeros, physicsClientId=c)
+        if arm.fingers:
             # q_left + ratio * q_right = 0 at the velocity level (and, with erp, in position):
             # both coordinates are distances from the axis (mirrored axes), so ratio = -1
             left, right = arm.fingers
@@ -429,8 +333,39 @@ class PybulletBackend(RobotBackend):
                 physicsClientId=c,
             )
             p.changeConstraint(gear, gearRatio=-1.0, maxForce=GEAR_MAX_FORCE, erp=GEAR_ERP, physicsClientId=c)
-            self._arms.append(arm)
-        self._robot = self._arms[0].body
+        self._arms.append(arm)
+        if not layout.gripper:
+            self._peg, self._peg_link = body, arm.links[PEG_LINK]  # welded: a link of the arm
+
+    def _build_table(self) -> None:
+        scene, c = self.scene, self._client
+        table = p.createCollisionShape(p.GEOM_BOX, halfExtents=scene.table_half_size, physicsClientId=c)
+        body = p.createMultiBody(
+            baseMass=0.0,
+            baseCollisionShapeIndex=table,
+            basePosition=(0.0, 0.0, -scene.table_half_size[2]),
+            physicsClientId=c,
+        )
+        self._set_surface(body, scene.table_friction)
+
+    def _build_box(self, position: np.ndarray) -> None:
+        c = self._client
+        parts = self.scene.box.primitives()
+        shape = p.createCollisionShapeArray(
+            shapeTypes=[p.GEOM_BOX] * len(parts),
+            halfExtents=[part.half_size for part in parts],
+            collisionFramePositions=[part.center for part in parts],
+            collisionFrameOrientations=[_yaw_quaternion(part.yaw) for part in parts],
+            physicsClientId=c,
+        )
+        body = p.createMultiBody(
+            baseMass=0.0,
+            baseCollisionShapeIndex=shape,
+            basePosition=position.tolist(),
+            physicsClientId=c,
+        )
+        self._set_surface(body, self.scene.box.friction)
+        self._bodies["box"] = body
 
     def _build_peg(self) -> None:
         """The dual-arm scene's free peg: a true (implicit) cylinder, its frame at its centre, z to the tip."""
@@ -452,7 +387,20 @@ class PybulletBackend(RobotBackend):
             frictionAnchor=FRICTION_ANCHOR,
             physicsClientId=c,
         )
-        self._peg = body
+        self._peg, self._peg_link = body, -1
+
+    def _build_obstacle(self, obstacle: Obstacle, position: np.ndarray) -> None:
+        c = self._client
+        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=obstacle.half_size, physicsClientId=c)
+        body = p.createMultiBody(
+            baseMass=obstacle.mass,
+            baseCollisionShapeIndex=shape,
+            basePosition=position.tolist(),
+            physicsClientId=c,
+        )
+        self._set_surface(body, obstacle.friction)
+        p.changeDynamics(body, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
+        self._bodies[obstacle.name] = body
 
     def _set_surface(self, body: int, friction: float) -> None:
         p.changeDynamics(
@@ -465,132 +413,59 @@ class PybulletBackend(RobotBackend):
             physicsClientId=self._client,
         )
 
-    # ------------------------------------------------------------------ interface
+    # ------------------------------------------------------------------ placing
 
-    def reset(self, setup: EpisodeSetup) -> None:
-        if self._dual:
-            self._reset_dual(setup)
-            return
-        self._build_world(setup.box_position(self.scene), setup)
-        q = self.scene.start_configurations[setup.start_configuration]
-        self._set_joints(np.asarray(q, dtype=float), np.zeros(N_ARM_JOINTS))
-        self._refresh_state()
-
-    def _reset_dual(self, setup: EpisodeSetup) -> None:
-        scene, c = self.scene, self._client
-        gripper, peg = scene.gripper, scene.peg
-        self._build_world(setup.box_position(scene), setup)
-        in_hand = scene.peg_on_table is None
-        opened = gripper.max_opening / 2
-        starts = (scene.start_configurations[setup.start_configuration], scene.helper.start_configuration)
-        fingers = (peg.diameter / 2 if in_hand else opened, opened)
-        for arm, q, s in zip(self._arms, starts, fingers, strict=True):
-            values = [[float(v)] for v in q] + [[s], [s]]
-            p.resetJointStatesMultiDof(
-                arm.body, arm.dofs, targetValues=values, targetVelocities=[[0.0]] * arm.n_dofs, physicsClientId=c
-            )
-        if in_hand:
-            arm = self._arms[0]
-            flange = p.getLinkState(arm.body, arm.flange_link, computeForwardKinematics=True, physicsClientId=c)
-            centre, orientation = p.multiplyTransforms(
-                flange[4], flange[5], (0.0, 0.0, peg.flange_offset + peg.length / 2), (0.0, 0.0, 0.0, 1.0)
-            )
-        else:
-            # upright on its tip: the peg's z axis (out of the tip) points down
-            centre, orientation = (*scene.peg_on_table, peg.length / 2), (1.0, 0.0, 0.0, 0.0)
-        p.resetBasePositionAndOrientation(self._peg, centre, orientation, physicsClientId=c)
-        self.gripper_force[:] = 0.0
-        self.gripper_force[0] = gripper.max_force if in_hand else 0.0
-        self._refresh_states()
-
-    def set_arm_state(self, q: np.ndarray, dq: np.ndarray, arm: int = 0) -> None:
-        if not self._dual:
-            if arm != 0:
-                raise IndexError(f"arm {arm}: this scene has only the peg arm")
-            self._set_joints(np.asarray(q, dtype=float), np.asarray(dq, dtype=float))
-            self._refresh_state()
-            return
+    def _set_joints(self, arm: int, q: np.ndarray, dq: np.ndarray, finger_opening: float | None) -> None:
+        values = [[float(v)] for v in q]
+        velocities = [[float(v)] for v in dq]
+        joints = self._joints
+        if finger_opening is not None:
+            joints = self._arms[arm].dofs
+            values += [[finger_opening], [finger_opening]]
+            velocities += [[0.0], [0.0]]
         p.resetJointStatesMultiDof(
             self._arms[arm].body,
-            self._joints,
-            targetValues=[[float(v)] for v in q],
-            targetVelocities=[[float(v)] for v in dq],
-            physicsClientId=self._client,
-        )
-        self._refresh_states()
-
-    def _set_joints(self, q: np.ndarray, dq: np.ndarray) -> None:
-        p.resetJointStatesMultiDof(
-            self._robot,
-            self._joints,
-            targetValues=[[float(v)] for v in q],
-            targetVelocities=[[float(v)] for v in dq],
+            joints,
+            targetValues=values,
+            targetVelocities=velocities,
             physicsClientId=self._client,
         )
 
-    def advance(self, joint_torques: np.ndarray, physics_steps: int) -> None:
-        self.check_finite()
-        self.replay(joint_torques, physics_steps)
-        if self._dual:
-            self._refresh_states()
-        else:
-            self._refresh_state()
+    def _place_peg(self, start: PegStart) -> None:
+        c = self._client
+        centre, orientation = start.position, _xyzw(start.quaternion)
+        if start.held_by is not None:
+            arm = self._arms[start.held_by]
+            flange = p.getLinkState(arm.body, arm.flange_link, computeForwardKinematics=True, physicsClientId=c)
+            centre, orientation = p.multiplyTransforms(flange[4], flange[5], centre, orientation)
+        p.resetBasePositionAndOrientation(self._peg, centre, orientation, physicsClientId=c)
+
+    # ------------------------------------------------------------------ stepping
 
     def replay(self, joint_torques: np.ndarray, physics_steps: int) -> None:
-        if self._dual:
-            self._replay_dual(joint_torques, physics_steps)
-            return
-        c, robot, joints = self._client, self._robot, self._joints
-        torques = np.ravel(joint_torques).tolist()  # (7,) or (1, 7)
-        for _ in range(physics_steps):
-            p.setJointMotorControlArray(robot, joints, p.TORQUE_CONTROL, forces=torques, physicsClientId=c)
-            p.stepSimulation(physicsClientId=c)
-        self._steps += physics_steps
-
-    def _replay_dual(self, joint_torques: np.ndarray, physics_steps: int) -> None:
-        commands, forces = self._commands, self.gripper_force
-        self._arm_commands[:] = np.reshape(joint_torques, self._arm_commands.shape)
+        commands = self._commands
+        self._arm_commands[:] = np.reshape(joint_torques, self._torque_shape)
         # closing: each finger towards the axis with the commanded force; open: outwards to the limit
-        open_force = self.scene.gripper.max_force
-        for arm in range(len(forces)):
-            force = forces[arm]
-            commands[arm, N_ARM_JOINTS:] = -force if force > 0.0 else open_force
-        c, torque_control = self._client, p.TORQUE_CONTROL
-        first, second = self._arms
-        rows = commands.tolist()  # TORQUE_CONTROL lasts one step: re-applied before each
+        self._update_finger_commands()
+        for arm in self.gripper_arms:
+            commands[arm, ARM_JOINTS:] = self.finger_commands[arm]
+        c, torque_control, motors, step = self._client, p.TORQUE_CONTROL, p.setJointMotorControlArray, p.stepSimulation
+        # TORQUE_CONTROL lasts one step: re-applied before each
+        rows = [(arm.body, arm.dofs, row) for arm, row in zip(self._arms, commands.tolist(), strict=True)]
         for _ in range(physics_steps):
-            p.setJointMotorControlArray(first.body, first.dofs, torque_control, forces=rows[0], physicsClientId=c)
-            p.setJointMotorControlArray(second.body, second.dofs, torque_control, forces=rows[1], physicsClientId=c)
-            p.stepSimulation(physicsClientId=c)
+            for body, dofs, forces in rows:
+                motors(body, dofs, torque_control, forces=forces, physicsClientId=c)
+            step(physicsClientId=c)
         self._steps += physics_steps
-
-    def _refresh_state(self) -> None:
-        c, robot, s = self._client, self._robot, self.state
-        joint_states = p.getJointStates(robot, self._joints, physicsClientId=c)
-        q = [js[0] for js in joint_states]
-        dq = [js[1] for js in joint_states]
-        s.q[:] = q
-        s.dq[:] = dq
-        linear, angular = p.calculateJacobian(
-            robot, self._tcp_link, (0.0, 0.0, 0.0), q, dq, self._zeros, physicsClientId=c
-        )
-        s.jacobian[:3] = linear
-        s.jacobian[3:] = angular
-        s.mass_matrix[:] = p.calculateMassMatrix(robot, q, physicsClientId=c)
-        s.bias[:] = p.calculateInverseDynamics(robot, q, dq, self._zeros, physicsClientId=c)
-        link = p.getLinkState(robot, self._tcp_link, computeForwardKinematics=True, physicsClientId=c)
-        s.tcp_position[:] = link[4]
-        s.tcp_rotation.flat[:] = p.getMatrixFromQuaternion(link[5], physicsClientId=c)
-        np.dot(s.jacobian, s.dq, out=s.tcp_twist)
 
     def _refresh_states(self) -> None:
-        """Both arms' states (dual-arm scene): the 7 arm joints' block of the model with the fingers where they are.
+        """Every arm's state: the 7 arm joints' block of the model, a gripper's fingers where they are.
 
         PyBullet answers with tuples over all movable joints (the fingers last); the arm's part of
         every answer is gathered into one list and written into the state buffer at once (its
         layout is RobotState's: q, dq, jacobian, mass matrix, bias, TCP position, TCP rotation).
         """
-        c, n = self._client, N_ARM_JOINTS
+        c, n = self._client, ARM_JOINTS
         for arm, s in zip(self._arms, self.states, strict=True):
             robot = arm.body
             joint_states = p.getJointStates(robot, arm.dofs, physicsClientId=c)
@@ -622,73 +497,40 @@ class PybulletBackend(RobotBackend):
     def time(self) -> float:
         return self._steps * self.physics_dt
 
-    def finger_positions(self, arm: int) -> tuple[float, float]:
-        if not self._dual:
-            return super().finger_positions(arm)
+    # ------------------------------------------------------------------ readers
+
+    def _finger_positions(self, arm: int) -> tuple[float, float]:
         fingers = self._arms[arm]
         left, right = p.getJointStates(fingers.body, fingers.fingers, physicsClientId=self._client)
         return left[0], right[0]
 
-    def _peg_tip(self) -> tuple[np.ndarray, np.ndarray, tuple[float, float, float, float]]:
-        """The free peg's tip face centre, its rotation and its (x, y, z, w) quaternion."""
+    def _free_peg_pose(self) -> Pose:
+        """The free peg's tip face: its centre moved half the peg's length along its z axis."""
         c = self._client
         centre, quaternion = p.getBasePositionAndOrientation(self._peg, physicsClientId=c)
         rotation = np.array(p.getMatrixFromQuaternion(quaternion, physicsClientId=c)).reshape(3, 3)
         tip = np.array(centre) + rotation[:, 2] * (self.scene.peg.length / 2)
-        return tip, rotation, quaternion
+        return Pose(tip, _wxyz(quaternion))
 
-    def object_pose(self, name: str) -> Pose:
-        if name == "peg":
-            if self._dual:
-                tip, _, quaternion = self._peg_tip()
-                return Pose(tip, _wxyz(quaternion))
-            return Pose(self.state.tcp_position.copy(), self.state.tcp_quaternion())
-        if name not in self._bodies:
-            raise KeyError(f"no object named {name!r} in the scene")
+    def _body_pose(self, name: str) -> Pose:
         position, quaternion = p.getBasePositionAndOrientation(self._bodies[name], physicsClientId=self._client)
         return Pose(np.array(position), _wxyz(quaternion))
 
-    def peg_contact_wrench(self) -> np.ndarray:
-        if self._dual:
-            return self._free_peg_contact_wrench()
+    def _peg_contacts(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
         # Read the contacts unfiltered, in the solver's own (A, B) order: filtering by body makes
         # PyBullet swap A and B and flip the normal, but not the friction directions.
-        robot, peg = self._robot, self._peg_link
-        wrench = np.zeros(6)
-        tcp = self.state.tcp_position
+        peg, peg_link, hands = self._peg, self._peg_link, self._hands
         for contact in p.getContactPoints(physicsClientId=self._client):
-            if contact[1] == robot and contact[3] == peg:
-                sign, position = 1.0, contact[5]  # the peg is A: forces on A as reported
-            elif contact[2] == robot and contact[4] == peg:
-                sign, position = -1.0, contact[6]  # the peg is B: the reaction
+            if contact[1] == peg and contact[3] == peg_link:
+                sign, position, other, other_link = 1.0, contact[5], contact[2], contact[4]  # forces on A as reported
+            elif contact[2] == peg and contact[4] == peg_link:
+                sign, position, other, other_link = -1.0, contact[6], contact[1], contact[3]  # the peg is B: reaction
             else:
                 continue
+            if other_link in hands.get(other, ()):
+                continue  # a palm or finger holding the peg is not its environment
             # contactNormalOnB points from B to A; friction impulses act on A along their directions
             force = contact[9] * np.array(contact[7])
             force += contact[10] * np.array(contact[11]) + contact[12] * np.array(contact[13])
             force *= sign
-            wrench[:3] += force
-            wrench[3:] += np.cross(np.array(position) - tcp, force)
-        return wrench
-
-    def _free_peg_contact_wrench(self) -> np.ndarray:
-        """As for the welded peg, about the free peg's tip, leaving out the grippers' palms and fingers."""
-        peg = self._peg
-        hands = {arm.body: arm.gripper_links for arm in self._arms}
-        tip = self._peg_tip()[0]
-        wrench = np.zeros(6)
-        for contact in p.getContactPoints(physicsClientId=self._client):
-            if contact[1] == peg:
-                sign, position, other, other_link = 1.0, contact[5], contact[2], contact[4]
-            elif contact[2] == peg:
-                sign, position, other, other_link = -1.0, contact[6], contact[1], contact[3]
-            else:
-                continue
-            if other_link in hands.get(other, ()):
-                continue
-            force = contact[9] * np.array(contact[7])
-            force += contact[10] * np.array(contact[11]) + contact[12] * np.array(contact[13])
-            force *= sign
-            wrench[:3] += force
-            wrench[3:] += np.cross(np.array(position) - tip, force)
-        return wrench
+            yield force, np.array(position)

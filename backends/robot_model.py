@@ -142,3 +142,10 @@ def urdf_with_gripper(scene: SceneDescription, arm: int, joint_damping: float = 
   <link name="{TCP_LINK}"/>
 """)
     return text.replace("</robot>", "".join(parts) + "</robot>")
+
+
+def urdf_for_arm(scene: SceneDescription, arm: int, joint_damping: float = 0.0) -> str:
+    """Arm `arm`'s URDF with what its flange carries: the welded peg (a scene without a gripper) or its gripper."""
+    if scene.gripper is None:
+        return urdf_with_peg(scene, joint_damping)
+    return urdf_with_gripper(scene, arm, joint_damping)
