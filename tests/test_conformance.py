@@ -12,7 +12,9 @@ import numpy as np
 import pytest
 
 from backends import BACKENDS, backend_info, make_backend
-from backends.scene import EpisodeSetup, Obstacle, SceneDescription
+from backends.engine_adapter import NOMINAL_SETUP
+from backends.robot_interface import quaternion_to_rotation
+from backends.scene import DROPPED_PEG_POSITION, EpisodeSetup, Obstacle, SceneDescription, dual_arm_scene
 from skills.controller import CartesianImpedanceController, ControllerSettings
 
 PHYSICS_DT = 0.001
@@ -145,6 +147,105 @@ def test_a_pushed_block_slides_at_the_effective_friction_coefficient(robot):
     moved = positions[-1, 0] - positions[10, 0]
     assert moved > 0.05, "the block did not slide"
     assert np.median(coefficients[15:]) == pytest.approx(mu, rel=0.10)  # steady sliding
+
+
+# --------------------------------------------------------------------------- construction and placement
+
+# one obstacle lying on the hole (placed relative to it), one on the table (world frame)
+ON_HOLE = Obstacle("on_hole", (0.035, 0.035, 0.02), 0.3, (0.0, 0.0, 0.02), on_hole=True)
+ON_TABLE = Obstacle("on_table", (0.03, 0.03, 0.025), 0.5, (0.62, -0.32, 0.025))
+SCENES = {
+    "single-arm": lambda: SceneDescription(obstacles=(ON_HOLE, ON_TABLE)),
+    "dual-arm": lambda: dual_arm_scene(obstacles=(ON_HOLE, ON_TABLE)),
+    "dropped-peg": lambda: dual_arm_scene(peg_on_table=DROPPED_PEG_POSITION),
+}
+
+
+def snapshot(robot) -> dict[str, np.ndarray]:
+    """Everything the interface shows of the current state."""
+    view = {f"state {arm}": state.buffer.copy() for arm, state in enumerate(robot.states)}
+    view["time"] = np.array([robot.time])
+    view["gripper force"] = robot.gripper_force.copy()
+    for name in ("box", "peg", *(obstacle.name for obstacle in robot.scene.obstacles)):
+        pose = robot.object_pose(name)
+        view[name] = np.concatenate([pose.position, quaternion_to_rotation(pose.quaternion).ravel()])  # q ~ -q
+    if robot.scene.gripper is not None:
+        view["fingers"] = np.array([robot.finger_positions(arm) for arm in range(len(robot.arm_names))])
+    return view
+
+
+@pytest.fixture(scope="module", params=sorted(SCENES))
+def scene_name(request) -> str:
+    return request.param
+
+
+def test_after_construction_the_backend_is_reset_to_the_nominal_episode(robot, scene_name):
+    """The RobotBackend contract: construction ends as `reset(NOMINAL_SETUP)` does, on every engine."""
+    scene = SCENES[scene_name]()
+    built = make_backend(robot.name, scene, PHYSICS_DT)
+    constructed = snapshot(built)
+    built.reset(NOMINAL_SETUP)
+    after_reset = snapshot(built)
+    for key, value in constructed.items():
+        assert np.array_equal(value, after_reset[key]), key
+    assert built.time == 0.0
+    np.testing.assert_array_equal(built.state.q, scene.start_configurations[0])
+    np.testing.assert_array_equal(built.state.dq, np.zeros(7))
+    np.testing.assert_allclose(built.object_pose("box").position, [*scene.box.nominal_position, 0.0], atol=1e-12)
+    if scene.helper is not None:
+        np.testing.assert_array_equal(built.states[1].q, scene.helper.start_configuration)
+    # the same start on every engine: the reference engine's, to its kinematics' precision
+    reference = snapshot(make_backend(REFERENCE, scene, PHYSICS_DT))
+    for key in ("box", "peg", "gripper force", "fingers", *(o.name for o in scene.obstacles)):
+        if key in reference:
+            np.testing.assert_allclose(constructed[key], reference[key], atol=1e-6, err_msg=key)
+    for arm in range(len(scene.arm_names)):
+        np.testing.assert_allclose(constructed[f"state {arm}"][:14], reference[f"state {arm}"][:14], atol=1e-12)
+
+
+def test_each_obstacle_starts_where_the_scene_places_it(robot, scene_name):
+    """On the hole of the randomized box (`on_hole`) or at its world position, in either scene."""
+    scene = SCENES[scene_name]()
+    if not scene.obstacles:
+        pytest.skip("no obstacles in this scene")
+    placed = make_backend(robot.name, scene, PHYSICS_DT)
+    setup = EpisodeSetup(box_offset=(0.012, -0.018), start_configuration=2)
+    placed.reset(setup)
+    for obstacle in scene.obstacles:
+        pose = placed.object_pose(obstacle.name)
+        np.testing.assert_allclose(pose.position, setup.obstacle_position(scene, obstacle), atol=1e-9)
+        np.testing.assert_allclose(pose.quaternion, [1.0, 0.0, 0.0, 0.0], atol=1e-9)
+    on_hole = placed.object_pose(ON_HOLE.name).position
+    np.testing.assert_allclose(on_hole[:2], setup.box_position(scene)[:2], atol=1e-9)
+    assert on_hole[2] - ON_HOLE.half_size[2] == pytest.approx(scene.box.height, abs=1e-9)  # on the box's top
+    # they rest there: half a second of physics with the arms held by their controllers
+    torques = np.zeros((len(placed.arm_names), 7))
+    controllers = [
+        CartesianImpedanceController(state, CONTROL_DT, ControllerSettings(), torque=torques[arm])
+        for arm, state in enumerate(placed.states)
+    ]
+    for controller in controllers:
+        controller.reset()
+    for _ in range(round(0.5 / CONTROL_DT)):
+        for controller in controllers:
+            controller.step()
+        placed.advance(torques, 2)
+    for obstacle in scene.obstacles:
+        position = placed.object_pose(obstacle.name).position
+        np.testing.assert_allclose(position, setup.obstacle_position(scene, obstacle), atol=0.002)
+
+
+@pytest.mark.parametrize(
+    "scene, message",
+    [
+        (dataclasses.replace(dual_arm_scene(), helper=None), "needs the helper arm"),
+        (dataclasses.replace(SceneDescription(), peg_on_table=(0.7, -0.3)), "needs a gripper"),
+        (SceneDescription(obstacles=(ON_TABLE, ON_TABLE)), "unique name"),
+    ],
+)
+def test_a_scene_no_engine_can_build_is_refused_with_the_reason(robot, scene, message):
+    with pytest.raises(ValueError, match=message):
+        make_backend(robot.name, scene, PHYSICS_DT)
 
 
 # --------------------------------------------------------------------------- episodes

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from backends import BACKENDS, BackendUnavailable, make_backend
-from backends.robot_interface import RobotBackend
+from backends.robot_interface import RobotBackend, quaternion_to_rotation
 from backends.scene import EpisodeSetup, Obstacle, dual_arm_scene
 from skills.controller import CartesianImpedanceController, ControllerSettings
 
@@ -85,7 +85,7 @@ def test_the_peg_starts_in_the_peg_arm_hand_at_the_tcp(rig: Rig) -> None:
     rig.run(0.3)
     tip = robot.object_pose("peg")
     assert np.linalg.norm(tip.position - robot.state.tcp_position) < 0.003
-    axis = _rotation(tip.quaternion)[:, 2]
+    axis = quaternion_to_rotation(tip.quaternion)[:, 2]
     assert axis @ robot.state.tcp_rotation[:, 2] > np.cos(np.radians(2.0))
     opening = robot.gripper_opening(0)
     assert opening == pytest.approx(robot.scene.peg.diameter, abs=0.002)
@@ -187,13 +187,3 @@ def test_dual_arm_runs_are_bit_identical(rig: Rig) -> None:
         traces.append(np.concatenate([s.buffer for s in rig.robot.states] + [rig.robot.object_pose("peg").position]))
     assert np.array_equal(traces[0], traces[1])
 
-
-def _rotation(quaternion: np.ndarray) -> np.ndarray:
-    w, x, y, z = quaternion
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
