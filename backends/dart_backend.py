@@ -298,15 +298,15 @@ class DartBackend(EngineAdapter):
 
     def replay(self, joint_torques: np.ndarray, physics_steps: int) -> None:
         torques = np.reshape(joint_torques, self._torque_shape)
-        for arm, (skeleton, forces) in enumerate(zip(self.arms, self._forces, strict=True)):
-            forces[:ARM_JOINTS] = torques[arm]
+        for skeleton, forces, arm_torques in zip(self.arms, self._forces, torques, strict=True):
+            forces[:ARM_JOINTS] = arm_torques
             skeleton.setForces(forces)  # a gripper's finger entries are set at every physics step
-        self._update_finger_commands()
         step = self.world.step
         if not self._finger_dofs:
             for _ in range(physics_steps):
                 step(False)
             return
+        self._update_finger_commands()
         actuate = self._actuate_fingers
         for _ in range(physics_steps):
             actuate()

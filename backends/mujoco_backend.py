@@ -98,6 +98,8 @@ class MujocoBackend(EngineAdapter):
                 self._finger_qpos[layout.index] = [int(j.qposadr[0]) for j in fingers]
                 self._finger_dofs[layout.index] = [int(j.dofadr[0]) for j in fingers]
                 hand_bodies += [m.body(f"{prefix}{name}").id for name in (FLANGE_LINK, "finger_left", "finger_right")]
+        # views of each arm's block of qfrc_applied (MjData's array properties cost a microsecond a call)
+        self._applied_torques = [self.data.qfrc_applied[dofs] for dofs in self._arm_dofs]
         # the palm is fused into the flange body: the hands' geoms, which are not the peg's environment
         self._hand_geom = np.isin(m.geom_bodyid, sorted(hand_bodies))
         if not self.peg_welded:
@@ -271,13 +273,13 @@ class MujocoBackend(EngineAdapter):
 
     def replay(self, joint_torques: np.ndarray, physics_steps: int) -> None:
         m, d = self.model, self.data
-        torques = np.reshape(joint_torques, self._torque_shape)
-        applied = d.qfrc_applied
-        for arm, dofs in enumerate(self._arm_dofs):
-            applied[dofs] = torques[arm]
-        self._update_finger_commands()
-        for arm, fingers in self._finger_dofs.items():
-            applied[fingers] = self.finger_commands[arm]
+        for applied, torques in zip(self._applied_torques, np.reshape(joint_torques, self._torque_shape), strict=True):
+            applied[:] = torques
+        if self._finger_dofs:
+            self._update_finger_commands()
+            applied = d.qfrc_applied
+            for arm, fingers in self._finger_dofs.items():
+                applied[fingers] = self.finger_commands[arm]
         mujoco.mj_step2(m, d)
         if physics_steps > 1:
             mujoco.mj_step(m, d, physics_steps - 1)

@@ -446,9 +446,10 @@ class PybulletBackend(EngineAdapter):
         commands = self._commands
         self._arm_commands[:] = np.reshape(joint_torques, self._torque_shape)
         # closing: each finger towards the axis with the commanded force; open: outwards to the limit
-        self._update_finger_commands()
-        for arm in self.gripper_arms:
-            commands[arm, ARM_JOINTS:] = self.finger_commands[arm]
+        if self.gripper_arms:
+            self._update_finger_commands()
+            for arm in self.gripper_arms:
+                commands[arm, ARM_JOINTS:] = self.finger_commands[arm]
         c, torque_control, motors, step = self._client, p.TORQUE_CONTROL, p.setJointMotorControlArray, p.stepSimulation
         # TORQUE_CONTROL lasts one step: re-applied before each
         rows = [(arm.body, arm.dofs, row) for arm, row in zip(self._arms, commands.tolist(), strict=True)]
