@@ -203,11 +203,10 @@ def test_after_construction_the_backend_is_reset_to_the_nominal_episode(robot, s
         np.testing.assert_allclose(constructed[f"state {arm}"][:14], reference[f"state {arm}"][:14], atol=1e-12)
 
 
-def test_each_obstacle_starts_where_the_scene_places_it(robot, scene_name):
+@pytest.mark.parametrize("scene_with_obstacles", ["single-arm", "dual-arm"])
+def test_each_obstacle_starts_where_the_scene_places_it(robot, scene_with_obstacles):
     """On the hole of the randomized box (`on_hole`) or at its world position, in either scene."""
-    scene = SCENES[scene_name]()
-    if not scene.obstacles:
-        pytest.skip("no obstacles in this scene")
+    scene = SCENES[scene_with_obstacles]()
     placed = make_backend(robot.name, scene, PHYSICS_DT)
     setup = EpisodeSetup(box_offset=(0.012, -0.018), start_configuration=2)
     placed.reset(setup)
