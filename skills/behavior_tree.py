@@ -37,6 +37,19 @@ that is what reactivity means. When a composite returns SUCCESS or FAILURE, or i
 halted, it halts its running children first, so a finished or halted node never leaves a
 RUNNING descendant behind.
 
+Trees are data: construction is configuration, ``setup`` binds the robot
+---------------------------------------------------------------------------
+A node is built from its name, its children and its ports, nothing live: each node type
+declares its ports once, typed (``provided_ports``, BT.CPP's ``providedPorts``: static per
+class), and the values it is given are checked and kept as plain values in ``node.ports``.
+So a tree can be built, printed (``skills/tree_display.py``), compared and checked
+(``problems`` / ``validate``) with no engine, no backend and no controller. Whatever a node
+needs from the world (a controller, the robot, the resolver of named targets) it takes in
+``setup(**kwargs)``, which ``BehaviorTree.setup`` calls on every node once before the first
+tick, as py_trees' ``BehaviourTree.setup`` does; ticking then looks nothing up by name.
+Ports here are inputs with literal values; data flowing between nodes at run time goes
+through the blackboard (``blackboard_reads`` / ``blackboard_writes``).
+
 Time is simulated: nodes read ``context.now()``, supplied by whoever owns the tree.
 """
 
@@ -47,11 +60,12 @@ import math
 import numbers
 import operator
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Callable, Collection, Hashable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
 __all__ = [
+    "REQUIRED",
     "Action",
     "ActionFunction",
     "BehaviorTree",
@@ -59,13 +73,20 @@ __all__ = [
     "Composite",
     "Condition",
     "ConditionFunction",
+    "Count",
     "Decorator",
     "Fallback",
+    "Flag",
     "ForceFailure",
     "ForceSuccess",
+    "InputPort",
+    "InvalidTree",
     "Inverter",
     "Node",
     "Parallel",
+    "PortInfo",
+    "PortType",
+    "Real",
     "ReactiveFallback",
     "ReactiveSequence",
     "Retry",
@@ -74,6 +95,9 @@ __all__ = [
     "Status",
     "Timeout",
     "TreeContext",
+    "Vector",
+    "problems",
+    "validate",
     "walk",
 ]
 
@@ -128,19 +152,180 @@ class TreeContext:
     now: Callable[[], float]
 
 
+# --------------------------------------------------------------------------- ports
+
+
+class _Required:
+    def __repr__(self) -> str:
+        return "REQUIRED"
+
+
+REQUIRED: Any = _Required()  # the default of a port that must be given
+
+
+def _finite(value: object) -> float | None:
+    """`value` as a float if it is a finite real number (numpy scalars too; not bools, not strings)."""
+    if not isinstance(value, numbers.Real) or isinstance(value, bool):
+        return None
+    number = float(value)
+    return number if math.isfinite(number) else None
+
+
+class PortType(ABC):
+    """What a port accepts, as the ``T`` of BT.CPP's ``InputPort<T>``.
+
+    ``convert`` returns the canonical plain value (float, int, bool, str, tuple) or raises
+    ValueError. A type with a ``domain`` names something the world provides (an arm, a named
+    target): ``problems`` checks ``reference(value)`` against what the world says it has.
+    """
+
+    domain: str | None = None
+
+    @property
+    @abstractmethod
+    def expected(self) -> str:
+        """What a valid value is, for error messages: "a finite number >= 0 (N)"."""
+
+    @abstractmethod
+    def convert(self, value: Any) -> Any:
+        """The canonical value, or ValueError."""
+
+    def reference(self, value: Any) -> Hashable | None:
+        """What a (converted) value names in ``domain``; None if it names nothing."""
+        return value if self.domain is not None else None
+
+
+def _unit(unit: str) -> str:
+    return f" ({unit})" if unit else ""
+
+
+@dataclass(frozen=True)
+class Real(PortType):
+    """A finite number in SI units, optionally bounded below (``strict``: above) or None."""
+
+    unit: str = ""
+    minimum: float | None = None
+    strict: bool = False
+    optional: bool = False
+
+    @property
+    def expected(self) -> str:
+        bound = "" if self.minimum is None else f" {'>' if self.strict else '>='} {self.minimum:g}"
+        return f"a finite number{bound}{_unit(self.unit)}{' or None' if self.optional else ''}"
+
+    def convert(self, value: Any) -> float | None:
+        if value is None and self.optional:
+            return None
+        number = _finite(value)
+        low = self.minimum
+        if number is None or (low is not None and (number <= low if self.strict else number < low)):
+            raise ValueError(self.expected)
+        return number
+
+
+@dataclass(frozen=True)
+class Count(PortType):
+    """An integer >= 1 (numpy integers too; bools and floats not)."""
+
+    @property
+    def expected(self) -> str:
+        return "an int >= 1"
+
+    def convert(self, value: Any) -> int:
+        try:
+            number = None if isinstance(value, bool) else operator.index(value)
+        except TypeError:
+            number = None
+        if number is None or number < 1:
+            raise ValueError(self.expected)
+        return number
+
+
+@dataclass(frozen=True)
+class Flag(PortType):
+    @property
+    def expected(self) -> str:
+        return "True or False"
+
+    def convert(self, value: Any) -> bool:
+        if not isinstance(value, bool):
+            raise ValueError(self.expected)
+        return value
+
+
+@dataclass(frozen=True)
+class Vector(PortType):
+    """``size`` finite numbers (a point, a wrench, a stiffness), optionally each >= ``minimum``."""
+
+    size: int
+    unit: str = ""
+    minimum: float | None = None
+
+    @property
+    def expected(self) -> str:
+        bound = "" if self.minimum is None else f" >= {self.minimum:g}"
+        return f"{self.size} finite numbers{bound}{_unit(self.unit)}"
+
+    def convert(self, value: Any) -> tuple[float, ...]:
+        if isinstance(value, str | bytes) or not isinstance(value, Iterable):
+            raise ValueError(self.expected)
+        numbers_ = tuple(_finite(item) for item in value)
+        low = self.minimum
+        if len(numbers_) != self.size or any(n is None or (low is not None and n < low) for n in numbers_):
+            raise ValueError(self.expected)
+        return numbers_  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class PortInfo:
+    """One port of a node type (BT.CPP's PortInfo): its name, type, default and meaning."""
+
+    name: str
+    type: PortType
+    default: Any = REQUIRED
+    description: str = ""
+
+
+def InputPort(name: str, type: PortType, default: Any = REQUIRED, description: str = "") -> PortInfo:
+    """Declare an input port, as BT.CPP's ``InputPort<T>(name, default, description)``."""
+    return PortInfo(name, type, default, description)
+
+
+def _checked_ports(node: Node, given: Mapping[str, Any]) -> tuple[dict[str, Any], list[str]]:
+    """The node's port values converted to their canonical form, and what is wrong with them."""
+    declared = {port.name: port for port in type(node).provided_ports()}
+    found = [
+        f"{node._label()}: no port {name!r}; {type(node).__name__} has {', '.join(map(repr, declared)) or 'none'}"
+        for name in given
+        if name not in declared
+    ]
+    values: dict[str, Any] = {}
+    for name, port in declared.items():
+        if name not in given and port.default is REQUIRED:
+            found.append(f"{node._label()}: port {name!r} is required ({port.type.expected})")
+            continue
+        value = given.get(name, port.default)
+        try:
+            values[name] = port.type.convert(value)
+        except ValueError:
+            found.append(f"{node._label()}: port {name!r} must be {port.type.expected}, got {value!r}")
+    return values, found
+
+
 class Node(ABC):
     """Base of all nodes: status bookkeeping shared by leaves, composites and decorators.
 
     Subclasses implement ``_evaluate`` (one tick's work) and, if they can be RUNNING,
     ``_stop`` (what halting means for them). ``tick`` and ``halt`` keep ``status`` and
-    ``halted`` consistent so subclasses cannot forget to.
+    ``halted`` consistent so subclasses cannot forget to. A node type with ports declares
+    them in ``provided_ports``; a node that needs the world takes it in ``setup``.
     """
 
     #: Blackboard keys this node reads / writes; checked by ``BehaviorTree`` at construction.
     blackboard_reads: tuple[str, ...] = ()
     blackboard_writes: tuple[str, ...] = ()
 
-    def __init__(self, name: str, children: Iterable[Node] = ()) -> None:
+    def __init__(self, name: str, children: Iterable[Node] = (), ports: Mapping[str, Any] | None = None) -> None:
         if not isinstance(name, str):
             raise TypeError(f"node name must be a str, got {name!r}")
         self.name = name
@@ -152,6 +337,15 @@ class Node(ABC):
             if not isinstance(child, Node):
                 raise TypeError(f"{self._label()}: child {child!r} is not a Node")
         self.context: TreeContext | None = None
+        values, found = _checked_ports(self, ports or {})
+        if found:
+            raise ValueError(found[0])
+        self.ports: dict[str, Any] = values  # the node's configuration, canonical plain values
+
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        """The ports of this node type (BT.CPP's ``providedPorts``): static, one list per class."""
+        return ()
 
     def _label(self) -> str:
         return f"{self.name!r} [{type(self).__name__}]"
@@ -159,11 +353,35 @@ class Node(ABC):
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name!r}, status={self.status.name})"
 
-    def setup(self, context: TreeContext) -> None:
-        """Attach the tree's context; called once by ``BehaviorTree`` before the first tick."""
+    def setup(self, **kwargs: Any) -> None:
+        """Bind to what the owner of the tree provides (py_trees' ``setup``); nothing by default.
+
+        Called on every node by ``BehaviorTree.setup`` before the first tick. A node takes the
+        keyword arguments it needs (a motion node: ``robot``, ``controllers``, ``targets``) and
+        ignores the others, so building, printing and validating never need them.
+        """
+
+    def problems(self, provided: Mapping[str, Collection[Hashable]]) -> list[str]:
+        """What is wrong with this node's configuration, one line each (see ``problems``)."""
+        _, found = _checked_ports(self, self.ports)
+        for port in type(self).provided_ports():
+            domain, value = port.type.domain, self.ports.get(port.name)
+            if domain is None or domain not in provided or port.name not in self.ports:
+                continue
+            reference = port.type.reference(value)
+            if reference is not None and reference not in provided[domain]:
+                have = ", ".join(repr(name) for name in sorted(provided[domain], key=str)) or "none"
+                found.append(
+                    f"{self._label()}: port {port.name!r} names {domain} {reference!r}, "
+                    f"which this world does not provide (it has {have})"
+                )
+        return found
+
+    def _attach(self, context: TreeContext) -> None:
+        """Attach the tree's context (blackboard and clock); done by ``BehaviorTree``."""
         self.context = context
         for child in self.children:
-            child.setup(context)
+            child._attach(context)
 
     @property
     def blackboard(self) -> Blackboard:
@@ -172,8 +390,7 @@ class Node(ABC):
     def _require_context(self) -> TreeContext:
         if self.context is None:
             raise RuntimeError(
-                f"node {self._label()} has no context; wrap the root in BehaviorTree "
-                "(or call setup) before ticking"
+                f"node {self._label()} has no context; wrap the root in BehaviorTree before ticking"
             )
         return self.context
 
@@ -251,8 +468,8 @@ class Action(Node):
     while RUNNING, where a motion generator must stop commanding.
     """
 
-    def __init__(self, name: str) -> None:
-        super().__init__(name)
+    def __init__(self, name: str, **ports: Any) -> None:
+        super().__init__(name, ports=ports)
 
     def on_start(self) -> None:
         """Called before the first ``on_tick`` of each run."""
@@ -284,8 +501,8 @@ class Condition(Node):
     in front of a running action without halting it.
     """
 
-    def __init__(self, name: str) -> None:
-        super().__init__(name)
+    def __init__(self, name: str, **ports: Any) -> None:
+        super().__init__(name, ports=ports)
         self._answer: bool | None = None
 
     @abstractmethod
@@ -359,25 +576,20 @@ class ActionFunction(Action):
 # --------------------------------------------------------------------------- composites
 
 
-def _count_in(node: Node, label: str, value: object, high: int | None) -> int:
-    """Validate an integer parameter in 1..high (numpy ints accepted, bools and floats not)."""
-    try:
-        number = operator.index(value) if not isinstance(value, bool) else None
-    except TypeError:
-        number = None
-    if number is None or number < 1 or (high is not None and number > high):
-        bound = f"1..{high} (number of children)" if high is not None else ">= 1"
-        raise ValueError(f"{node._label()}: {label} must be an int in {bound}, got {value!r}")
-    return number
-
-
 class Composite(Node):
     """Node with one or more children."""
 
-    def __init__(self, name: str, children: Iterable[Node]) -> None:
-        super().__init__(name, children)
-        if not self.children:
-            raise ValueError(f"{self._label()} needs at least one child")
+    def __init__(self, name: str, children: Iterable[Node], ports: Mapping[str, Any] | None = None) -> None:
+        super().__init__(name, children, ports)
+        found = self._shape_problems()
+        if found:
+            raise ValueError(found[0])
+
+    def _shape_problems(self) -> list[str]:
+        return [] if self.children else [f"{self._label()} needs at least one child"]
+
+    def problems(self, provided: Mapping[str, Collection[Hashable]]) -> list[str]:
+        return super().problems(provided) + self._shape_problems()
 
 
 class _ReactiveComposite(Composite):
@@ -399,8 +611,8 @@ class _ReactiveComposite(Composite):
         # children list was edited after construction.
         self._instantaneous = tuple(child.is_instantaneous for child in self.children)
 
-    def setup(self, context: TreeContext) -> None:
-        super().setup(context)
+    def _attach(self, context: TreeContext) -> None:
+        super()._attach(context)
         self._refresh_instantaneous()
 
     def _halt_running_child(self) -> None:
@@ -542,10 +754,26 @@ class Parallel(Composite):
         success_threshold: int,
         failure_threshold: int,
     ) -> None:
-        super().__init__(name, children)
+        ports = {"success_threshold": success_threshold, "failure_threshold": failure_threshold}
+        super().__init__(name, children, ports)
+        self.success_threshold: int = self.ports["success_threshold"]
+        self.failure_threshold: int = self.ports["failure_threshold"]
+
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (
+            InputPort("success_threshold", Count(), description="successes that make it succeed"),
+            InputPort("failure_threshold", Count(), description="failures that make it fail"),
+        )
+
+    def _shape_problems(self) -> list[str]:
         count = len(self.children)
-        self.success_threshold = _count_in(self, "success_threshold", success_threshold, count)
-        self.failure_threshold = _count_in(self, "failure_threshold", failure_threshold, count)
+        too_many = [
+            f"{self._label()}: port {name!r} must be at most {count} (number of children), got {value!r}"
+            for name in ("success_threshold", "failure_threshold")
+            if isinstance(value := self.ports.get(name), int) and value > count
+        ]
+        return super()._shape_problems() + too_many
 
     def _evaluate(self) -> Status:
         fresh = self.status is not Status.RUNNING
@@ -579,12 +807,17 @@ class Parallel(Composite):
 class Decorator(Node):
     """Node with exactly one child."""
 
-    def __init__(self, name: str, child: Node) -> None:
-        super().__init__(name, (child,))
+    def __init__(self, name: str, child: Node, ports: Mapping[str, Any] | None = None) -> None:
+        super().__init__(name, (child,), ports)
 
     @property
     def child(self) -> Node:
         return self.children[0]
+
+    def problems(self, provided: Mapping[str, Collection[Hashable]]) -> list[str]:
+        count = len(self.children)
+        shape = [] if count == 1 else [f"{self._label()} needs exactly one child, has {count}"]
+        return super().problems(provided) + shape
 
 
 class Inverter(Decorator):
@@ -626,9 +859,13 @@ class Retry(Decorator):
     """
 
     def __init__(self, name: str, child: Node, attempts: int) -> None:
-        super().__init__(name, child)
-        self.attempts = _count_in(self, "attempts", attempts, None)
+        super().__init__(name, child, {"attempts": attempts})
+        self.attempts: int = self.ports["attempts"]
         self.failed_attempts = 0
+
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (InputPort("attempts", Count(), description="attempts in total, the first included"),)
 
     def _evaluate(self) -> Status:
         if self.status is not Status.RUNNING:
@@ -657,14 +894,13 @@ class Timeout(Decorator):
     """
 
     def __init__(self, name: str, child: Node, seconds: float) -> None:
-        super().__init__(name, child)
-        # numbers.Real admits numpy floats but not strings (float("1") would accept those).
-        real = isinstance(seconds, numbers.Real) and not isinstance(seconds, bool)
-        value = float(seconds) if real else math.nan
-        if not (math.isfinite(value) and value > 0):
-            raise ValueError(f"{self._label()}: seconds must be a finite number > 0, got {seconds!r}")
-        self.seconds = value
+        super().__init__(name, child, {"seconds": seconds})
+        self.seconds: float = self.ports["seconds"]
         self._start = 0.0
+
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (InputPort("seconds", Real("s", minimum=0.0, strict=True), description="simulated time allowed"),)
 
     def _evaluate(self) -> Status:
         now = self._require_context().now()
@@ -702,11 +938,85 @@ def _declared_keys(node: Node, attribute: str) -> tuple[str, ...]:
     return tuple(keys)
 
 
+def _distinct_nodes(root: Node) -> tuple[list[Node], list[str]]:
+    """Every node once, in pre-order, and a line for each node met again (and not entered again)."""
+    seen: set[int] = set()
+    nodes: list[Node] = []
+    found: list[str] = []
+    stack = [root]
+    while stack:
+        node = stack.pop()
+        if id(node) in seen:
+            found.append(
+                f"node {node._label()} appears more than once in the tree; "
+                "each node keeps its own status, so it can have only one parent"
+            )
+            continue
+        seen.add(id(node))
+        nodes.append(node)
+        stack.extend(reversed(node.children))
+    return nodes, found
+
+
+def _structure_problems(root: Node, preset: Collection[str]) -> tuple[list[Node], list[str]]:
+    """Nodes that appear twice, and declared blackboard reads that nothing sets or writes."""
+    nodes, found = _distinct_nodes(root)
+    written = {key for node in nodes for key in _declared_keys(node, "blackboard_writes")}
+    found += [
+        f"node {node._label()} reads blackboard key {key!r}, which is neither "
+        "set in the blackboard nor declared in any node's blackboard_writes"
+        for node in nodes
+        for key in _declared_keys(node, "blackboard_reads")
+        if key not in preset and key not in written
+    ]
+    return nodes, found
+
+
+def problems(
+    root: Node,
+    provided: Mapping[str, Collection[Hashable]] | None = None,
+    blackboard: Blackboard | None = None,
+) -> list[str]:
+    """Everything wrong with a tree, one line each, without ticking it or binding it to anything.
+
+    Checks that every node appears once, that declared blackboard reads are set or written,
+    that each node's ports are the ones its type declares, present and well-typed, that
+    composites have children and decorators one, and that every port naming something of a
+    domain (``provided``, e.g. ``{"arm": {0, 1}, "target": {"hole", ...}}``) names what the
+    world provides. Domains not given are not checked.
+    """
+    nodes, found = _structure_problems(root, blackboard.keys() if blackboard is not None else ())
+    given = provided or {}
+    for node in nodes:
+        found += node.problems(given)
+    return found
+
+
+class InvalidTree(ValueError):
+    """A tree that ``validate`` rejected; ``problems`` has one line per problem."""
+
+    def __init__(self, found: list[str]) -> None:
+        super().__init__("\n".join(found))
+        self.problems = found
+
+
+def validate(
+    root: Node,
+    provided: Mapping[str, Collection[Hashable]] | None = None,
+    blackboard: Blackboard | None = None,
+) -> None:
+    """Raise InvalidTree listing every problem of the tree (see ``problems``); return if none."""
+    found = problems(root, provided, blackboard)
+    if found:
+        raise InvalidTree(found)
+
+
 class BehaviorTree:
-    """Owns a root node, its blackboard and clock; validates the tree once at construction.
+    """Owns a root node, its blackboard and clock; checks the tree's structure once at construction.
 
     Checks: every node appears only once (a node has one status, hence one parent), and every
-    declared blackboard read is either pre-set or declared as written by some node.
+    declared blackboard read is either pre-set or declared as written by some node. What the
+    nodes need from the world is bound later, by ``setup``.
     """
 
     def __init__(
@@ -721,28 +1031,20 @@ class BehaviorTree:
         self.blackboard = blackboard if blackboard is not None else Blackboard()
         self.context = TreeContext(blackboard=self.blackboard, now=now or _no_clock)
         self.tick_count = 0
-        self._validate()
-        root.setup(self.context)
+        _, found = _structure_problems(root, self.blackboard.keys())
+        if found:
+            raise ValueError(found[0])
+        root._attach(self.context)
 
-    def _validate(self) -> None:
-        seen: set[int] = set()
-        nodes: list[Node] = []
+    def setup(self, **kwargs: Any) -> None:
+        """Bind every node to what the owner provides, once before the first tick.
+
+        As py_trees' ``BehaviourTree.setup``: each node's ``setup`` gets all the keyword
+        arguments and takes what it needs (motion nodes: ``robot``, ``controllers``,
+        ``targets``), so names are resolved here and not while ticking.
+        """
         for node in walk(self.root):
-            if id(node) in seen:
-                raise ValueError(
-                    f"node {node._label()} appears more than once in the tree; "
-                    "each node keeps its own status, so it can have only one parent"
-                )
-            seen.add(id(node))
-            nodes.append(node)
-        written = {key for node in nodes for key in _declared_keys(node, "blackboard_writes")}
-        for node in nodes:
-            for key in _declared_keys(node, "blackboard_reads"):
-                if key not in self.blackboard and key not in written:
-                    raise ValueError(
-                        f"node {node._label()} reads blackboard key {key!r}, which is neither "
-                        "set in the blackboard nor declared in any node's blackboard_writes"
-                    )
+            node.setup(**kwargs)
 
     def tick(self) -> Status:
         status = self.root.tick()

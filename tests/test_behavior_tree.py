@@ -23,19 +23,26 @@ from skills.behavior_tree import (
     Fallback,
     ForceFailure,
     ForceSuccess,
+    InputPort,
+    InvalidTree,
     Inverter,
     Node,
     Parallel,
+    PortInfo,
     ReactiveFallback,
     ReactiveSequence,
+    Real,
     Retry,
     Sequence,
     SequenceWithMemory,
     Status,
     Timeout,
     TreeContext,
+    problems,
+    validate,
     walk,
 )
+from skills.behavior_tree import Flag as FlagPort
 from skills.tree_display import render, render_text
 
 S, F, R, IDLE = Status.SUCCESS, Status.FAILURE, Status.RUNNING, Status.IDLE
@@ -747,6 +754,100 @@ def test_node_reset_does_not_call_on_halt() -> None:
     events.clear()
     root.tick()
     assert events[:2] == [("start", "A"), ("tick", "A")]  # memory forgotten too
+
+
+# --------------------------------------------------------------------------- trees as data
+
+
+class Move(Action):
+    """An action configured by ports and bound at setup, as motion nodes are."""
+
+    def __init__(self, name: str, **ports: object) -> None:
+        super().__init__(name, **ports)
+        self.bound_to: object = None
+
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (
+            InputPort("speed", Real("m/s", 0.0), description="how fast"),
+            InputPort("careful", FlagPort(), False),
+        )
+
+    def setup(self, *, robot: object = None, **kwargs: object) -> None:
+        self.bound_to = robot
+
+    def on_tick(self) -> Status:
+        return S
+
+
+def test_setup_hands_the_owners_keywords_to_every_node() -> None:
+    moves = [Move("a", speed=0.1), Move("b", speed=0.2)]
+    guard = ConditionFunction("g", lambda: True)
+    tree = BehaviorTree(ReactiveSequence("root", [guard, Retry("r", moves[0], attempts=2), moves[1]]))
+    assert [m.bound_to for m in moves] == [None, None]  # building binds nothing
+    robot = object()
+    tree.setup(robot=robot, controllers=[], anything_else=1)  # a node takes what it needs
+    assert [m.bound_to for m in moves] == [robot, robot]
+    assert tree.tick() is S
+
+
+def test_ports_are_declared_per_type_converted_and_checked_when_built() -> None:
+    move = Move("m", speed=np.float64(0.25))
+    assert move.ports == {"speed": 0.25, "careful": False} and type(move.ports["speed"]) is float
+    assert Move.provided_ports() == Move("other", speed=1.0).provided_ports()  # static, per class
+    with pytest.raises(ValueError, match=r"^'m' \[Move\]: port 'speed' is required \(a finite number >= 0 \(m/s\)\)$"):
+        Move("m")
+    with pytest.raises(ValueError, match=r"^'m' \[Move\]: no port 'sped'; Move has 'speed', 'careful'$"):
+        Move("m", speed=1.0, sped=1.0)
+    with pytest.raises(ValueError, match=r"port 'careful' must be True or False, got 1"):
+        Move("m", speed=1.0, careful=1)
+    pair = [Move("a", speed=1.0), Move("b", speed=1.0)]
+    parallel = Parallel("p", pair, success_threshold=np.int64(1), failure_threshold=2)
+    assert parallel.ports == {"success_threshold": 1, "failure_threshold": 2}
+    assert Timeout("t", Move("c", speed=1.0), seconds=2).ports == {"seconds": 2.0}
+    assert Retry("r", Move("d", speed=1.0), attempts=3).ports == {"attempts": 3}
+
+
+def test_problems_lists_everything_wrong_with_a_tree_at_once() -> None:
+    shared = ConditionFunction("shared", lambda: True)
+    slow = Move("slow", speed=0.1)
+    parallel = Parallel("p", [Move("x", speed=1.0), Move("y", speed=1.0)], success_threshold=2, failure_threshold=1)
+    empty = Sequence("empty", [ConditionFunction("c", lambda: True)])
+    root = Sequence("root", [shared, shared, slow, parallel, empty])
+    slow.ports["speed"] = -1.0  # edited after construction
+    parallel.children.pop()
+    empty.children.clear()
+    found = problems(root)
+    assert found == [
+        "node 'shared' [ConditionFunction] appears more than once in the tree; "
+        "each node keeps its own status, so it can have only one parent",
+        "'slow' [Move]: port 'speed' must be a finite number >= 0 (m/s), got -1.0",
+        "'p' [Parallel]: port 'success_threshold' must be at most 1 (number of children), got 2",
+        "'empty' [Sequence] needs at least one child",
+    ]
+    with pytest.raises(InvalidTree) as error:
+        validate(root)
+    assert error.value.problems == found and str(error.value).splitlines() == found
+    validate(Sequence("fine", [Move("m", speed=1.0)]))
+
+
+def test_problems_checks_names_against_what_the_world_provides() -> None:
+    class Reach(Condition):
+        @classmethod
+        def provided_ports(cls) -> tuple[PortInfo, ...]:
+            return (InputPort("where", Named()),)
+
+        def check(self) -> bool:
+            return True
+
+    class Named(Real):
+        domain = "place"
+
+    root = Sequence("root", [Reach("near", where=1.0), Reach("far", where=2.0)])
+    assert problems(root) == []  # domains the caller does not give are not checked
+    assert problems(root, {"place": {1.0}}) == [
+        "'far' [Reach]: port 'where' names place 2.0, which this world does not provide (it has 1.0)"
+    ]
 
 
 # --------------------------------------------------------------------------- rendering
