@@ -11,7 +11,7 @@ backend, parameters, seed) gives a bit-identical result, and every backend meets
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -22,13 +22,28 @@ from backends.robot_interface import RobotBackend, SimulationDiverged
 from backends.scene import SCENES, EpisodeSetup, SceneDescription
 from btmg_cli.scenarios import Scenario
 from recovery import RECOVERIES
-from recovery.production import build_production
-from skills.behavior_tree import BehaviorTree, Status, walk
+from recovery.production import build_production, production_targets
+from skills.behavior_tree import BehaviorTree, Node, Status, validate, walk
 from skills.controller import CartesianImpedanceController, ControllerSettings
+from skills.motion_nodes import Targets, provided_by
 from skills.registry import SKILLS
 from skills.task import Task
 
 DIVERGED_DISTANCE = 3.0  # m from the base: the simulation blew up
+
+
+def scenario_tree(
+    scenario: Scenario, parameters: Mapping[str, float], with_recovery: bool = True
+) -> tuple[Node, Targets]:
+    """A scenario's tree and the resolver of the targets it names, built with no engine.
+
+    Print it with `skills.tree_display`, check it with `skills.behavior_tree.validate` against
+    `provided_by(scene, targets)`; an `EpisodeRunner` binds the same tree to its robot.
+    """
+    skill = SKILLS[scenario.skill]
+    recoveries = scenario.recoveries if with_recovery else ()
+    root = build_production(skill.build(parameters, scenario.insertion_depth), parameters, recoveries)
+    return root, production_targets(skill.targets, parameters, recoveries)
 
 
 def draw_setup(scenario: Scenario, seed: int) -> EpisodeSetup:
@@ -124,10 +139,12 @@ class EpisodeRunner:
         self.tree: BehaviorTree | None = None
 
     def build_tree(self, parameters: dict[str, float]) -> BehaviorTree:
-        root = self.skill.build(self.controller, self.robot, parameters, self.scenario.insertion_depth)
-        recoveries = self.scenario.recoveries if self.with_recovery else ()
-        root = build_production(root, self.controllers, self.robot, parameters, recoveries)
-        return BehaviorTree(root, now=lambda: self.robot.time)
+        """The scenario's tree, validated against this scene and bound to this robot and its controllers."""
+        root, targets = scenario_tree(self.scenario, parameters, self.with_recovery)
+        validate(root, provided_by(self.scene, targets))
+        tree = BehaviorTree(root, now=lambda: self.robot.time)
+        tree.setup(robot=self.robot, controllers=self.controllers, targets=targets)
+        return tree
 
     def run(
         self,

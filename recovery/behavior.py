@@ -8,26 +8,27 @@ production skill that it restores fails (see `recovery/production.py`).
 
 The built subtree is Sequence(precondition, actions..., postcondition): it refuses to
 start where it cannot help, and it fails, rather than succeeds, if its actions did not restore
-what it promised.
+what it promised. It is built from the parameters alone; where its motions go is named
+(`targets`: "obstacle grasp", "exchange spot", ...) and located by the episode's resolver when
+the tree is bound to the robot, so the subtree can be printed and validated without an engine.
+It needs the dual-arm scene: validating it against a single-arm scene reports its free-arm
+ports and its targets as not provided.
 """
 
 from __future__ import annotations
 
-import collections.abc
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
 from backends.robot_interface import RobotBackend
-from backends.scene import Obstacle
-from skills.behavior_tree import Condition, Node, Sequence
-from skills.controller import CartesianImpedanceController
-from skills.motion_nodes import footprint_distance
+from backends.scene import Obstacle, SceneDescription
+from skills.behavior_tree import Node, Sequence
+from skills.motion_nodes import NamedTarget, footprint_distance
 from skills.parameters import ParameterSpec
 
-Arms = collections.abc.Sequence[CartesianImpedanceController]  # one controller per arm, indexed like the robot's arms
-PEG_ARM, FREE_ARM = 0, 1
+PEG_ARM, FREE_ARM = 0, 1  # the arms' indices, as the robot numbers them
 
 # the two preconditions of PegInsertion a recovery can restore
 HOLE_CLEAR, PEG_IN_HAND = "hole_clear", "peg_in_hand"
@@ -39,15 +40,13 @@ class RecoveryBehavior:
     description: str
     parameters: tuple[ParameterSpec, ...]
     restores: str  # HOLE_CLEAR or PEG_IN_HAND
-    precondition: Callable[[RobotBackend], Condition]
-    postcondition: Callable[[RobotBackend], Condition]
-    actions: Callable[[Arms, RobotBackend, Mapping[str, float]], list[Node]]
+    precondition: Callable[[], Node]
+    postcondition: Callable[[], Node]
+    actions: Callable[[Mapping[str, float]], list[Node]]
+    targets: tuple[NamedTarget, ...]  # the named targets its motions aim at, located at setup
 
-    def build(self, arms: Arms, robot: RobotBackend, parameters: Mapping[str, float]) -> Node:
-        if robot.scene.gripper is None or len(arms) < 2:
-            raise ValueError(f"recovery {self.name} needs the dual-arm scene (a free arm with a gripper)")
-        children = [self.precondition(robot), *self.actions(arms, robot, parameters), self.postcondition(robot)]
-        return Sequence(self.label, children)
+    def build(self, parameters: Mapping[str, float]) -> Node:
+        return Sequence(self.label, [self.precondition(), *self.actions(parameters), self.postcondition()])
 
     @property
     def label(self) -> str:
@@ -57,11 +56,6 @@ class RecoveryBehavior:
 
 # where the peg arm waits while the free arm works over the box: back towards its base and up
 MAKE_ROOM_OFFSET = (-0.15, 0.0, 0.10)
-
-
-def current_tcp(controller: CartesianImpedanceController) -> Callable[[], np.ndarray]:
-    """A GoToLinear target that is wherever the arm's TCP is when the motion starts."""
-    return lambda: controller.state.tcp_position.copy()
 
 
 def blocking_obstacle(robot: RobotBackend) -> Obstacle:
@@ -81,3 +75,12 @@ def grasp_point(robot: RobotBackend, obstacle: Obstacle) -> np.ndarray:
 
 
 FINGERTIP_CLEARANCE = 0.005  # m between the fingertips and the surface an object stands on
+
+
+def has_gripper(scene: SceneDescription) -> bool:
+    """The dual-arm scene: a free arm with a gripper, which every recovery's targets are for."""
+    return scene.gripper is not None and scene.helper is not None
+
+
+def has_obstacle(scene: SceneDescription) -> bool:
+    return has_gripper(scene) and bool(scene.obstacles)

@@ -16,7 +16,8 @@ both arms, and the peg arm takes it there. The peg arm aims its TCP (where a nom
 the peg's tip) at the peg's tip, shifted by the grasp offsets: along the fingers' closing
 direction they centre the peg again, across it the peg stays off centre in the hand. That is
 how the exchange changes the way the peg sits in the hand, so PegInsertion has to adapt (the
-paper's behavior change). The offsets are this recovery's learnable parameters.
+paper's behavior change). The offsets are this recovery's learnable parameters; they shift
+the target "peg grasp" (the actions name their targets; the episode's resolver locates them).
 """
 
 from __future__ import annotations
@@ -26,10 +27,19 @@ from collections.abc import Mapping
 import numpy as np
 
 from backends.robot_interface import RobotBackend
-from recovery.behavior import FINGERTIP_CLEARANCE, FREE_ARM, PEG_ARM, PEG_IN_HAND, Arms, RecoveryBehavior, current_tcp
+from recovery.behavior import FINGERTIP_CLEARANCE, FREE_ARM, PEG_ARM, PEG_IN_HAND, RecoveryBehavior, has_gripper
 from recovery.pick_place import APPROACH_HEIGHT, TOLERANCE
 from skills.behavior_tree import Inverter, Node, Sequence
-from skills.motion_nodes import GoToLinear, GripperClose, GripperOpen, PegInHand, PegOnTable
+from skills.motion_nodes import (
+    GoToLinear,
+    GripperClose,
+    GripperOpen,
+    NamedTarget,
+    PegInHand,
+    PegOnTable,
+    PositionSource,
+    fixed,
+)
 from skills.parameters import ParameterSpec
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
@@ -41,49 +51,65 @@ LIFT = 0.10  # m the free arm lifts the peg to carry it
 GRASP_TOLERANCE = 0.005  # m: an empty hand arrives closely; where it grasps decides how the peg sits
 
 
-def peg_dropped(robot: RobotBackend) -> Node:
-    return Sequence(
-        "PegDropped", [Inverter("NotInHand", PegInHand("PegInHand?", robot, PEG_ARM)), PegOnTable("PegOnTable", robot)]
-    )
+def peg_dropped() -> Node:
+    not_in_hand = Inverter("NotInHand", PegInHand("PegInHand?", arm=PEG_ARM))
+    return Sequence("PegDropped", [not_in_hand, PegOnTable("PegOnTable")])
 
 
-def peg_in_hand(robot: RobotBackend) -> Node:
-    return PegInHand("PegInHandAfter", robot, PEG_ARM)
+def peg_in_hand() -> Node:
+    return PegInHand("PegInHandAfter", arm=PEG_ARM)
 
 
-def actions(arms: Arms, robot: RobotBackend, parameters: Mapping[str, float]) -> list[Node]:
-    free, peg_arm = arms[FREE_ARM], arms[PEG_ARM]
-    scene = robot.scene
+def _top_grasp_height(robot: RobotBackend) -> float:
     # the free arm takes the top of the shaft, its palm (a finger half-length above the TCP)
     # 5 mm above the peg's top face
-    top_grasp_height = scene.peg.length + FINGERTIP_CLEARANCE - scene.gripper.finger_half_size[2]
+    scene = robot.scene
+    return scene.peg.length + FINGERTIP_CLEARANCE - scene.gripper.finger_half_size[2]
 
-    def free_grasp() -> np.ndarray:
-        return robot.object_pose("peg").position + np.array([0.0, 0.0, top_grasp_height])
 
-    set_down = EXCHANGE_SPOT + np.array([0.0, 0.0, top_grasp_height + 0.001])
+def _peg_top_grasp(robot: RobotBackend, arm: int, parameters: Mapping[str, float]) -> PositionSource:
+    above_tip = np.array([0.0, 0.0, _top_grasp_height(robot)])
+    return lambda: robot.object_pose("peg").position + above_tip
+
+
+def _exchange_spot(robot: RobotBackend, arm: int, parameters: Mapping[str, float]) -> PositionSource:
+    return fixed(EXCHANGE_SPOT + np.array([0.0, 0.0, _top_grasp_height(robot) + 0.001]))
+
+
+def _peg_grasp(robot: RobotBackend, arm: int, parameters: Mapping[str, float]) -> PositionSource:
     offsets = np.array([parameters["grasp_offset_x"], parameters["grasp_offset_y"], 0.0])
+    above = np.array([0.0, 0.0, 0.001])
+    return lambda: robot.object_pose("peg").position + offsets + above
 
-    def peg_arm_grasp() -> np.ndarray:
-        return robot.object_pose("peg").position + offsets + np.array([0.0, 0.0, 0.001])
 
+TARGETS: tuple[NamedTarget, ...] = (
+    NamedTarget("peg top grasp", "the free arm's grasp of the peg's top, where it is now", _peg_top_grasp, has_gripper),
+    NamedTarget("exchange spot", "where the free arm stands the peg, in both arms' reach", _exchange_spot, has_gripper),
+    NamedTarget("peg grasp", "the peg's tip, where it is now, shifted by the grasp offsets", _peg_grasp, has_gripper),
+)
+
+
+def actions(parameters: Mapping[str, float]) -> list[Node]:
     up = (0.0, 0.0, APPROACH_HEIGHT)
+    lift = (0.0, 0.0, LIFT)
+    free = {"arm": FREE_ARM, "tolerance": TOLERANCE}
+    peg_arm = {"arm": PEG_ARM, "tolerance": TOLERANCE}
     return [
-        GripperOpen("OpenFreeHand", robot, FREE_ARM),
-        GoToLinear("AbovePeg", free, free_grasp, offset=up, tolerance=TOLERANCE),
-        GoToLinear("ToPeg", free, free_grasp, tolerance=GRASP_TOLERANCE),
-        GripperClose("PickPeg", robot, FREE_ARM),
-        GoToLinear("LiftPeg", free, current_tcp(free), offset=(0.0, 0.0, LIFT), tolerance=TOLERANCE),
-        GoToLinear("AboveExchange", free, set_down, offset=(0.0, 0.0, LIFT), tolerance=TOLERANCE),
-        GoToLinear("SetPegDown", free, set_down, tolerance=TOLERANCE),
-        GripperOpen("ReleasePeg", robot, FREE_ARM),
-        GoToLinear("FreeHandUp", free, current_tcp(free), offset=up, tolerance=TOLERANCE),
-        GoToLinear("FreeHandToIdle", free, np.asarray(scene.helper.idle_position), tolerance=TOLERANCE),
-        GripperOpen("OpenPegHand", robot, PEG_ARM),
-        GoToLinear("PegArmAbovePeg", peg_arm, peg_arm_grasp, offset=up, tolerance=TOLERANCE),
-        GoToLinear("PegArmToPeg", peg_arm, peg_arm_grasp, tolerance=GRASP_TOLERANCE),
-        GripperClose("TakePeg", robot, PEG_ARM),
-        GoToLinear("LiftTakenPeg", peg_arm, current_tcp(peg_arm), offset=(0.0, 0.0, LIFT), tolerance=TOLERANCE),
+        GripperOpen("OpenFreeHand", arm=FREE_ARM),
+        GoToLinear("AbovePeg", target="peg top grasp", offset=up, **free),
+        GoToLinear("ToPeg", arm=FREE_ARM, target="peg top grasp", tolerance=GRASP_TOLERANCE),
+        GripperClose("PickPeg", arm=FREE_ARM),
+        GoToLinear("LiftPeg", target="tcp", offset=lift, **free),
+        GoToLinear("AboveExchange", target="exchange spot", offset=lift, **free),
+        GoToLinear("SetPegDown", target="exchange spot", **free),
+        GripperOpen("ReleasePeg", arm=FREE_ARM),
+        GoToLinear("FreeHandUp", target="tcp", offset=up, **free),
+        GoToLinear("FreeHandToIdle", target="idle pose", **free),
+        GripperOpen("OpenPegHand", arm=PEG_ARM),
+        GoToLinear("PegArmAbovePeg", target="peg grasp", offset=up, **peg_arm),
+        GoToLinear("PegArmToPeg", arm=PEG_ARM, target="peg grasp", tolerance=GRASP_TOLERANCE),
+        GripperClose("TakePeg", arm=PEG_ARM),
+        GoToLinear("LiftTakenPeg", target="tcp", offset=lift, **peg_arm),
     ]
 
 
@@ -95,4 +121,5 @@ PICK_EXCHANGE = RecoveryBehavior(
     precondition=peg_dropped,
     postcondition=peg_in_hand,
     actions=actions,
+    targets=TARGETS,
 )

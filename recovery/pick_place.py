@@ -8,8 +8,9 @@ PickPlace = Sequence(
     GripperOpen, GoToLinear up, GoToLinear to the free arm's idle pose,
     HoleClear)                                     # postcondition
 
-The grasp is read from the world when each motion starts (the obstacle's pose and declared size):
-the TCP goes over its centre with the fingertips 5 mm above what it stands on. Hand-set
+The grasp (target "obstacle grasp") is read from the world when each motion starts (the
+obstacle's pose and declared size): the TCP goes over its centre with the fingertips 5 mm above
+what it stands on. The place ("place spot") is the parameters' point at the grasp's height. Hand-set
 parameters (the paper's static recovery): where to put the obstacle, how high to lift it and
 how hard to grip. None of them is learnable by default: they are not what the paper learns.
 """
@@ -18,8 +19,6 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-import numpy as np
-
 from backends.robot_interface import RobotBackend
 from recovery.behavior import (
     FINGERTIP_CLEARANCE,
@@ -27,14 +26,14 @@ from recovery.behavior import (
     HOLE_CLEAR,
     MAKE_ROOM_OFFSET,
     PEG_ARM,
-    Arms,
     RecoveryBehavior,
     blocking_obstacle,
-    current_tcp,
     grasp_point,
+    has_gripper,
+    has_obstacle,
 )
 from skills.behavior_tree import Inverter, Node
-from skills.motion_nodes import GoToLinear, GripperClose, GripperOpen, HoleClear
+from skills.motion_nodes import GoToLinear, GripperClose, GripperOpen, HoleClear, NamedTarget, PositionSource, fixed
 from skills.parameters import ParameterSpec
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
@@ -47,36 +46,45 @@ APPROACH_HEIGHT = 0.10  # m above a grasp or place pose the hand arrives at and 
 TOLERANCE = 0.015  # m: a held load sags the impedance a few millimetres; arrival need not be exact
 
 
-def hole_blocked(robot: RobotBackend) -> Node:
-    return Inverter("HoleBlocked", HoleClear("HoleClear?", robot))
+def hole_blocked() -> Node:
+    return Inverter("HoleBlocked", HoleClear("HoleClear?"))
 
 
-def hole_clear(robot: RobotBackend) -> Node:
-    return HoleClear("HoleClearAfter", robot)
+def hole_clear() -> Node:
+    return HoleClear("HoleClearAfter")
 
 
-def actions(arms: Arms, robot: RobotBackend, parameters: Mapping[str, float]) -> list[Node]:
-    hand, peg_arm = arms[FREE_ARM], arms[PEG_ARM]
+def _obstacle_grasp(robot: RobotBackend, arm: int, parameters: Mapping[str, float]) -> PositionSource:
+    return lambda: grasp_point(robot, blocking_obstacle(robot))
+
+
+def _place_spot(robot: RobotBackend, arm: int, parameters: Mapping[str, float]) -> PositionSource:
     finger_half_length = robot.scene.gripper.finger_half_size[2]
+    return fixed([parameters["place_x"], parameters["place_y"], finger_half_length + FINGERTIP_CLEARANCE])
 
-    def obstacle_grasp() -> np.ndarray:
-        return grasp_point(robot, blocking_obstacle(robot))
 
-    place = np.array([parameters["place_x"], parameters["place_y"], finger_half_length + FINGERTIP_CLEARANCE])
+TARGETS: tuple[NamedTarget, ...] = (
+    NamedTarget("obstacle grasp", "over the obstacle nearest the hole, where it is now", _obstacle_grasp, has_obstacle),
+    NamedTarget("place spot", "(place_x, place_y) on the table, at the grasp's height", _place_spot, has_gripper),
+)
+
+
+def actions(parameters: Mapping[str, float]) -> list[Node]:
     up = (0.0, 0.0, APPROACH_HEIGHT)
     lift = (0.0, 0.0, parameters["lift_height"])
+    hand = {"arm": FREE_ARM, "tolerance": TOLERANCE}
     return [
-        GoToLinear("PegArmMakesRoom", peg_arm, current_tcp(peg_arm), offset=MAKE_ROOM_OFFSET, tolerance=TOLERANCE),
-        GripperOpen("OpenHand", robot, FREE_ARM),
-        GoToLinear("AboveObstacle", hand, obstacle_grasp, offset=up, tolerance=TOLERANCE),
-        GoToLinear("ToGrasp", hand, obstacle_grasp, tolerance=TOLERANCE),
-        GripperClose("Grasp", robot, FREE_ARM, force=parameters["grip_force"]),
-        GoToLinear("Lift", hand, current_tcp(hand), offset=lift, tolerance=TOLERANCE),
-        GoToLinear("AbovePlace", hand, place, offset=lift, tolerance=TOLERANCE),
-        GoToLinear("Lower", hand, place, tolerance=TOLERANCE),
-        GripperOpen("Release", robot, FREE_ARM),
-        GoToLinear("Retreat", hand, current_tcp(hand), offset=up, tolerance=TOLERANCE),
-        GoToLinear("ToIdle", hand, np.asarray(robot.scene.helper.idle_position), tolerance=TOLERANCE),
+        GoToLinear("PegArmMakesRoom", arm=PEG_ARM, target="tcp", offset=MAKE_ROOM_OFFSET, tolerance=TOLERANCE),
+        GripperOpen("OpenHand", arm=FREE_ARM),
+        GoToLinear("AboveObstacle", target="obstacle grasp", offset=up, **hand),
+        GoToLinear("ToGrasp", target="obstacle grasp", **hand),
+        GripperClose("Grasp", arm=FREE_ARM, force=parameters["grip_force"]),
+        GoToLinear("Lift", target="tcp", offset=lift, **hand),
+        GoToLinear("AbovePlace", target="place spot", offset=lift, **hand),
+        GoToLinear("Lower", target="place spot", **hand),
+        GripperOpen("Release", arm=FREE_ARM),
+        GoToLinear("Retreat", target="tcp", offset=up, **hand),
+        GoToLinear("ToIdle", target="idle pose", **hand),
     ]
 
 
@@ -88,4 +96,5 @@ PICK_PLACE = RecoveryBehavior(
     precondition=hole_blocked,
     postcondition=hole_clear,
     actions=actions,
+    targets=TARGETS,
 )

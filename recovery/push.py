@@ -30,15 +30,23 @@ from recovery.behavior import (
     HOLE_CLEAR,
     MAKE_ROOM_OFFSET,
     PEG_ARM,
-    Arms,
     RecoveryBehavior,
     blocking_obstacle,
-    current_tcp,
+    has_obstacle,
 )
 from recovery.pick_place import APPROACH_HEIGHT, TOLERANCE, hole_blocked, hole_clear
 from skills.behavior_tree import Node, Parallel, Timeout
 from skills.controller import ControllerSettings
-from skills.motion_nodes import ApplyForce, ChangeStiffness, GoToLinear, GripperClose, HoleClear, WaitUntil
+from skills.motion_nodes import (
+    ApplyForce,
+    ChangeStiffness,
+    GoToLinear,
+    GripperClose,
+    HoleClear,
+    NamedTarget,
+    PositionSource,
+    WaitUntil,
+)
 from skills.parameters import ParameterSpec
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
@@ -53,11 +61,10 @@ START_GAP = 0.01  # m between the pusher and the obstacle before the push
 PUSHED_CLEAR_MARGIN = 0.02  # m
 
 
-def actions(arms: Arms, robot: RobotBackend, parameters: Mapping[str, float]) -> list[Node]:
-    hand, peg_arm = arms[FREE_ARM], arms[PEG_ARM]
-    scene = robot.scene
-    pusher_half_width = scene.gripper.finger_half_size[1] * 2  # two closed fingers, along the hand's y
-    finger_half_length = scene.gripper.finger_half_size[2]
+def _push_start(robot: RobotBackend, arm: int, parameters: Mapping[str, float]) -> PositionSource:
+    gripper = robot.scene.gripper
+    pusher_half_width = gripper.finger_half_size[1] * 2  # two closed fingers, along the hand's y
+    finger_half_length = gripper.finger_half_size[2]
 
     def push_start() -> np.ndarray:
         obstacle = blocking_obstacle(robot)
@@ -66,36 +73,41 @@ def actions(arms: Arms, robot: RobotBackend, parameters: Mapping[str, float]) ->
         bottom = centre[2] - obstacle.half_size[2]
         return np.array([centre[0], centre[1] - behind, bottom + finger_half_length + FINGERTIP_CLEARANCE])
 
+    return push_start
+
+
+TARGETS: tuple[NamedTarget, ...] = (
+    NamedTarget("push start", "beside the obstacle nearest the hole, opposite the push", _push_start, has_obstacle),
+)
+
+
+def actions(parameters: Mapping[str, float]) -> list[Node]:
     default = ControllerSettings().stiffness
     soft = np.array(default)
     soft[1] = PUSH_STIFFNESS
     force = parameters["push_force"] * PUSH_DIRECTION
+    through = tuple(PUSH_DISTANCE * PUSH_DIRECTION)
+    hand = {"arm": FREE_ARM, "tolerance": TOLERANCE}
     push = Parallel(
         "PushOff",
         [
-            GoToLinear("PushThrough", hand, push_start, offset=tuple(PUSH_DISTANCE * PUSH_DIRECTION), hold=True),
-            ApplyForce("PushForce", hand, (*force, 0.0, 0.0, 0.0), hold=True),
-            WaitUntil("UntilClear", HoleClear("ObstacleOffHole", robot, margin=PUSHED_CLEAR_MARGIN)),
+            GoToLinear("PushThrough", arm=FREE_ARM, target="push start", offset=through, hold=True),
+            ApplyForce("PushForce", arm=FREE_ARM, wrench=(*force, 0.0, 0.0, 0.0), hold=True),
+            WaitUntil("UntilClear", HoleClear("ObstacleOffHole", margin=PUSHED_CLEAR_MARGIN)),
         ],
         success_threshold=1,
         failure_threshold=1,
     )
     return [
-        GoToLinear("PegArmMakesRoom", peg_arm, current_tcp(peg_arm), offset=MAKE_ROOM_OFFSET, tolerance=TOLERANCE),
-        GripperClose("CloseHand", robot, FREE_ARM),
-        GoToLinear("AbovePushStart", hand, push_start, offset=(0.0, 0.0, APPROACH_HEIGHT), tolerance=TOLERANCE),
-        GoToLinear("ToPushStart", hand, push_start, tolerance=TOLERANCE),
-        ChangeStiffness("SoftenPushAxis", hand, tuple(soft)),
+        GoToLinear("PegArmMakesRoom", arm=PEG_ARM, target="tcp", offset=MAKE_ROOM_OFFSET, tolerance=TOLERANCE),
+        GripperClose("CloseHand", arm=FREE_ARM),
+        GoToLinear("AbovePushStart", target="push start", offset=(0.0, 0.0, APPROACH_HEIGHT), **hand),
+        GoToLinear("ToPushStart", target="push start", **hand),
+        ChangeStiffness("SoftenPushAxis", arm=FREE_ARM, stiffness=tuple(soft)),
         Timeout("PushTimeout", push, PUSH_TIMEOUT),
-        ChangeStiffness("RestoreStiffness", hand, tuple(default)),
-        GoToLinear(
-            "Retreat",
-            hand,
-            lambda: hand.state.tcp_position.copy(),
-            offset=(0.0, -0.05, APPROACH_HEIGHT),
-            tolerance=TOLERANCE,
-        ),
-        GoToLinear("ToIdle", hand, np.asarray(scene.helper.idle_position), tolerance=TOLERANCE),
+        ChangeStiffness("RestoreStiffness", arm=FREE_ARM, stiffness=tuple(default)),
+        GoToLinear("Retreat", target="tcp", offset=(0.0, -0.05, APPROACH_HEIGHT), **hand),
+        GoToLinear("ToIdle", target="idle pose", **hand),
     ]
 
 
@@ -107,4 +119,5 @@ PUSH = RecoveryBehavior(
     precondition=hole_blocked,
     postcondition=hole_clear,
     actions=actions,
+    targets=TARGETS,
 )

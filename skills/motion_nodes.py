@@ -1,5 +1,13 @@
 """Motion-generator action nodes and world conditions: the primitives skills and recoveries are built from.
 
+Contract. A node is built from its name and its ports alone (`provided_ports` of each class:
+the arm it drives, its target, offsets, tolerances, forces), so a tree of them is data that
+can be printed and validated with no engine. `BehaviorTree.setup(robot=..., controllers=...,
+targets=...)` binds each node: an action to the controller of its arm, a condition to the
+robot interface, a named target ("hole", "obstacle grasp", "exchange spot", ...) to what the
+episode's `Targets` resolver says it is. A target moving with the world is read when it is
+needed (a motion when it starts, a condition when it checks), never captured at construction.
+
 Each action writes commands to the one `CartesianImpedanceController` of its arm; conditions
 read the world through the robot interface. Lifecycle rules that keep the controller sane:
 - a node commands only between its start and its end (success, failure or halt);
@@ -10,37 +18,253 @@ read the world through the robot interface. Lifecycle rules that keep the contro
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Collection, Hashable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from backends.robot_interface import RobotBackend
-from skills.behavior_tree import Action, Condition, Decorator, Status
-from skills.controller import CartesianImpedanceController
+from backends.robot_interface import RobotBackend, RobotState
+from backends.scene import SceneDescription
+from skills.behavior_tree import (
+    Action,
+    Condition,
+    Decorator,
+    Flag,
+    InputPort,
+    Node,
+    PortInfo,
+    PortType,
+    Real,
+    Status,
+    Vector,
+)
 
-Vector = np.ndarray
-PositionSource = Callable[[], Vector]
+if TYPE_CHECKING:  # nodes are bound to controllers at setup; building a tree needs none
+    from skills.controller import CartesianImpedanceController
+
+Vector3 = np.ndarray
+PositionSource = Callable[[], Vector3]
+
+ARM, TARGET = "arm", "target"  # the domains of ports that name what the world provides
+
+
+# --------------------------------------------------------------------------- port types
+
+
+@dataclass(frozen=True)
+class ArmIndex(PortType):
+    """An arm of the scene by index: 0 the peg arm, 1 the free arm of the dual-arm scene."""
+
+    domain = ARM
+
+    @property
+    def expected(self) -> str:
+        return "an arm index (int >= 0)"
+
+    def convert(self, value: Any) -> int:
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
+            raise ValueError(self.expected)
+        return int(value)
+
+
+@dataclass(frozen=True)
+class Place(PortType):
+    """Where a node aims: the name of a target the episode provides, or a fixed point (m, world)."""
+
+    domain = TARGET
+
+    @property
+    def expected(self) -> str:
+        return "a target's name or a point (3 finite numbers, m)"
+
+    def convert(self, value: Any) -> str | tuple[float, ...]:
+        if isinstance(value, str):
+            if not value:
+                raise ValueError(self.expected)
+            return value
+        try:
+            return Vector(3).convert(value)
+        except ValueError:
+            raise ValueError(self.expected) from None
+
+    def reference(self, value: Any) -> Hashable | None:
+        return value if isinstance(value, str) else None
+
+
+ARM_PORT = InputPort("arm", ArmIndex(), 0, "the arm: 0 the peg arm, 1 the free arm")
+HOLD_PORT = InputPort("hold", Flag(), False, "stay RUNNING and keep the command (inside a Parallel)")
+
+
+# --------------------------------------------------------------------------- named targets
+
+
+def _everywhere(scene: SceneDescription) -> bool:
+    return True
+
+
+TargetLocator = Callable[[RobotBackend, int, Mapping[str, float]], PositionSource]
+
+
+@dataclass(frozen=True)
+class NamedTarget:
+    """A place a tree names and the world, a skill or a recovery defines ("hole", "obstacle grasp").
+
+    `locate(robot, arm, parameters)` runs once, at setup, and returns what the node calls when it
+    needs the point, so a target that moves with the world is read where it is then.
+    `available(scene)` says whether a scene has it (an obstacle grasp needs an obstacle).
+    """
+
+    name: str
+    description: str
+    locate: TargetLocator
+    available: Callable[[SceneDescription], bool] = _everywhere
+
+
+def fixed(point: Iterable[float]) -> PositionSource:
+    """A target that does not move: the same point (m) whenever it is read."""
+    position = np.asarray(point, dtype=float)
+    return lambda: position
+
+
+class Targets:
+    """The named targets one episode provides: what `setup` resolves a target's name with.
+
+    Made of the definitions of the world, the skill and the recoveries, and the episode's
+    parameters (a target may depend on them: where pick-place puts the obstacle down).
+    Engine-free: `names(scene)` is what a tree is validated against before anything runs.
+    """
+
+    def __init__(self, definitions: Iterable[NamedTarget], parameters: Mapping[str, float] | None = None) -> None:
+        self.definitions: dict[str, NamedTarget] = {}
+        for definition in definitions:
+            known = self.definitions.setdefault(definition.name, definition)
+            if known is not definition:
+                raise ValueError(f"two different targets are named {definition.name!r}")
+        self.parameters = dict(parameters or {})
+
+    def names(self, scene: SceneDescription) -> frozenset[str]:
+        """The targets this scene has."""
+        return frozenset(name for name, target in self.definitions.items() if target.available(scene))
+
+    def locate(self, name: str, robot: RobotBackend, arm: int) -> PositionSource:
+        target = self.definitions.get(name)
+        if target is None or not target.available(robot.scene):
+            have = ", ".join(repr(n) for n in sorted(self.names(robot.scene))) or "none"
+            raise ValueError(f"no target {name!r} in this scene; it has {have}")
+        return target.locate(robot, arm, self.parameters)
+
+
+def provided_by(scene: SceneDescription, targets: Targets) -> dict[str, Collection[Hashable]]:
+    """What a scene offers the ports of motion nodes (for `behavior_tree.problems`): arms and targets."""
+    return {ARM: frozenset(range(len(scene.arm_names))), TARGET: targets.names(scene)}
+
+
+def _current_tcp(robot: RobotBackend, arm: int, parameters: Mapping[str, float]) -> PositionSource:
+    state = robot.states[arm]
+    return lambda: state.tcp_position.copy()
+
+
+def _idle_pose(robot: RobotBackend, arm: int, parameters: Mapping[str, float]) -> PositionSource:
+    return fixed(robot.scene.helper.idle_position)
+
+
+WORLD_TARGETS: tuple[NamedTarget, ...] = (
+    NamedTarget("tcp", "wherever the node's arm's TCP is when the motion starts", _current_tcp),
+    NamedTarget(
+        "idle pose", "where the free arm waits, out of the peg arm's way", _idle_pose, lambda s: s.helper is not None
+    ),
+)
+
+
+# --------------------------------------------------------------------------- binding
+
+
+class _Unbound:
+    """Stands in for what `setup` binds, so ticking an unbound node says so (and costs nothing once bound)."""
+
+    def __init__(self, node: Node, keyword: str) -> None:
+        self._message = f"node {node._label()} is not bound: call BehaviorTree.setup({keyword}=...) before ticking"
+
+    def _fail(self, *args: Any) -> Any:
+        raise RuntimeError(self.__dict__["_message"])
+
+    __getattr__ = __call__ = __bool__ = _fail
+
+
+def _given(node: Node, keyword: str, value: Any) -> Any:
+    if value is None:
+        raise ValueError(f"{node._label()}: setup needs {keyword}=...")
+    return value
+
+
+def _source(
+    node: Node, place: str | tuple[float, ...], robot: RobotBackend | None, targets: Targets | None, arm: int
+) -> PositionSource:
+    """A Place port bound: a fixed point, or the named target as the episode's resolver locates it."""
+    if not isinstance(place, str):
+        return fixed(place)
+    return _given(node, "targets", targets).locate(place, _given(node, "robot", robot), arm)
+
+
+class _ArmAction(Action):
+    """An action commanding the controller of its arm (bound at setup)."""
+
+    def __init__(self, name: str, **ports: Any) -> None:
+        super().__init__(name, **ports)
+        self.controller: CartesianImpedanceController = _Unbound(self, "controllers")  # type: ignore[assignment]
+
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (ARM_PORT,)
+
+    def setup(self, *, controllers: Sequence[CartesianImpedanceController] | None = None, **kwargs: Any) -> None:
+        arm = self.ports["arm"]
+        arms = _given(self, "controllers", controllers)
+        if arm >= len(arms):
+            raise ValueError(f"{self._label()}: arm {arm} has no controller (setup got {len(arms)})")
+        self.controller = arms[arm]
+
+
+class _WorldCondition(Condition):
+    """A condition reading the world through the robot interface (bound at setup)."""
+
+    def __init__(self, name: str, **ports: Any) -> None:
+        super().__init__(name, **ports)
+        self.robot: RobotBackend = _Unbound(self, "robot")  # type: ignore[assignment]
+
+    def setup(self, *, robot: RobotBackend | None = None, **kwargs: Any) -> None:
+        self.robot = _given(self, "robot", robot)
+
+
+# --------------------------------------------------------------------------- actions
 
 
 class _GripperAction(Action):
     """Commands an arm's parallel gripper and waits until its fingers have stopped moving.
 
-    In the single-arm scene (no robot given, or the peg welded to the flange) it succeeds at once.
+    In the single-arm scene (no gripper: the peg welded to the flange) it succeeds at once.
     """
 
     SETTLED = 0.0005  # m of opening change per tick below which the fingers count as stopped
     MIN_TICKS = 2  # ticks before "stopped" can be believed (the fingers need a moment to start)
 
-    def __init__(self, name: str, robot: RobotBackend | None = None, arm: int = 0) -> None:
-        super().__init__(name)
-        self.robot = robot
-        self.arm = arm
+    def __init__(self, name: str, **ports: Any) -> None:
+        super().__init__(name, **ports)
+        self.robot: RobotBackend = _Unbound(self, "robot")  # type: ignore[assignment]
+        self.arm = self.ports["arm"]
+        self.has_gripper: bool = _Unbound(self, "robot")  # type: ignore[assignment]
         self.settle_ticks = 0  # ticks of this run; Node.ticks is the episode's count and not ours
         self.last_opening = 0.0
 
-    @property
-    def has_gripper(self) -> bool:
-        return self.robot is not None and self.robot.scene.gripper is not None
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (ARM_PORT,)
+
+    def setup(self, *, robot: RobotBackend | None = None, **kwargs: Any) -> None:
+        self.robot = _given(self, "robot", robot)
+        self.arm = self.ports["arm"]
+        self.has_gripper = self.robot.scene.gripper is not None
 
     def force(self) -> float:
         raise NotImplementedError
@@ -71,43 +295,59 @@ class GripperOpen(_GripperAction):
 class GripperClose(_GripperAction):
     """Closes the gripper with `force` N per finger; succeeds when the fingers have stopped (on an object or shut)."""
 
-    def __init__(self, name: str, robot: RobotBackend | None = None, arm: int = 0, force: float | None = None) -> None:
-        super().__init__(name, robot, arm)
-        self.closing_force = force
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        force = InputPort("force", Real("N", 0.0, optional=True), None, "per finger; None: the gripper's maximum")
+        return (*super().provided_ports(), force)
+
+    def setup(self, **kwargs: Any) -> None:
+        super().setup(**kwargs)
+        closing = self.ports["force"]
+        self.closing_force = self.robot.scene.gripper.max_force if closing is None and self.has_gripper else closing
 
     def force(self) -> float:
-        gripper = self.robot.scene.gripper
-        return gripper.max_force if self.closing_force is None else self.closing_force
+        return self.closing_force
 
 
-class GoToLinear(Action):
+class GoToLinear(_ArmAction):
     """Moves the TCP on a straight line to a target (plus an offset), keeping its orientation.
 
-    The target is read when the node starts (a fixed point or a callable, e.g. a pose known from
-    the world model). Succeeds when the motion generator has arrived and the TCP is within
+    The target (a named one, read from the episode's resolver, or a fixed point) is read when
+    the node starts. Succeeds when the motion generator has arrived and the TCP is within
     `tolerance` of the goal; with `hold=True` it stays RUNNING at the goal instead.
     """
 
-    def __init__(
-        self,
-        name: str,
-        controller: CartesianImpedanceController,
-        target: Vector | PositionSource,
-        offset: tuple[float, float, float] = (0.0, 0.0, 0.0),
-        tolerance: float = 0.005,
-        hold: bool = False,
-    ) -> None:
-        super().__init__(name)
-        self.controller = controller
-        self.target = target
-        self.offset = np.asarray(offset, dtype=float)
-        self.tolerance = tolerance
-        self.hold = hold
+    def __init__(self, name: str, **ports: Any) -> None:
+        super().__init__(name, **ports)
+        self.target: PositionSource = _Unbound(self, "controllers=..., targets")
         self.goal = np.zeros(3)
 
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (
+            *super().provided_ports(),
+            InputPort("target", Place(), description="where to go, read when the motion starts"),
+            InputPort("offset", Vector(3, "m"), (0.0, 0.0, 0.0), "added to the target, world frame"),
+            InputPort("tolerance", Real("m", 0.0), 0.005, "how close the TCP must end to the goal"),
+            HOLD_PORT,
+        )
+
+    def setup(
+        self,
+        *,
+        robot: RobotBackend | None = None,
+        targets: Targets | None = None,
+        **kwargs: Any,
+    ) -> None:
+        super().setup(**kwargs)
+        ports = self.ports
+        self.target = _source(self, ports["target"], robot, targets, ports["arm"])
+        self.offset = np.asarray(ports["offset"], dtype=float)
+        self.tolerance = ports["tolerance"]
+        self.hold = ports["hold"]
+
     def on_start(self) -> None:
-        target = self.target() if callable(self.target) else self.target
-        self.goal = np.asarray(target, dtype=float) + self.offset
+        self.goal = np.asarray(self.target(), dtype=float) + self.offset
         self.controller.set_goal(self.goal)
 
     def on_tick(self) -> Status:
@@ -121,26 +361,22 @@ class GoToLinear(Action):
         self.controller.stop_motion()
 
 
-class ChangeStiffness(Action):
+class ChangeStiffness(_ArmAction):
     """Sets the Cartesian stiffness (N/m x3, N m/rad x3); succeeds when the ramp has reached it.
 
     The stiffness stays after the node ends: stiffness is a property of the controller, not
     a motion. With `hold=True` it stays RUNNING (for use inside a Parallel).
     """
 
-    def __init__(
-        self,
-        name: str,
-        controller: CartesianImpedanceController,
-        stiffness: tuple[float, ...],
-        hold: bool = False,
-    ) -> None:
-        super().__init__(name)
-        if len(stiffness) != 6 or not np.all(np.isfinite(stiffness)) or min(stiffness) < 0:
-            raise ValueError(f"{name}: stiffness must be 6 values >= 0, got {stiffness}")
-        self.controller = controller
-        self.stiffness = np.asarray(stiffness, dtype=float)
-        self.hold = hold
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        stiffness = InputPort("stiffness", Vector(6, "N/m x3, N m/rad x3", 0.0), description="the target stiffness")
+        return (*super().provided_ports(), stiffness, HOLD_PORT)
+
+    def setup(self, **kwargs: Any) -> None:
+        super().setup(**kwargs)
+        self.stiffness = np.asarray(self.ports["stiffness"], dtype=float)
+        self.hold = self.ports["hold"]
 
     def on_start(self) -> None:
         self.controller.set_stiffness(self.stiffness)
@@ -151,7 +387,7 @@ class ChangeStiffness(Action):
         return Status.SUCCESS
 
 
-class ApplyForce(Action):
+class ApplyForce(_ArmAction):
     """Superimposes a wrench (N x3, N m x3, world frame) on the impedance.
 
     With `hold=True` it stays RUNNING and the wrench is released when the node is halted;
@@ -159,19 +395,15 @@ class ApplyForce(Action):
     another ApplyForce changes it.
     """
 
-    def __init__(
-        self,
-        name: str,
-        controller: CartesianImpedanceController,
-        wrench: tuple[float, ...],
-        hold: bool = False,
-    ) -> None:
-        super().__init__(name)
-        if len(wrench) != 6 or not np.all(np.isfinite(wrench)):
-            raise ValueError(f"{name}: a wrench has 6 finite components, got {wrench}")
-        self.controller = controller
-        self.wrench = np.asarray(wrench, dtype=float)
-        self.hold = hold
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        wrench = InputPort("wrench", Vector(6, "N x3, N m x3"), description="world frame, at the TCP")
+        return (*super().provided_ports(), wrench, HOLD_PORT)
+
+    def setup(self, **kwargs: Any) -> None:
+        super().setup(**kwargs)
+        self.wrench = np.asarray(self.ports["wrench"], dtype=float)
+        self.hold = self.ports["hold"]
 
     def on_start(self) -> None:
         self.controller.set_wrench(self.wrench)
@@ -185,29 +417,29 @@ class ApplyForce(Action):
         self.controller.set_wrench(np.zeros(6))
 
 
-class OverlayMotion(Action):
+class OverlayMotion(_ArmAction):
     """Superimposes an Archimedean spiral in the xy plane on the current motion while RUNNING.
 
     Per control step: dtheta = v dt / (r + 1 mm), dr = dtheta d / (2 pi); the radius grows by
     `path_distance` per turn up to `radius`, then shrinks back to 0 and grows again.
     """
 
-    def __init__(
-        self,
-        name: str,
-        controller: CartesianImpedanceController,
-        path_velocity: float,
-        path_distance: float,
-        radius: float,
-    ) -> None:
-        super().__init__(name)
-        self.controller = controller
-        self.path_velocity = path_velocity
-        self.path_distance = path_distance
-        self.radius = radius
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (
+            *super().provided_ports(),
+            InputPort("path_velocity", Real("m/s", 0.0), description="speed along the spiral"),
+            InputPort("path_distance", Real("m", 0.0), description="radius growth per turn"),
+            InputPort("radius", Real("m", 0.0), description="largest radius"),
+        )
+
+    def setup(self, **kwargs: Any) -> None:
+        super().setup(**kwargs)
+        ports = self.ports
+        self.spiral = (ports["path_velocity"], ports["path_distance"], ports["radius"])
 
     def on_start(self) -> None:
-        self.controller.set_spiral(self.path_velocity, self.path_distance, self.radius)
+        self.controller.set_spiral(*self.spiral)
 
     def on_tick(self) -> Status:
         return Status.RUNNING
@@ -223,30 +455,48 @@ class WaitUntil(Decorator):
         return Status.SUCCESS if self.child.tick() is Status.SUCCESS else Status.RUNNING
 
 
-class TcpNear(Condition):
-    """The TCP is within `tolerance` (m) of a point."""
+# --------------------------------------------------------------------------- conditions
 
-    def __init__(self, name: str, robot: RobotBackend, point: Vector | PositionSource, tolerance: float) -> None:
-        super().__init__(name)
-        self.robot = robot
-        self.point = point
-        self.tolerance = tolerance
+
+class TcpNear(_WorldCondition):
+    """The TCP of arm `arm` is within `tolerance` (m) of a point (a named target is read at every check)."""
+
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (
+            ARM_PORT,
+            InputPort("point", Place(), description="the point, or a named target read at every check"),
+            InputPort("tolerance", Real("m", 0.0), description="how near counts"),
+        )
+
+    def __init__(self, name: str, **ports: Any) -> None:
+        super().__init__(name, **ports)
+        self.state: RobotState = _Unbound(self, "robot")  # type: ignore[assignment]
+
+    def setup(self, *, robot: RobotBackend | None = None, targets: Targets | None = None, **kwargs: Any) -> None:
+        super().setup(robot=robot)
+        ports = self.ports
+        self.state = self.robot.states[ports["arm"]]
+        self.point = _source(self, ports["point"], robot, targets, ports["arm"])
+        self.tolerance = ports["tolerance"]
 
     def check(self) -> bool:
-        point = self.point() if callable(self.point) else self.point
-        return bool(np.linalg.norm(self.robot.state.tcp_position - point) < self.tolerance)
+        return bool(np.linalg.norm(self.state.tcp_position - self.point()) < self.tolerance)
 
 
-class PegInserted(Condition):
+class PegInserted(_WorldCondition):
     """The peg tip is at least `depth` below the hole's entry and within the hole's radius.
 
     Reads the box pose from the world (backend), so it holds wherever the box really is.
     """
 
-    def __init__(self, name: str, robot: RobotBackend, depth: float) -> None:
-        super().__init__(name)
-        self.robot = robot
-        self.depth = depth
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (InputPort("depth", Real("m"), description="below the box's top face that counts as inserted"),)
+
+    def setup(self, **kwargs: Any) -> None:
+        super().setup(**kwargs)
+        self.depth = self.ports["depth"]
 
     def check(self) -> bool:
         return insertion_depth(self.robot) >= self.depth and lateral_error(self.robot) < (
@@ -254,7 +504,7 @@ class PegInserted(Condition):
         )
 
 
-class HoleClear(Condition):
+class HoleClear(_WorldCondition):
     """No obstacle's footprint covers any part of the hole's opening (2 mm margin).
 
     Reads every obstacle's pose from the world; the footprint is the obstacle's box turned by
@@ -263,10 +513,13 @@ class HoleClear(Condition):
 
     MARGIN = 0.002  # m
 
-    def __init__(self, name: str, robot: RobotBackend, margin: float = MARGIN) -> None:
-        super().__init__(name)
-        self.robot = robot
-        self.margin = margin
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (InputPort("margin", Real("m", 0.0), cls.MARGIN, "clearance beyond the hole's rim"),)
+
+    def setup(self, **kwargs: Any) -> None:
+        super().setup(**kwargs)
+        self.margin = self.ports["margin"]
 
     def check(self) -> bool:
         robot = self.robot
@@ -278,7 +531,7 @@ class HoleClear(Condition):
         )
 
 
-def footprint_distance(robot: RobotBackend, name: str, half_size: tuple[float, float, float], point: Vector) -> float:
+def footprint_distance(robot: RobotBackend, name: str, half_size: tuple[float, float, float], point: Vector3) -> float:
     """Horizontal distance (m) from `point` (x, y) to the footprint of the box obstacle `name`."""
     pose = robot.object_pose(name)
     w, x, y, z = pose.quaternion
@@ -290,7 +543,7 @@ def footprint_distance(robot: RobotBackend, name: str, half_size: tuple[float, f
     return float(np.hypot(*outside))
 
 
-class PegInHand(Condition):
+class PegInHand(_WorldCondition):
     """The peg is held by arm `arm`: between its fingers, pointing along its hand axis.
 
     In the single-arm scene the peg is welded to the flange and this always holds. In the
@@ -304,10 +557,13 @@ class PegInHand(Condition):
     MAX_SHIFT = 0.04  # m
     OPENING_TOLERANCE = 0.004  # m beyond the diameter
 
-    def __init__(self, name: str, robot: RobotBackend, arm: int = 0) -> None:
-        super().__init__(name)
-        self.robot = robot
-        self.arm = arm
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (ARM_PORT,)
+
+    def setup(self, **kwargs: Any) -> None:
+        super().setup(**kwargs)
+        self.arm = self.ports["arm"]
 
     def check(self) -> bool:
         robot = self.robot
@@ -323,25 +579,21 @@ class PegInHand(Condition):
         return aligned and float(np.linalg.norm(tip.position - state.tcp_position)) < self.MAX_SHIFT
 
 
-class PegOnTable(Condition):
+class PegOnTable(_WorldCondition):
     """The peg stands on its tip on the table (dropped): tip within 1 cm of the table, pointing down."""
-
-    def __init__(self, name: str, robot: RobotBackend) -> None:
-        super().__init__(name)
-        self.robot = robot
 
     def check(self) -> bool:
         tip = self.robot.object_pose("peg")
         return bool(tip.position[2] < 0.01 and quaternion_z_axis(tip.quaternion)[2] < -np.cos(np.radians(15.0)))
 
 
-def quaternion_z_axis(quaternion: Vector) -> Vector:
+def quaternion_z_axis(quaternion: Vector3) -> Vector3:
     """The z axis (third column of the rotation) of a (w, x, y, z) quaternion."""
     w, x, y, z = quaternion
     return np.array([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
 
 
-def peg_tip(robot: RobotBackend) -> Vector:
+def peg_tip(robot: RobotBackend) -> Vector3:
     """Where the peg's tip is: the TCP when it is welded, the free peg's tip otherwise."""
     if robot.scene.gripper is None:
         return robot.state.tcp_position

@@ -9,9 +9,10 @@ PegInsertion = Sequence(
         OverlayMotion: Archimedean spiral about the hole (path_velocity, path_distance, radius),
         WaitUntil(PegInserted)))
 
-The skill aims at the hole's *nominal* position: it does not know the randomized box offset,
-the spiral search finds the hole. Success ("inserted") means the peg tip is at least the
-scenario's `insertion_depth` below the box's top face, inside the hole's radius.
+The skill aims at the hole's *nominal* position (the target "hole"): it does not know the
+randomized box offset, the spiral search finds the hole. Success ("inserted") means the peg tip
+is at least the scenario's `insertion_depth` below the box's top face, inside the hole's radius.
+Building it needs only the parameters: the robot is bound at setup.
 """
 
 from __future__ import annotations
@@ -22,14 +23,16 @@ import numpy as np
 
 from backends.robot_interface import RobotBackend
 from skills.behavior_tree import Node, Parallel, Sequence
-from skills.controller import CartesianImpedanceController
 from skills.motion_nodes import (
     ApplyForce,
     ChangeStiffness,
     GoToLinear,
+    NamedTarget,
     OverlayMotion,
     PegInserted,
+    PositionSource,
     WaitUntil,
+    fixed,
 )
 from skills.parameters import ParameterSpec
 
@@ -44,33 +47,35 @@ APPROACH_HEIGHT = 0.03  # m above the box's top face
 INSERTION_STIFFNESS = (500.0, 500.0, 0.0, 50.0, 50.0, 50.0)  # N/m, N m/rad
 
 
-def build(
-    controller: CartesianImpedanceController,
-    robot: RobotBackend,
-    parameters: Mapping[str, float],
-    insertion_depth: float,
-) -> Node:
+def _nominal_hole(robot: RobotBackend, arm: int, parameters: Mapping[str, float]) -> PositionSource:
     box = robot.scene.box
-    entry = np.array([*box.nominal_position, box.height])
+    return fixed(np.array([*box.nominal_position, box.height]))
+
+
+TARGETS: tuple[NamedTarget, ...] = (
+    NamedTarget("hole", "centre of the hole's opening where the box stands nominally", _nominal_hole),
+)
+
+
+def build(parameters: Mapping[str, float], insertion_depth: float) -> Node:
     force = parameters["force"]
     return Sequence(
         "PegInsertion",
         [
-            GoToLinear("GoToApproach", controller, entry, offset=(0.0, 0.0, APPROACH_HEIGHT)),
+            GoToLinear("GoToApproach", target="hole", offset=(0.0, 0.0, APPROACH_HEIGHT)),
             Parallel(
                 "Insert",
                 [
-                    GoToLinear("GoToHole", controller, entry, hold=True),
-                    ChangeStiffness("SoftenZ", controller, INSERTION_STIFFNESS, hold=True),
-                    ApplyForce("PushDown", controller, (0.0, 0.0, -force, 0.0, 0.0, 0.0), hold=True),
+                    GoToLinear("GoToHole", target="hole", hold=True),
+                    ChangeStiffness("SoftenZ", stiffness=INSERTION_STIFFNESS, hold=True),
+                    ApplyForce("PushDown", wrench=(0.0, 0.0, -force, 0.0, 0.0, 0.0), hold=True),
                     OverlayMotion(
                         "Spiral",
-                        controller,
-                        parameters["path_velocity"],
-                        parameters["path_distance"],
-                        parameters["radius"],
+                        path_velocity=parameters["path_velocity"],
+                        path_distance=parameters["path_distance"],
+                        radius=parameters["radius"],
                     ),
-                    WaitUntil("UntilInserted", PegInserted("PegInserted", robot, insertion_depth)),
+                    WaitUntil("UntilInserted", PegInserted("PegInserted", depth=insertion_depth)),
                 ],
                 success_threshold=1,
                 failure_threshold=1,

@@ -1,4 +1,7 @@
-"""Production skills by name: the parameters each declares, how its subtree is built, and its task.
+"""Production skills by name: the parameters each declares, how its subtree is built, its targets and its task.
+
+A skill's subtree is built from its parameters and the scenario's insertion depth alone (no
+robot: nodes are bound at setup); the named targets it aims at are the skill's `targets`.
 
 A skill's task (`skills/task.py`) is made from the scene and the validated scenario (read by
 attribute: randomization, objectives, insertion_depth, timing), so a new skill brings its own
@@ -11,16 +14,15 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from backends.robot_interface import RobotBackend
 from backends.scene import SceneDescription
 from skills import peg_insertion
 from skills.behavior_tree import Node
-from skills.controller import CartesianImpedanceController
+from skills.motion_nodes import NamedTarget
 from skills.parameters import ParameterSpec
 from skills.peg_insertion_task import PegInsertionTask
 from skills.task import Task
 
-SkillBuilder = Callable[[CartesianImpedanceController, RobotBackend, Mapping[str, float], float], Node]
+SkillBuilder = Callable[[Mapping[str, float], float], Node]
 TaskFactory = Callable[[SceneDescription, Any], Task]
 
 
@@ -37,6 +39,7 @@ class Skill:
     parameters: tuple[ParameterSpec, ...]
     build: SkillBuilder
     task: TaskFactory
+    targets: tuple[NamedTarget, ...]  # the named targets its subtree aims at
 
 
 SKILLS: dict[str, Skill] = {
@@ -46,6 +49,7 @@ SKILLS: dict[str, Skill] = {
         peg_insertion.PARAMETERS,
         peg_insertion.build,
         peg_insertion_task,
+        peg_insertion.TARGETS,
     ),
 }
 

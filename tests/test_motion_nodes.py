@@ -2,7 +2,8 @@
 
 No mocks: every test drives the compiled impedance controller on the simulated iiwa with the
 production loop (one tree tick per 0.1 s, 50 control periods of 2 ms, each held for two 1 ms
-physics steps). One backend is built per module and reset in every test.
+physics steps). One backend is built per module and reset in every test. Nodes are built from
+their ports and bound to the rig at setup, as the episode binds them.
 """
 
 from __future__ import annotations
@@ -21,13 +22,16 @@ from skills import peg_insertion
 from skills.behavior_tree import BehaviorTree, ConditionFunction, Node, Sequence, Status, walk
 from skills.controller import CartesianImpedanceController, ControllerSettings
 from skills.motion_nodes import (
+    WORLD_TARGETS,
     ApplyForce,
     ChangeStiffness,
     GoToLinear,
     GripperClose,
     GripperOpen,
+    NamedTarget,
     OverlayMotion,
     PegInserted,
+    Targets,
     TcpNear,
     WaitUntil,
     insertion_depth,
@@ -55,8 +59,10 @@ class Rig:
         self.robot.reset(EpisodeSetup(box_offset=box_offset, start_configuration=start_configuration))
         self.controller.reset()
 
-    def tree(self, root: Node) -> BehaviorTree:
-        return BehaviorTree(root, now=lambda: self.robot.time)
+    def tree(self, root: Node, targets: Targets | None = None) -> BehaviorTree:
+        tree = BehaviorTree(root, now=lambda: self.robot.time)
+        tree.setup(robot=self.robot, controllers=[self.controller], targets=targets or Targets(WORLD_TARGETS))
+        return tree
 
     @property
     def tcp(self) -> np.ndarray:
@@ -132,7 +138,7 @@ def test_gripper_nodes_succeed_on_their_first_tick(rig: Rig, node_type: type) ->
 
 def test_go_to_linear_runs_then_arrives_within_tolerance(rig: Rig) -> None:
     target = rig.tcp + DOWN_5CM
-    node = GoToLinear("Down", rig.controller, target, tolerance=0.005)
+    node = GoToLinear("Down", target=target, tolerance=0.005)
     statuses = run_ticks(rig, rig.tree(node), 40)
 
     # 5 cm with 0.3 m/s^2 up and 0.15 m/s^2 down take at least 1 s: no early success
@@ -145,7 +151,7 @@ def test_go_to_linear_runs_then_arrives_within_tolerance(rig: Rig) -> None:
 
 def test_go_to_linear_does_not_succeed_before_the_motion_generator_has_arrived(rig: Rig) -> None:
     target = rig.tcp + DOWN_5CM
-    node = GoToLinear("LooseDown", rig.controller, target, tolerance=0.03)  # met half-way already
+    node = GoToLinear("LooseDown", target=target, tolerance=0.03)  # met half-way already
     remaining: list[float] = []
     statuses = run_ticks(
         rig, rig.tree(node), 40, on_tick=lambda _: remaining.append(rig.controller.remaining_distance)
@@ -159,7 +165,7 @@ def test_go_to_linear_does_not_succeed_before_the_motion_generator_has_arrived(r
 def test_go_to_linear_ends_at_target_plus_offset(rig: Rig) -> None:
     target = rig.tcp + DOWN_5CM
     offset = (0.02, -0.01, 0.015)
-    node = GoToLinear("DownWithOffset", rig.controller, target, offset=offset, tolerance=0.003)
+    node = GoToLinear("DownWithOffset", target=target, offset=offset, tolerance=0.003)
     statuses = run_ticks(rig, rig.tree(node), 40)
 
     assert statuses[-1] is Status.SUCCESS
@@ -167,17 +173,24 @@ def test_go_to_linear_ends_at_target_plus_offset(rig: Rig) -> None:
     assert np.linalg.norm(rig.tcp - target) > 0.02  # the offset was not dropped
 
 
-def test_go_to_linear_reads_a_callable_target_when_it_starts(rig: Rig) -> None:
+def test_go_to_linear_reads_a_named_target_when_it_starts(rig: Rig) -> None:
     start = rig.tcp
     source = start + DOWN_5CM
     calls = []
+    located = []
 
-    def target() -> np.ndarray:
-        calls.append(rig.robot.time)
-        return source.copy()
+    def locate(robot, arm, parameters):
+        located.append(arm)
 
-    node = GoToLinear("DownToSource", rig.controller, target, offset=(0.0, 0.01, 0.0))
-    tree = rig.tree(node)
+        def target() -> np.ndarray:
+            calls.append(rig.robot.time)
+            return source.copy()
+
+        return target
+
+    node = GoToLinear("DownToSource", target="source", offset=(0.0, 0.01, 0.0))
+    tree = rig.tree(node, Targets([NamedTarget("source", "a point the test moves", locate)]))
+    assert located == [0] and calls == [], "the name is resolved at setup, the point is not read yet"
     assert run_ticks(rig, tree, 1) == [Status.RUNNING]
     expected = start + DOWN_5CM + (0.0, 0.01, 0.0)
     source[:] = start + (0.0, 0.0, -0.10)  # the world model changes after the start
@@ -191,7 +204,7 @@ def test_go_to_linear_reads_a_callable_target_when_it_starts(rig: Rig) -> None:
 
 def test_go_to_linear_with_hold_stays_running_after_arriving(rig: Rig) -> None:
     target = rig.tcp + DOWN_5CM
-    node = GoToLinear("HoldDown", rig.controller, target, hold=True)
+    node = GoToLinear("HoldDown", target=target, hold=True)
     statuses = run_ticks(rig, rig.tree(node), 40)
 
     assert statuses == [Status.RUNNING] * 40
@@ -201,7 +214,7 @@ def test_go_to_linear_with_hold_stays_running_after_arriving(rig: Rig) -> None:
 
 def test_halting_go_to_linear_stops_the_motion_where_it_is(rig: Rig) -> None:
     target = rig.tcp + (0.0, 0.0, -0.15)
-    node = GoToLinear("LongWayDown", rig.controller, target)
+    node = GoToLinear("LongWayDown", target=target)
     tree = rig.tree(node)
     assert run_ticks(rig, tree, 6) == [Status.RUNNING] * 6
     tcp_at_halt = rig.tcp
@@ -224,7 +237,7 @@ def test_halting_go_to_linear_stops_the_motion_where_it_is(rig: Rig) -> None:
 
 def test_change_stiffness_runs_while_ramping_then_succeeds(rig: Rig) -> None:
     soft_z = (400.0, 400.0, 0.0, 50.0, 50.0, 50.0)
-    node = ChangeStiffness("SoftenZ", rig.controller, soft_z)
+    node = ChangeStiffness("SoftenZ", stiffness=soft_z)
     tree = rig.tree(node)
     statuses = run_ticks(rig, tree, 4)
     assert statuses == [Status.RUNNING] * 4
@@ -241,7 +254,7 @@ def test_change_stiffness_runs_while_ramping_then_succeeds(rig: Rig) -> None:
 
 
 def test_change_stiffness_with_hold_stays_running(rig: Rig) -> None:
-    node = ChangeStiffness("SoftenXY", rig.controller, (100.0, 100.0, 400.0, 50.0, 50.0, 50.0), hold=True)
+    node = ChangeStiffness("SoftenXY", stiffness=(100.0, 100.0, 400.0, 50.0, 50.0, 50.0), hold=True)
     statuses = run_ticks(rig, rig.tree(node), 15)
 
     assert statuses == [Status.RUNNING] * 15
@@ -258,7 +271,7 @@ def test_change_stiffness_with_hold_stays_running(rig: Rig) -> None:
 )
 def test_change_stiffness_rejects_invalid_stiffness(shared_rig: Rig, stiffness: tuple[float, ...]) -> None:
     with pytest.raises(ValueError, match="stiffness"):
-        ChangeStiffness("Bad", shared_rig.controller, stiffness)
+        ChangeStiffness("Bad", stiffness=stiffness)
 
 
 # --------------------------------------------------------------------------- ApplyForce
@@ -267,7 +280,7 @@ def test_change_stiffness_rejects_invalid_stiffness(shared_rig: Rig, stiffness: 
 def test_apply_force_ramps_then_succeeds_and_the_wrench_persists(rig: Rig) -> None:
     wrench = (0.0, 0.0, -5.0, 0.0, 0.0, 0.0)
     start = rig.tcp
-    statuses = run_ticks(rig, rig.tree(ApplyForce("Push", rig.controller, wrench)), 10)
+    statuses = run_ticks(rig, rig.tree(ApplyForce("Push", wrench=wrench)), 10)
 
     # 5 N at 10 N/s take 0.5 s
     assert statuses[:5] == [Status.RUNNING] * 5
@@ -283,7 +296,7 @@ def test_apply_force_ramps_then_succeeds_and_the_wrench_persists(rig: Rig) -> No
 
 def test_halting_a_held_apply_force_releases_the_wrench(rig: Rig) -> None:
     wrench = (0.0, 0.0, -6.0, 0.0, 0.0, 0.0)
-    node = ApplyForce("PushDown", rig.controller, wrench, hold=True)
+    node = ApplyForce("PushDown", wrench=wrench, hold=True)
     tree = rig.tree(node)
     statuses = run_ticks(rig, tree, 10)
     assert statuses == [Status.RUNNING] * 10
@@ -301,7 +314,7 @@ def test_halting_a_held_apply_force_releases_the_wrench(rig: Rig) -> None:
 def test_overlay_motion_moves_the_tcp_in_a_growing_circle_around_the_goal(rig: Rig) -> None:
     radius = 0.03
     goal = rig.controller.goal
-    node = OverlayMotion("Spiral", rig.controller, path_velocity=0.1, path_distance=0.005, radius=radius)
+    node = OverlayMotion("Spiral", path_velocity=0.1, path_distance=0.005, radius=radius)
     samples: list[tuple[float, float, float]] = []  # time, horizontal distance, angle about the goal
 
     def sample() -> None:
@@ -325,7 +338,7 @@ def test_overlay_motion_moves_the_tcp_in_a_growing_circle_around_the_goal(rig: R
 
 def test_halting_overlay_motion_stops_the_spiral(rig: Rig) -> None:
     goal = rig.controller.goal
-    node = OverlayMotion("Spiral", rig.controller, path_velocity=0.1, path_distance=0.005, radius=0.03)
+    node = OverlayMotion("Spiral", path_velocity=0.1, path_distance=0.005, radius=0.03)
     tree = rig.tree(node)
     run_ticks(rig, tree, 30)
     assert horizontal_distance(rig.tcp, goal) > 0.005  # it was spiralling
@@ -349,23 +362,24 @@ def test_wait_until_runs_until_its_condition_holds(rig: Rig) -> None:
 
 def test_tcp_near(rig: Rig) -> None:
     start = rig.tcp
-    near = TcpNear("AtStart", rig.robot, start, tolerance=0.01)
-    far = TcpNear("Away", rig.robot, start + (0.1, 0.0, 0.0), tolerance=0.01)
+    near = TcpNear("AtStart", point=start, tolerance=0.01)
+    far = TcpNear("Away", point=start + (0.1, 0.0, 0.0), tolerance=0.01)
     moving = {"point": start.copy()}
-    from_callable = TcpNear("AtSource", rig.robot, lambda: moving["point"], tolerance=0.01)
-    for node in (near, far, from_callable):
-        rig.tree(node)
+    targets = Targets([NamedTarget("moving", "a point the test moves", lambda robot, arm, p: lambda: moving["point"])])
+    from_target = TcpNear("AtSource", point="moving", tolerance=0.01)
+    for node in (near, far, from_target):
+        rig.tree(node, targets)
 
     assert near.tick() is Status.SUCCESS
     assert far.tick() is Status.FAILURE
-    assert from_callable.tick() is Status.SUCCESS
+    assert from_target.tick() is Status.SUCCESS
     moving["point"] = start + (0.0, 0.0, 0.1)  # read on every check
-    assert from_callable.tick() is Status.FAILURE
+    assert from_target.tick() is Status.FAILURE
 
 
 def test_peg_is_not_inserted_at_the_start_configuration(rig: Rig) -> None:
     rig.reset(box_offset=(0.0015, -0.004), start_configuration=2)
-    inserted = PegInserted("PegInserted", rig.robot, depth=0.02)
+    inserted = PegInserted("PegInserted", depth=0.02)
     rig.tree(inserted)
 
     assert inserted.tick() is Status.FAILURE
@@ -380,7 +394,7 @@ def test_insertion_measures_read_the_real_box_pose(rig: Rig) -> None:
     assert insertion_depth(rig.robot) == pytest.approx(box[2] + rig.robot.scene.box.height - tcp[2])
 
     # the lateral criterion: a depth already met, and the hole axis 2.2 cm away (< 2.5 cm radius)
-    within = PegInserted("Within", rig.robot, depth=-0.31)
+    within = PegInserted("Within", depth=-0.31)
     rig.tree(within)
     assert within.tick() is Status.SUCCESS
     rig.reset(box_offset=(0.03, 0.0), start_configuration=0)  # 3 cm: outside the hole's radius
@@ -393,8 +407,8 @@ def test_insertion_measures_read_the_real_box_pose(rig: Rig) -> None:
 def test_peg_insertion_inserts_the_peg_with_one_linear_motion_at_a_time(rig: Rig) -> None:
     rig.reset(box_offset=(0.0015, -0.004), start_configuration=2)
     parameters = {"force": 8.0, "path_velocity": 0.1, "path_distance": 0.005, "radius": 0.03}
-    root = peg_insertion.build(rig.controller, rig.robot, parameters, 0.02)
-    tree = rig.tree(root)
+    root = peg_insertion.build(parameters, 0.02)
+    tree = rig.tree(root, Targets(peg_insertion.TARGETS))
     motions = [node for node in walk(root) if isinstance(node, GoToLinear)]
     assert len(motions) == 2
     running_motions: list[int] = []
@@ -406,7 +420,7 @@ def test_peg_insertion_inserts_the_peg_with_one_linear_motion_at_a_time(rig: Rig
 
     assert statuses[-1] is Status.SUCCESS, f"PegInsertion ended {statuses[-1].name} at {rig.robot.time} s"
     assert max(running_motions) <= 1, f"running GoToLinear nodes per tick: {running_motions}"
-    check = PegInserted("Check", rig.robot, depth=0.02)
+    check = PegInserted("Check", depth=0.02)
     rig.tree(check)
     assert check.tick() is Status.SUCCESS
     assert insertion_depth(rig.robot) >= 0.02
@@ -419,9 +433,9 @@ def test_contact_force_at_rest_equals_the_applied_force(rig: Rig, force: float) 
     root = Sequence(
         "PressOnTop",
         [
-            GoToLinear("AboveTop", rig.controller, solid_top, offset=(0.0, 0.0, 0.02)),
-            ChangeStiffness("SoftenZ", rig.controller, INSERTION_STIFFNESS),
-            ApplyForce("Press", rig.controller, (0.0, 0.0, -force, 0.0, 0.0, 0.0)),
+            GoToLinear("AboveTop", target=solid_top, offset=(0.0, 0.0, 0.02)),
+            ChangeStiffness("SoftenZ", stiffness=INSERTION_STIFFNESS),
+            ApplyForce("Press", wrench=(0.0, 0.0, -force, 0.0, 0.0, 0.0)),
         ],
     )
     statuses = run_ticks(rig, rig.tree(root), 80)
@@ -435,14 +449,14 @@ def test_contact_force_at_rest_equals_the_applied_force(rig: Rig, force: float) 
 
 def test_go_to_linear_never_reports_arrival_before_its_motion_has_run(rig):
     # a goal 4 mm away is inside the 5 mm tolerance: the node must still wait for the motion
-    node = GoToLinear("Nudge", rig.controller, rig.tcp + np.array([0.0, 0.0, -0.004]))
+    node = GoToLinear("Nudge", target=rig.tcp + np.array([0.0, 0.0, -0.004]))
     tree = rig.tree(node)
     assert tree.tick() is Status.RUNNING
     assert rig.controller.remaining_distance > 0.0
 
 
 def test_a_restarted_overlay_motion_starts_a_fresh_spiral(rig):
-    spiral = OverlayMotion("Spiral", rig.controller, 0.1, 0.005, 0.03)
+    spiral = OverlayMotion("Spiral", path_velocity=0.1, path_distance=0.005, radius=0.03)
     tree = rig.tree(spiral)
     run_ticks(rig, tree, 20, stop_when_done=False)
     assert rig.controller.internal[kernel.I_SPIRAL_R] > 0.01  # spiral radius after 2 s

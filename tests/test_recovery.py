@@ -16,7 +16,7 @@ from backends.scene import SCENES, EpisodeSetup
 from btmg_cli.catalog import load_catalogued_scenarios, scenario_specs
 from btmg_cli.episode import EpisodeRunner
 from recovery import RECOVERIES
-from recovery.production import build_production
+from recovery.production import build_production, production_targets
 from skills.behavior_tree import (
     Action,
     BehaviorTree,
@@ -24,6 +24,7 @@ from skills.behavior_tree import (
     Fallback,
     ReactiveSequence,
     Status,
+    problems,
     walk,
 )
 from skills.motion_nodes import (
@@ -35,6 +36,7 @@ from skills.motion_nodes import (
     HoleClear,
     PegInHand,
     PegOnTable,
+    provided_by,
 )
 from tests.conftest import SCENARIOS_FILE
 from tests.test_dual_arm import in_hand
@@ -62,27 +64,34 @@ def robot_in(scene_name: str):
 # --------------------------------------------------------------------------- conditions
 
 
+def bound(node, robot):
+    """A condition bound to a robot, as the episode's tree.setup binds it."""
+    node.setup(robot=robot)
+    return node
+
+
 def test_hole_clear_sees_the_obstacle_on_the_hole_and_not_elsewhere() -> None:
-    assert not HoleClear("c", robot_in("light-obstacle")).check()
-    assert not HoleClear("c", robot_in("heavy-obstacle")).check()
-    assert HoleClear("c", robot_in("dual-arm")).check()
-    assert HoleClear("c", robot_in("single-arm")).check()
+    assert not bound(HoleClear("c"), robot_in("light-obstacle")).check()
+    assert not bound(HoleClear("c"), robot_in("heavy-obstacle")).check()
+    assert bound(HoleClear("c"), robot_in("dual-arm")).check()
+    assert bound(HoleClear("c"), robot_in("single-arm")).check()
 
 
 def test_peg_in_hand_holds_at_the_start_and_not_when_dropped() -> None:
     held, dropped = robot_in("dual-arm"), robot_in("dropped-peg")
-    assert PegInHand("c", held).check()
-    assert not PegInHand("c", dropped).check()
-    assert PegOnTable("c", dropped).check() and not PegOnTable("c", held).check()
-    assert PegInHand("c", robot_in("single-arm")).check()  # welded
+    assert bound(PegInHand("c"), held).check()
+    assert not bound(PegInHand("c"), dropped).check()
+    assert bound(PegOnTable("c"), dropped).check() and not bound(PegOnTable("c"), held).check()
+    assert bound(PegInHand("c"), robot_in("single-arm")).check()  # welded
 
 
 @pytest.mark.parametrize("node_type", [GripperOpen, GripperClose])
 def test_a_gripper_node_counts_each_tick_once(node_type) -> None:
     """btmg run's tick counts: the node's settle counter once overwrote them (two ticks showed as four)."""
     robot = robot_in("dual-arm")
-    node = node_type("Gripper", robot, arm=1)
+    node = node_type("Gripper", arm=1)
     tree = BehaviorTree(node, now=lambda: robot.time)
+    tree.setup(robot=robot)
     torques = np.zeros((len(robot.arm_names), 7))
     calls = 0
     while calls < 30 and node.status is not Status.SUCCESS:
@@ -102,17 +111,28 @@ def test_a_gripper_node_counts_each_tick_once(node_type) -> None:
 @pytest.mark.parametrize("name", sorted(RECOVERIES))
 def test_recoveries_are_built_from_the_five_primitives_between_their_conditions(name: str) -> None:
     recovery = RECOVERIES[name]
-    scene = "dropped-peg" if name == "pick-exchange" else "light-obstacle"
-    runner = EpisodeRunner(load_catalogued_scenarios(SCENARIOS_FILE)["static-recovery"], "mujoco", SCENES[scene]())
     defaults = {spec.name: spec.default for spec in recovery.parameters}
-    subtree = recovery.build(runner.controllers, runner.robot, defaults)
+    subtree = recovery.build(defaults)  # no robot: what it aims at is named, and bound at setup
     actions = [node for node in walk(subtree) if isinstance(node, Action)]
     assert actions and all(isinstance(node, PRIMITIVES) for node in actions)
     first, last = subtree.children[0], subtree.children[-1]
-    assert first.name == recovery.precondition(runner.robot).name
-    assert last.name == recovery.postcondition(runner.robot).name
+    assert first.name == recovery.precondition().name
+    assert last.name == recovery.postcondition().name
     for spec in recovery.parameters:
         assert spec.low <= spec.default <= spec.high and spec.unit
+
+
+@pytest.mark.parametrize("name", sorted(RECOVERIES))
+def test_a_recovery_needs_the_dual_arm_scene_and_says_what_is_missing(name: str) -> None:
+    recovery = RECOVERIES[name]
+    defaults = {spec.name: spec.default for spec in recovery.parameters}
+    subtree, targets = recovery.build(defaults), production_targets((), defaults, (name,))
+    scene = {"pick-place": "light-obstacle", "push": "heavy-obstacle", "pick-exchange": "dropped-peg"}[name]
+    assert problems(subtree, provided_by(SCENES[scene](), targets)) == []
+    found = problems(subtree, provided_by(SCENES["single-arm"](), targets))
+    assert any("port 'arm' names arm 1, which this world does not provide" in line for line in found), found
+    named = {node.ports["target"] for node in walk(subtree) if isinstance(node, GoToLinear)} - {"tcp"}
+    assert named and all(any(f"names target {target!r}" in line for line in found) for target in named), found
 
 
 def test_scenarios_declare_the_recovery_parameters_and_what_they_learn(scenarios) -> None:
@@ -171,9 +191,8 @@ def test_a_guard_that_holds_does_not_halt_the_running_skill() -> None:
 
 
 def test_production_tree_without_recoveries_is_the_skill() -> None:
-    robot = robot_in("single-arm")
     skill = ConditionFunction("Skill", lambda: True)
-    assert build_production(skill, [], robot, {}, ()) is skill
+    assert build_production(skill, {}, ()) is skill
 
 
 # --------------------------------------------------------------------------- episodes
