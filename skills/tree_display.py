@@ -1,12 +1,16 @@
 """How a tree looks on a terminal: each node as `name [Type]: STATUS`, coloured by status.
 
 Kept apart from the engine (`behavior_tree.py` runs without rich), as py_trees keeps its
-display module: a tree can be built, ticked and checked without a terminal library.
+display module: a tree can be built, ticked and checked without a terminal library. It reads
+only what a node is built from (name, type, ports, children) and its bookkeeping, so a tree
+that was never bound to a robot prints as well; `show_ports` adds each node's port values,
+which is what to compare between two trees.
 """
 
 from __future__ import annotations
 
 import io
+from typing import Any
 
 from rich.console import Console
 from rich.text import Text
@@ -22,9 +26,23 @@ _STATUS_STYLE = {
 }
 
 
-def _node_label(node: Node, show_ticks: bool) -> Text:
+def _value(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, tuple):
+        return "(" + ", ".join(_value(item) for item in value) + ")"
+    return repr(value) if isinstance(value, str) else str(value)
+
+
+def port_text(node: Node) -> str:
+    """The node's ports as `name=value` in declaration order, e.g. `arm=1 target='hole'`."""
+    return " ".join(f"{name}={_value(value)}" for name, value in node.ports.items())
+
+
+def _node_label(node: Node, show_ticks: bool, show_ports: bool) -> Text:
     # Text, not markup: "[Type]" would otherwise be parsed as a rich style tag.
-    label = f"{node.name} [{type(node).__name__}]: {node.status.name}"
+    ports = f" {port_text(node)}" if show_ports and node.ports else ""
+    label = f"{node.name} [{type(node).__name__}]{ports}: {node.status.name}"
     if node.halted:
         label += " (halted)"
     if show_ticks:
@@ -33,24 +51,25 @@ def _node_label(node: Node, show_ticks: bool) -> Text:
     return Text(label, style=style)
 
 
-def render(node: Node, show_ticks: bool = False) -> Tree:
+def render(node: Node, show_ticks: bool = False, show_ports: bool = False) -> Tree:
     """Rich tree of the subtree: ``name [Type]: STATUS`` coloured by status.
 
     With `show_ticks`, each node also says how often it was ticked, so an episode's report
-    shows which branch ran (a recovery that was never needed says "never ran").
+    shows which branch ran (a recovery that was never needed says "never ran"). With
+    `show_ports`, each node's port values follow its type.
     """
-    tree = Tree(_node_label(node, show_ticks))
+    tree = Tree(_node_label(node, show_ticks, show_ports))
     stack = [(node, tree)]
     while stack:
         parent, branch = stack.pop()
         for child in parent.children:
-            child_branch = branch.add(_node_label(child, show_ticks))
+            child_branch = branch.add(_node_label(child, show_ticks, show_ports))
             stack.append((child, child_branch))
     return tree
 
 
-def render_text(node: Node, show_ticks: bool = False) -> str:
+def render_text(node: Node, show_ticks: bool = False, show_ports: bool = False, width: int = 120) -> str:
     """Plain-text rendering of ``render(node)``, e.g. for logs and tests."""
-    console = Console(file=io.StringIO(), width=120, color_system=None, record=True)
-    console.print(render(node, show_ticks))
+    console = Console(file=io.StringIO(), width=width, color_system=None, record=True)
+    console.print(render(node, show_ticks, show_ports))
     return console.export_text()
