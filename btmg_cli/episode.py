@@ -1,8 +1,10 @@
 """One rollout: a scenario's tree on a backend with one parameter set and one seed.
 
-Contract: the loop builds the tree, ticks it at the tree rate and, between ticks, runs each
-arm's controller for its control periods with all arms' torques (one array) held for the
-physics steps of one period. Everything about what the episode is for (its randomization, its
+Contract: the loop builds the tree (`scenario_tree`, which needs no engine), validates it
+against the scene, binds it to the robot, its controllers and the targets resolver
+(`BehaviorTree.setup`), ticks it at the tree rate and, between ticks, runs each arm's
+controller for its control periods with all arms' torques (one array) held for the physics
+steps of one period. Everything about what the episode is for (its randomization, its
 measurements, objectives and result fields) is the skill's task's (`skills/task.py`), asked
 after every tree period. After the tree succeeds it is no longer ticked: the controller keeps
 holding and the episode runs to its end, so an early success earns more. The same (scenario,

@@ -73,13 +73,13 @@ __all__ = [
     "Composite",
     "Condition",
     "ConditionFunction",
-    "Count",
     "Decorator",
     "Fallback",
     "Flag",
     "ForceFailure",
     "ForceSuccess",
     "InputPort",
+    "Integer",
     "InvalidTree",
     "Inverter",
     "Node",
@@ -224,19 +224,26 @@ class Real(PortType):
 
 
 @dataclass(frozen=True)
-class Count(PortType):
-    """An integer >= 1 (numpy integers too; bools and floats not)."""
+class Integer(PortType):
+    """An integer >= ``minimum`` (numpy integers too; bools and floats not).
+
+    With a ``domain`` it is an index of something the world has (``meaning`` says what).
+    """
+
+    minimum: int = 0
+    meaning: str = ""
+    domain: str | None = None
 
     @property
     def expected(self) -> str:
-        return "an int >= 1"
+        return f"an int >= {self.minimum}{_unit(self.meaning)}"
 
     def convert(self, value: Any) -> int:
         try:
             number = None if isinstance(value, bool) else operator.index(value)
         except TypeError:
             number = None
-        if number is None or number < 1:
+        if number is None or number < self.minimum:
             raise ValueError(self.expected)
         return number
 
@@ -762,8 +769,8 @@ class Parallel(Composite):
     @classmethod
     def provided_ports(cls) -> tuple[PortInfo, ...]:
         return (
-            InputPort("success_threshold", Count(), description="successes that make it succeed"),
-            InputPort("failure_threshold", Count(), description="failures that make it fail"),
+            InputPort("success_threshold", Integer(1), description="successes that make it succeed"),
+            InputPort("failure_threshold", Integer(1), description="failures that make it fail"),
         )
 
     def _shape_problems(self) -> list[str]:
@@ -865,7 +872,7 @@ class Retry(Decorator):
 
     @classmethod
     def provided_ports(cls) -> tuple[PortInfo, ...]:
-        return (InputPort("attempts", Count(), description="attempts in total, the first included"),)
+        return (InputPort("attempts", Integer(1), description="attempts in total, the first included"),)
 
     def _evaluate(self) -> Status:
         if self.status is not Status.RUNNING:

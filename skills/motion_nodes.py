@@ -32,6 +32,7 @@ from skills.behavior_tree import (
     Decorator,
     Flag,
     InputPort,
+    Integer,
     Node,
     PortInfo,
     PortType,
@@ -50,22 +51,6 @@ ARM, TARGET = "arm", "target"  # the domains of ports that name what the world p
 
 
 # --------------------------------------------------------------------------- port types
-
-
-@dataclass(frozen=True)
-class ArmIndex(PortType):
-    """An arm of the scene by index: 0 the peg arm, 1 the free arm of the dual-arm scene."""
-
-    domain = ARM
-
-    @property
-    def expected(self) -> str:
-        return "an arm index (int >= 0)"
-
-    def convert(self, value: Any) -> int:
-        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
-            raise ValueError(self.expected)
-        return int(value)
 
 
 @dataclass(frozen=True)
@@ -92,7 +77,7 @@ class Place(PortType):
         return value if isinstance(value, str) else None
 
 
-ARM_PORT = InputPort("arm", ArmIndex(), 0, "the arm: 0 the peg arm, 1 the free arm")
+ARM_PORT = InputPort("arm", Integer(0, "an arm of the scene", ARM), 0, "the arm: 0 the peg arm, 1 the free arm")
 HOLD_PORT = InputPort("hold", Flag(), False, "stay RUNNING and keep the command (inside a Parallel)")
 
 

@@ -106,7 +106,7 @@ def test_node_ports_are_checked_at_construction_one_line_naming_node_and_port() 
         GoToLinear("Go", target="hole", tolerence=0.01)
     with pytest.raises(ValueError, match=r"port 'offset' must be 3 finite numbers \(m\)"):
         GoToLinear("Go", target="hole", offset=(0.0, 0.0))
-    with pytest.raises(ValueError, match=r"port 'arm' must be an arm index"):
+    with pytest.raises(ValueError, match=r"port 'arm' must be an int >= 0 \(an arm of the scene\), got -1"):
         ApplyForce("F", arm=-1, wrench=(0.0,) * 6)
     with pytest.raises(ValueError, match=r"port 'force' must be a finite number >= 0 \(N\) or None"):
         GripperClose("Grip", force=float("nan"))
