@@ -10,7 +10,6 @@ which is what to compare between two trees.
 from __future__ import annotations
 
 import io
-from typing import Any
 
 from rich.console import Console
 from rich.text import Text
@@ -26,17 +25,13 @@ _STATUS_STYLE = {
 }
 
 
-def _value(value: Any) -> str:
-    if isinstance(value, float):
-        return f"{value:g}"
-    if isinstance(value, tuple):
-        return "(" + ", ".join(_value(item) for item in value) + ")"
-    return repr(value) if isinstance(value, str) else str(value)
-
-
 def port_text(node: Node) -> str:
-    """The node's ports as `name=value` in declaration order, e.g. `arm=1 target='hole'`."""
-    return " ".join(f"{name}={_value(value)}" for name, value in node.ports.items())
+    """The node's ports as `name=value` in declaration order, e.g. `arm=1 target='hole'`.
+
+    Values are the shortest text that reads back to the same number, so two trees that
+    print alike were built alike.
+    """
+    return " ".join(f"{name}={value!r}" for name, value in node.ports.items())
 
 
 def _node_label(node: Node, show_ticks: bool, show_ports: bool) -> Text:

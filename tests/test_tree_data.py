@@ -78,8 +78,9 @@ def test_every_scenario_tree_builds_prints_and_validates_with_no_engine_imported
 def test_printed_ports_show_what_each_node_was_built_with(baseline) -> None:
     root, _ = scenario_tree(baseline, baseline.parameters)
     text = render_text(root, show_ports=True, width=400)
-    assert "GoToApproach [GoToLinear] arm=0 target='hole' offset=(0, 0, 0.03) tolerance=0.005 hold=False: IDLE" in text
-    assert "PushDown [ApplyForce] arm=0 wrench=(0, 0, -8, 0, 0, 0) hold=True: IDLE" in text
+    approach = "GoToApproach [GoToLinear] arm=0 target='hole' offset=(0.0, 0.0, 0.03) tolerance=0.005 hold=False: IDLE"
+    assert approach in text
+    assert "PushDown [ApplyForce] arm=0 wrench=(0.0, 0.0, -8.0, 0.0, 0.0, 0.0) hold=True: IDLE" in text
     assert "Insert [Parallel] success_threshold=1 failure_threshold=1: IDLE" in text
     assert "PegInserted [PegInserted] depth=0.02: IDLE" in text
     assert "target=" not in render_text(root)  # the default rendering (btmg run's) is unchanged
