@@ -1,8 +1,10 @@
 """One rollout: a scenario's tree on a backend with one parameter set and one seed.
 
-Contract: the loop builds the tree, ticks it at the tree rate and, between ticks, runs each
-arm's controller for its control periods with all arms' torques (one array) held for the
-physics steps of one period. Everything about what the episode is for (its randomization, its
+Contract: the loop builds the tree (`scenario_tree`, which needs no engine), validates it
+against the scene, binds it to the robot, its controllers and the targets resolver
+(`BehaviorTree.setup`), ticks it at the tree rate and, between ticks, runs each arm's
+controller for its control periods with all arms' torques (one array) held for the physics
+steps of one period. Everything about what the episode is for (its randomization, its
 measurements, objectives and result fields) is the skill's task's (`skills/task.py`), asked
 after every tree period. After the tree succeeds it is no longer ticked: the controller keeps
 holding and the episode runs to its end, so an early success earns more. The same (scenario,
@@ -11,7 +13,7 @@ backend, parameters, seed) gives a bit-identical result, and every backend meets
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -22,13 +24,28 @@ from backends.robot_interface import RobotBackend, SimulationDiverged
 from backends.scene import SCENES, EpisodeSetup, SceneDescription
 from btmg_cli.scenarios import Scenario
 from recovery import RECOVERIES
-from recovery.production import build_production
-from skills.behavior_tree import BehaviorTree, Status, walk
+from recovery.production import build_production, production_targets
+from skills.behavior_tree import BehaviorTree, Node, Status, validate, walk
 from skills.controller import CartesianImpedanceController, ControllerSettings
+from skills.motion_nodes import Targets, provided_by
 from skills.registry import SKILLS
 from skills.task import Task
 
 DIVERGED_DISTANCE = 3.0  # m from the base: the simulation blew up
+
+
+def scenario_tree(
+    scenario: Scenario, parameters: Mapping[str, float], with_recovery: bool = True
+) -> tuple[Node, Targets]:
+    """A scenario's tree and the resolver of the targets it names, built with no engine.
+
+    Print it with `skills.tree_display`, check it with `skills.behavior_tree.validate` against
+    `provided_by(scene, targets)`; an `EpisodeRunner` binds the same tree to its robot.
+    """
+    skill = SKILLS[scenario.skill]
+    recoveries = scenario.recoveries if with_recovery else ()
+    root = build_production(skill.build(parameters, scenario.insertion_depth), parameters, recoveries)
+    return root, production_targets(skill.targets, parameters, recoveries)
 
 
 def draw_setup(scenario: Scenario, seed: int) -> EpisodeSetup:
@@ -124,10 +141,12 @@ class EpisodeRunner:
         self.tree: BehaviorTree | None = None
 
     def build_tree(self, parameters: dict[str, float]) -> BehaviorTree:
-        root = self.skill.build(self.controller, self.robot, parameters, self.scenario.insertion_depth)
-        recoveries = self.scenario.recoveries if self.with_recovery else ()
-        root = build_production(root, self.controllers, self.robot, parameters, recoveries)
-        return BehaviorTree(root, now=lambda: self.robot.time)
+        """The scenario's tree, validated against this scene and bound to this robot and its controllers."""
+        root, targets = scenario_tree(self.scenario, parameters, self.with_recovery)
+        validate(root, provided_by(self.scene, targets))
+        tree = BehaviorTree(root, now=lambda: self.robot.time)
+        tree.setup(robot=self.robot, controllers=self.controllers, targets=targets)
+        return tree
 
     def run(
         self,
