@@ -44,7 +44,7 @@ def scenario_tree(
     """
     skill = SKILLS[scenario.skill]
     recoveries = scenario.recoveries if with_recovery else ()
-    root = build_production(skill.build(parameters, scenario.insertion_depth), parameters, recoveries)
+    root = build_production(skill.build(parameters, scenario), parameters, recoveries)
     return root, production_targets(skill.targets, parameters, recoveries)
 
 
@@ -57,8 +57,8 @@ def draw_setup(scenario: Scenario, seed: int) -> EpisodeSetup:
 class EpisodeResult:
     """What every episode reports, and its task's fields (`measurements`, read as attributes too).
 
-    `to_json()` puts the task's fields beside the loop's, so PegInsertion's results have the
-    fields they always had (box_offset, insertion_depth, contact_force_integral, ...).
+    `to_json()` puts the task's fields beside the loop's, so a task's results keep the field
+    names it declares in its `results()`.
     """
 
     scenario: str
@@ -134,7 +134,7 @@ class EpisodeRunner:
             CartesianImpedanceController(state, self.timing.controller_dt, ControllerSettings(), torque=self.torques[i])
             for i, state in enumerate(self.robot.states)
         ]
-        self.controller = self.controllers[0]  # the peg arm's
+        self.controller = self.controllers[0]  # arm 0's, the one the skill moves
         self.skill = SKILLS[scenario.skill]
         self.task: Task = self.skill.task(self.scene, scenario)
         self.recovery_labels = {RECOVERIES[name].label for name in scenario.recoveries}

@@ -22,8 +22,12 @@ from skills.parameters import ParameterSpec
 from skills.peg_insertion_task import PegInsertionTask
 from skills.task import Task
 
-SkillBuilder = Callable[[Mapping[str, float], float], Node]
+SkillBuilder = Callable[[Mapping[str, float], Any], Node]  # (parameters, scenario) -> subtree
 TaskFactory = Callable[[SceneDescription, Any], Task]
+
+
+def peg_insertion_tree(parameters: Mapping[str, float], scenario: Any) -> Node:
+    return peg_insertion.build(parameters, scenario.insertion_depth)
 
 
 def peg_insertion_task(scene: SceneDescription, scenario: Any) -> Task:
@@ -47,7 +51,7 @@ SKILLS: dict[str, Skill] = {
         "peg_insertion",
         "approach the hole, then press down with z stiffness 0 while spiralling until inserted",
         peg_insertion.PARAMETERS,
-        peg_insertion.build,
+        peg_insertion_tree,
         peg_insertion_task,
         peg_insertion.TARGETS,
     ),
