@@ -7,6 +7,9 @@ Engine facts this module handles:
   the same coefficient, so the effective coefficient is that value (0.3).
 - Contacts: elliptic cone, multi-point convex collision (on by default in MuJoCo 4),
   implicitfast integration.
+- The table is a plane at z = 0 (its top face; nothing reaches its edges or its underside):
+  MuJoCo rejects a plane pair by one distance test, where the box table's huge bounding sphere
+  sent every link mesh to the convex narrowphase on every step.
 - Quaternions are (w, x, y, z) in MuJoCo already.
 - The model is compiled once, at construction, from `EngineAdapter`'s element builders; `reset`
   resets the data and places the arms, the box (a mocap body), the obstacles and the free peg.
@@ -57,6 +60,7 @@ IMPRATIO = 100.0
 LIMIT_SOLREF = (0.002, 1.0)  # finger end stops: stiff, so the opening force does not push through them
 NOSLIP_ITERATIONS = 0  # the noslip post-pass (removes creep) doubles the step cost; impratio 100 holds grasps as well
 ARM_PREFIXES = ("", "helper_")
+TABLE_AS_PLANE = True  # the table's top face as a plane (module docstring); False: the scene's box, for comparisons
 # MuJoCo's alarms that it reset its data (bad position, velocity or acceleration): a divergence
 _BAD = mujoco.mjtWarning
 DIVERGENCE_WARNINGS = tuple(int(w) for w in (_BAD.mjWARN_BADQPOS, _BAD.mjWARN_BADQVEL, _BAD.mjWARN_BADQACC))
@@ -180,11 +184,13 @@ class MujocoBackend(EngineAdapter):
 
     def _build_table(self) -> None:
         scene = self.scene
+        hx, hy, hz = scene.table_half_size
+        plane = TABLE_AS_PLANE
         self._spec.worldbody.add_geom(
             name="table",
-            type=mujoco.mjtGeom.mjGEOM_BOX,
-            size=scene.table_half_size,
-            pos=(0.0, 0.0, -scene.table_half_size[2]),
+            type=mujoco.mjtGeom.mjGEOM_PLANE if plane else mujoco.mjtGeom.mjGEOM_BOX,
+            size=(hx, hy, 0.05) if plane else scene.table_half_size,
+            pos=(0.0, 0.0, 0.0 if plane else -hz),
             friction=(scene.table_friction, 0.005, 0.0001),
             contype=WORLD_COLLISION[0],
             conaffinity=WORLD_COLLISION[1],
