@@ -1,11 +1,17 @@
-"""Speed of the baseline episode: closed loop against the physics alone, in the same process and run.
+"""Speed of a scenario's episode per engine: closed loop against the physics alone, in the same process and run.
 
 Closed loop: the real episode (tree at 10 Hz, controller at 500 Hz, physics at 1 kHz).
-Physics alone: the same backend replays the joint torques the closed loop recorded, period by
-period, with no controller, no tree and no state refresh. The ratio of the two is what the
-Python/compiled control path costs; 1.0 would mean it is free.
+Physics alone: the same backend replays the joint torques and gripper commands the closed loop
+recorded, period by period, with no controller, no tree and no state refresh. The ratio of the
+two is what the Python/compiled control path costs; 1.0 would mean it is free.
 
-    python benchmarks/episode_speed.py [--backend all|dart|mujoco|pybullet] [--seeds 0 1 2] [--repeats 3]
+Printed per engine, scenario and seed: simulated seconds per wall second of the closed loop
+and of the physics alone, microseconds of wall time per physics step (physics alone), and the
+ratio. `--clock cpu` times with the process's CPU time instead of the wall clock: on a loaded
+machine it leaves out the time spent waiting for a core.
+
+    python benchmarks/episode_speed.py [--backend all|dart|mujoco|pybullet] [--scenarios baseline ...]
+                                       [--seeds 0 1 2] [--repeats 3] [--clock wall|cpu]
 """
 
 from __future__ import annotations
@@ -13,6 +19,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -22,70 +29,80 @@ from btmg_cli.catalog import load_catalogued_scenarios
 from btmg_cli.episode import EpisodeRunner, draw_setup
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios.toml"
+DEFAULT_SCENARIOS = ("baseline", "static-recovery", "dynamic-recovery", "static-recovery-behavior-change")
+CLOCKS: dict[str, Callable[[], float]] = {"wall": time.perf_counter, "cpu": time.process_time}
+
+Period = tuple[np.ndarray, np.ndarray]  # the torques of all arms and the gripper force of each
 
 
-def record_torques(runner: EpisodeRunner) -> list[np.ndarray]:
-    """Wrap the backend's advance to keep a copy of every torque command of the next episode."""
-    torques: list[np.ndarray] = []
-    advance = runner.robot.advance
+def record_periods(runner: EpisodeRunner) -> list[Period]:
+    """Wrap the backend's advance to keep a copy of every control period's commands of the next episode."""
+    periods: list[Period] = []
+    robot = runner.robot
+    advance = robot.advance
 
     def recording_advance(joint_torques: np.ndarray, physics_steps: int) -> None:
-        torques.append(joint_torques.copy())
+        periods.append((joint_torques.copy(), robot.gripper_force.copy()))
         advance(joint_torques, physics_steps)
 
-    runner.robot.advance = recording_advance  # type: ignore[method-assign]
-    return torques
+    robot.advance = recording_advance  # type: ignore[method-assign]
+    return periods
 
 
-def measure(backend: str, seed: int) -> tuple[float, float, float]:
-    scenario = load_catalogued_scenarios(SCENARIOS)["baseline"]
+def measure(backend: str, scenario_name: str, seed: int, clock: Callable[[], float]) -> tuple[float, int, float, float]:
+    """(simulated s, physics steps, closed-loop s, physics-alone s) of one episode."""
+    scenario = load_catalogued_scenarios(SCENARIOS)[scenario_name]
     runner = EpisodeRunner(scenario, backend)
     runner.run(seed)  # warm-up: compiled kernel loaded, caches warm
-    torques = record_torques(runner)
-    start = time.perf_counter()
+    periods = record_periods(runner)
+    start = clock()
     result = runner.run(seed)
-    closed = time.perf_counter() - start
+    closed = clock() - start
     del runner.robot.advance  # back to the class method
 
     robot, substeps = runner.robot, scenario.timing.physics_steps_per_control
     robot.reset(draw_setup(scenario, seed))
-    start = time.perf_counter()
-    for tau in torques:
-        robot.replay(tau, substeps)
-    physics = time.perf_counter() - start
-    return result.simulated_time, closed, physics
+    start = clock()
+    for torques, grip in periods:
+        robot.gripper_force[:] = grip
+        robot.replay(torques, substeps)
+    physics = clock() - start
+    return result.simulated_time, len(periods) * substeps, closed, physics
 
 
 def main() -> None:
     formatter = argparse.RawDescriptionHelpFormatter
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=formatter)
-    parser.add_argument(
-        "--backend", default="all", choices=["all", *sorted(BACKENDS)], help="engine, or all of them"
-    )
+    parser.add_argument("--backend", default="all", choices=["all", *sorted(BACKENDS)], help="engine, or all of them")
+    parser.add_argument("--scenarios", nargs="+", default=list(DEFAULT_SCENARIOS), help="scenario names")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--repeats", type=int, default=3, help="runs per seed; the median is reported")
+    parser.add_argument("--clock", default="wall", choices=sorted(CLOCKS), help="wall clock or process CPU time")
     args = parser.parse_args()
+    clock = CLOCKS[args.clock]
     backends = sorted(BACKENDS) if args.backend == "all" else [args.backend]
-    print(f"baseline episode, seeds {args.seeds}, {args.repeats} repeats each")
-    print("speeds in simulated seconds per wall second; ratio = closed loop / physics alone")
-    print(f"{'engine':>8} {'seed':>4} {'sim s':>6} {'closed x':>9} {'physics x':>10} {'ratio':>6}")
+    print(f"scenarios {args.scenarios}, seeds {args.seeds}, {args.repeats} repeats each, {args.clock} clock")
+    print("speeds in simulated seconds per second; us/step = physics alone; ratio = closed loop / physics alone")
+    header = f"{'engine':>8} {'scenario':>32} {'seed':>4} {'sim s':>6} {'closed x':>9} {'physics x':>10}"
+    print(f"{header} {'us/step':>8} {'ratio':>6}")
     for backend in backends:
         info = backend_info(backend)
         if not info.available:
             print(f"{backend:>8} unavailable: {info.version}")
             continue
-        ratios = []
-        for seed in args.seeds:
-            runs = [measure(backend, seed) for _ in range(args.repeats)]
-            sim = runs[0][0]
-            closed = statistics.median(r[1] for r in runs)
-            physics = statistics.median(r[2] for r in runs)
-            # the ratio is taken within each run (same machine load), then the median
-            ratio = statistics.median(r[2] / r[1] for r in runs)
-            ratios.append(ratio)
-            speeds = f"{sim / closed:>9.1f} {sim / physics:>10.1f} {ratio:>6.2f}"
-            print(f"{backend:>8} {seed:>4} {sim:>6.1f} {speeds}")
-        print(f"{backend:>8} median ratio {statistics.median(ratios):.2f}")
+        for scenario_name in args.scenarios:
+            ratios = []
+            for seed in args.seeds:
+                runs = [measure(backend, scenario_name, seed, clock) for _ in range(args.repeats)]
+                sim, steps = runs[0][0], runs[0][1]
+                closed = statistics.median(r[2] for r in runs)
+                physics = statistics.median(r[3] for r in runs)
+                # the ratio is taken within each run (same machine load), then the median
+                ratio = statistics.median(r[3] / r[2] for r in runs)
+                ratios.append(ratio)
+                speeds = f"{sim / closed:>9.1f} {sim / physics:>10.1f} {physics / steps * 1e6:>8.1f} {ratio:>6.2f}"
+                print(f"{backend:>8} {scenario_name:>32} {seed:>4} {sim:>6.1f} {speeds}", flush=True)
+            print(f"{backend:>8} {scenario_name:>32} median ratio {statistics.median(ratios):.2f}", flush=True)
 
 
 if __name__ == "__main__":
