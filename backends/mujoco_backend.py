@@ -16,6 +16,13 @@ Engine facts this module handles:
 - Collision bits: world 1, peg arm 2, helper arm 4, free objects 8, the welded peg 1 (it
   touches the world and the objects, never its own arm). An arm never touches itself, but
   touches the world, the other arm and the objects; objects touch everything.
+- The hole's ring (16 segments, bit 32) is met by the peg only. Everything else (hands,
+  links, obstacles: bit 64) meets, in its place, a cover of 4 boxes filling the frame's square
+  opening down to the square circumscribing the hole; the cover lies inside the ring's
+  material and its top is the box top. A block resting on the hole, or the flange or fingers at
+  full insertion, touch 4 large faces instead of 16 narrow ones (the light block: 16 box-box
+  pairs and ~33 contacts a step before); only the hole's 4 corners between the circle and the
+  square differ, and nothing but the peg reaches into the hole.
 - The control period uses mj_step1 / mj_step2: the state the controller reads is exactly the one
   the next integration starts from, at no extra cost over plain mj_step.
 
@@ -49,17 +56,22 @@ import numpy as np
 from backends.engine_adapter import NOMINAL_SETUP, ArmLayout, EngineAdapter, EpisodeStart, PegStart, episode_start
 from backends.robot_interface import ARM_JOINTS, Pose, SimulationDiverged, rotation_to_quaternion
 from backends.robot_model import FLANGE_LINK, peg_inertia, urdf_with_gripper
-from backends.scene import Obstacle
+from backends.scene import BoxPrimitive, Obstacle
 
 WORLD_COLLISION = (1, 2 | 4 | 8)  # contype, conaffinity
-ARM_COLLISION = ((2, 4 | 8), (4, 2 | 8))  # per arm: the other arm and the objects
-OBJECT_COLLISION = (8, 1 | 2 | 4 | 8)
-WELDED_PEG_COLLISION = (1, 1)  # the world's type; meets the objects, not its own arm
+RING, COVER = 32, 64  # the hole's ring, met by the peg only; the hole's cover, met by all but the peg
+ARM_COLLISION = ((2, 4 | 8 | COVER), (4, 2 | 8 | COVER))  # per arm: the other arm, the objects, the cover
+OBSTACLE_COLLISION = (8, 1 | 2 | 4 | 8 | COVER)
+FREE_PEG_COLLISION = (8, 1 | 2 | 4 | 8 | RING)
+WELDED_PEG_COLLISION = (1, 1 | RING)  # the world's type; meets the objects, not its own arm
+RING_COLLISION = (RING, 0)
+COVER_COLLISION = (COVER, 0)
 GRIP_SOLREF = (0.005, 1.0)
 IMPRATIO = 100.0
 LIMIT_SOLREF = (0.002, 1.0)  # finger end stops: stiff, so the opening force does not push through them
 NOSLIP_ITERATIONS = 0  # the noslip post-pass (removes creep) doubles the step cost; impratio 100 holds grasps as well
 ARM_PREFIXES = ("", "helper_")
+HOLE_COVER = True  # the hole's ring for the peg, a square cover for the rest (module docstring); False: the scene's box
 TABLE_AS_PLANE = True  # the table's top face as a plane (module docstring); False: the scene's box, for comparisons
 # MuJoCo's alarms that it reset its data (bad position, velocity or acceleration): a divergence
 _BAD = mujoco.mjtWarning
@@ -68,6 +80,28 @@ DIVERGENCE_WARNINGS = tuple(int(w) for w in (_BAD.mjWARN_BADQPOS, _BAD.mjWARN_BA
 # divergence they announce is reported by the episode instead
 ENGINE_WARNINGS: collections.deque[str] = collections.deque(maxlen=20)
 mujoco.set_mju_user_warning(ENGINE_WARNINGS.append)
+
+
+def hole_cover(frame: list[BoxPrimitive], radius: float) -> list[BoxPrimitive]:
+    """Four boxes filling the outer frame's square opening down to a square of half side `radius`.
+
+    The square circumscribes the hole, so the cover lies inside the ring's material: whatever
+    rests on the box top around the hole rests on it at the same height as on the ring, on 4
+    large faces instead of 16 narrow ones.
+    """
+    top = max(part.center[2] + part.half_size[2] for part in frame)
+    bottom = min(part.center[2] - part.half_size[2] for part in frame)
+    # the frame's inner faces: its opening's half side
+    opening = min(
+        abs(p.center[0]) - p.half_size[0] if p.center[0] else abs(p.center[1]) - p.half_size[1] for p in frame
+    )
+    half_depth, z, half_height = (opening - radius) / 2, (top + bottom) / 2, (top - bottom) / 2
+    cover = []
+    for sign in (-1.0, 1.0):
+        offset = sign * (radius + half_depth)
+        cover.append(BoxPrimitive((0.0, offset, z), (opening, half_depth, half_height)))
+        cover.append(BoxPrimitive((offset, 0.0, z), (half_depth, radius, half_height)))
+    return cover
 
 
 class MujocoBackend(EngineAdapter):
@@ -198,24 +232,31 @@ class MujocoBackend(EngineAdapter):
 
     def _build_box(self, position: np.ndarray) -> None:
         """A mocap body: `reset` moves it to the episode's position."""
+        hole = self.scene.box
         box = self._spec.worldbody.add_body(name="box", mocap=True)
-        for i, part in enumerate(self.scene.box.primitives()):
+        parts = hole.primitives()
+        ring = len(parts) - hole.ring_segments  # the ring's segments are the last parts
+        collisions = [WORLD_COLLISION] * ring + [RING_COLLISION if HOLE_COVER else WORLD_COLLISION] * hole.ring_segments
+        if HOLE_COVER:
+            parts += hole_cover(parts[1:ring], hole.hole_diameter / 2)
+            collisions += [COVER_COLLISION] * (len(parts) - len(collisions))
+        for i, (part, (contype, conaffinity)) in enumerate(zip(parts, collisions, strict=True)):
             box.add_geom(
                 name=f"box_part_{i}",
                 type=mujoco.mjtGeom.mjGEOM_BOX,
                 size=part.half_size,
                 pos=part.center,
                 euler=(0.0, 0.0, part.yaw),
-                friction=(self.scene.box.friction, 0.005, 0.0001),
-                contype=WORLD_COLLISION[0],
-                conaffinity=WORLD_COLLISION[1],
-                rgba=(0.9, 0.5, 0.1, 1.0),
+                friction=(hole.friction, 0.005, 0.0001),
+                contype=contype,
+                conaffinity=conaffinity,
+                rgba=(0.9, 0.5, 0.1, 1.0 if contype != COVER else 0.0),
             )
 
     def _build_peg(self) -> None:
         body = self._spec.worldbody.add_body(name="peg")
         body.add_freejoint(name="peg_free")
-        self._add_peg_geom(body, OBJECT_COLLISION)
+        self._add_peg_geom(body, FREE_PEG_COLLISION)
         body.add_site(name="peg_tip", pos=(0.0, 0.0, self.scene.peg.length / 2))
 
     def _build_obstacle(self, obstacle: Obstacle, position: np.ndarray) -> None:
@@ -228,8 +269,8 @@ class MujocoBackend(EngineAdapter):
             size=obstacle.half_size,
             mass=obstacle.mass,
             friction=(obstacle.friction, 0.005, 0.0001),
-            contype=OBJECT_COLLISION[0],
-            conaffinity=OBJECT_COLLISION[1],
+            contype=OBSTACLE_COLLISION[0],
+            conaffinity=OBSTACLE_COLLISION[1],
         )
 
     # ------------------------------------------------------------------ placing
