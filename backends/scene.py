@@ -11,7 +11,7 @@ the same scene (and the same randomized episode) exists on every engine.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +37,12 @@ class BoxPrimitive:
     yaw: float = 0.0  # rad, about the object's z axis
 
 
+# m: the square opening in the box's outer frame is this much wider than the hole on each side,
+# and the ring of segments reaches this far past the opening's corners
+FRAME_MARGIN = 0.015
+RING_OVERLAP = 0.001
+
+
 @dataclass(frozen=True)
 class HoleBox:
     """A box with a round vertical hole through its top, built from box primitives.
@@ -57,11 +63,22 @@ class HoleBox:
     def height(self) -> float:
         return self.size[2]
 
+    @property
+    def max_hole_diameter(self) -> float:
+        """The widest hole whose ring of segments stays inside the box's footprint."""
+        half = min(self.size[:2]) / 2
+        return 2 * ((half - RING_OVERLAP) / math.sqrt(2) - FRAME_MARGIN)
+
+    @staticmethod
+    def side_for_hole(hole_diameter: float) -> float:
+        """The narrowest box side (m) that holds a hole of this diameter (see max_hole_diameter)."""
+        return 2 * ((hole_diameter / 2 + FRAME_MARGIN) * math.sqrt(2) + RING_OVERLAP)
+
     def primitives(self) -> list[BoxPrimitive]:
         sx, sy, sz = (s / 2 for s in self.size)
         r_in = self.hole_diameter / 2
-        opening = r_in + 0.015  # half side of the square opening in the outer frame
-        r_out = opening * math.sqrt(2) + 0.001  # the ring covers the opening's corners
+        opening = r_in + FRAME_MARGIN  # half side of the square opening in the outer frame
+        r_out = opening * math.sqrt(2) + RING_OVERLAP  # the ring covers the opening's corners
         floor = sz * 2 - self.hole_depth
         wall_h = self.hole_depth / 2
         wall_z = floor + wall_h
@@ -193,10 +210,19 @@ class HelperArm:
     idle_position: tuple[float, float, float] = (0.70, -0.30, 0.35)
     start_configuration: tuple[float, ...] = (0.0157, 0.5294, 0.8407, -1.7417, -0.443, 1.0716, -2.1354)
 
+    def moved_to(self, x: float, y: float) -> HelperArm:
+        """The same arm with its base at (x, y) on the table: its idle TCP moves with it (same joints)."""
+        bx, by, bz = self.base_position
+        ix, iy, iz = self.idle_position
+        return replace(self, base_position=(x, y, bz), idle_position=(ix + x - bx, iy + y - by, iz))
+
 
 # Five arm start configurations (rad). Each puts the peg tip about 0.30 m above the top of the
 # box at its nominal position, pointing straight down, 0 to 9 cm off the hole axis (solved
-# once by damped least-squares IK on the model; tests/test_scene.py checks these properties).
+# once by damped least-squares IK on the model; tests/test_scene.py checks these properties):
+# the last link's frame is START_LINK_HEIGHT above the table, so a TCP offset d starts at
+# START_LINK_HEIGHT - d, whatever the peg and the box.
+START_LINK_HEIGHT = 0.494  # m
 START_CONFIGURATIONS: tuple[tuple[float, ...], ...] = (
     (0.0, 0.4546, 0.0, -1.5341, 0.0, 1.1529, 0.0),
     (0.2346, 0.5583, -0.2778, -1.3948, 0.1559, 1.2099, 0.1234),
@@ -236,6 +262,11 @@ class SceneDescription:
             return min(self.box.hole_depth, self.peg.length)
         exposed = self.peg.tip_offset - self.gripper.finger_tip
         return min(self.box.hole_depth, exposed - 0.005)
+
+    @property
+    def start_tip_height(self) -> float:
+        """z (m) of the peg arm's TCP, pointing down, at every start configuration."""
+        return START_LINK_HEIGHT - self.tcp_offset(0)
 
     def tcp_offset(self, arm: int) -> float:
         """Distance (m) from an arm's last link frame to its TCP along the link's z axis."""

@@ -16,7 +16,7 @@ from skills.task import Task
 
 
 def load_catalogued_scenarios(path: str | Path) -> dict[str, Scenario]:
-    return load_scenarios(path, skill_parameters(), recovery_parameters(), tuple(SCENES))
+    return load_scenarios(path, skill_parameters(), recovery_parameters(), SCENES)
 
 
 def scenario_specs(scenario: Scenario) -> tuple[ParameterSpec, ...]:
@@ -34,4 +34,4 @@ def learnable_names(scenario: Scenario) -> list[str]:
 
 def scenario_task(scenario: Scenario) -> Task:
     """The scenario's task, built without an engine: what its results mean and how to judge them."""
-    return SKILLS[scenario.skill].task(SCENES[scenario.scene](), scenario)
+    return SKILLS[scenario.skill].task(scenario.scene_description, scenario)

@@ -19,7 +19,7 @@ import numpy as np
 
 from backends import make_backend
 from backends.robot_interface import RobotBackend, SimulationDiverged
-from backends.scene import SCENES, EpisodeSetup, SceneDescription
+from backends.scene import EpisodeSetup, SceneDescription
 from btmg_cli.scenarios import Scenario
 from recovery import RECOVERIES
 from recovery.production import build_production
@@ -33,7 +33,7 @@ DIVERGED_DISTANCE = 3.0  # m from the base: the simulation blew up
 
 def draw_setup(scenario: Scenario, seed: int) -> EpisodeSetup:
     """The randomization of episode `seed`, as the scenario's task draws it."""
-    return SKILLS[scenario.skill].task(SCENES[scenario.scene](), scenario).draw_setup(seed)
+    return SKILLS[scenario.skill].task(scenario.scene_description, scenario).draw_setup(seed)
 
 
 @dataclass
@@ -108,7 +108,7 @@ class EpisodeRunner:
         with_recovery: bool = True,
     ) -> None:
         self.scenario = scenario
-        self.scene = scene or SCENES[scenario.scene]()
+        self.scene = scene or scenario.scene_description
         self.timing = scenario.timing
         self.with_recovery = with_recovery
         self.robot: RobotBackend = make_backend(backend_name, self.scene, self.timing.physics_dt)

@@ -6,7 +6,11 @@ the file, the dotted key, what was expected and what was found, e.g.::
     scenarios.toml: baseline.parameters.force: expected a number in [0, 20] N, got 25.0
 
 The caller supplies the registries (skill name -> declared `ParameterSpec`s, the same for
-recovery behaviors, and the scene names); this module imports no skills, recoveries or scenes.
+recovery behaviors, and the preset scenes by name); this module imports no skill builders,
+recoveries or engines. A scenario's scene is resolved here, into the engine-neutral
+`SceneDescription` (backends/scene.py) that `Scenario.scene_description` carries: the preset
+`scene` names, with what its `[NAME.scene]` table changes, checked to fit together (the peg in
+the hole, the hole in the box, the box on the table and within the arm's reach, ...).
 """
 
 from __future__ import annotations
@@ -18,11 +22,12 @@ import json
 import math
 import re
 import tomllib
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from backends.scene import HoleBox, Obstacle, SceneDescription, single_arm_scene
 from skills.parameters import ParameterSpec
 from skills.peg_insertion_task import ObjectiveWeights, Randomization
 
@@ -151,7 +156,9 @@ class Scenario:
     timing: Timing = field(default_factory=Timing)
     learning: Learning = field(default_factory=Learning)
     source: str = ""
-    scene: str = "single-arm"  # a scene name (backends/scene.py SCENES)
+    scene: str = "single-arm"  # the preset the scene starts from (backends/scene.py SCENES)
+    # the scene every episode builds: the preset with the [NAME.scene] table's changes
+    scene_description: SceneDescription = field(default_factory=single_arm_scene)
     recoveries: tuple[str, ...] = ()  # recovery behaviors the production tree may run, by name
 
     def with_parameters(self, overrides: Mapping[str, float]) -> Scenario:
@@ -309,10 +316,15 @@ class _Checker:
         return self.fail(key, f"missing required key; expected {expected}")
 
     def check_keys(self, table: Mapping[str, Any], allowed: Iterable[str], *path: str) -> None:
+        self.check_keys_at(table, allowed, _dotted(*path))
+
+    def check_keys_at(self, table: Mapping[str, Any], allowed: Iterable[str], prefix: str) -> None:
+        """As check_keys, below an already dotted key such as `name.scene.obstacles[0]`."""
         allowed = tuple(allowed)
         for key in table:
             if key not in allowed:
-                raise self.fail(_dotted(*path, key), f"unknown key; expected one of {_names(allowed)}")
+                dotted = f"{prefix}.{_key_part(key)}" if prefix else _key_part(key)
+                raise self.fail(dotted, f"unknown key; expected one of {_names(allowed)}")
 
     def section(self, table: Mapping[str, Any], key: str, *path: str) -> dict[str, Any]:
         value = table.get(key, {})
@@ -390,7 +402,7 @@ def _parse_scenario(
     table: dict[str, Any],
     skill_parameters: Mapping[str, tuple[ParameterSpec, ...]],
     recovery_parameters: Mapping[str, tuple[ParameterSpec, ...]],
-    scenes: tuple[str, ...],
+    scenes: Mapping[str, Callable[[], SceneDescription]],
 ) -> Scenario:
     check.check_keys(table, _SCENARIO_KEYS, name)
 
@@ -410,13 +422,19 @@ def _parse_scenario(
     evaluations = check.number(table, "evaluations", _COUNT, name)
     success_rule = _parse_success_rule(check, name, table, evaluations)
 
-    scene = table.get("scene", SINGLE_ARM_SCENE)
-    if scene not in scenes:
-        raise check.wrong(_dotted(name, "scene"), f"one of {_names(scenes)}", scene)
-    recoveries = _parse_recoveries(check, name, table, tuple(recovery_parameters), scene)
+    randomization = _parse_randomization(check, name, table)
+    scene, scene_description = _parse_scene(check, name, table, scenes, randomization)
+    reach = scene_description.insertable_length
+    if insertion_depth > reach + 1e-12:
+        raise check.wrong(
+            _dotted(name, "insertion_depth"),
+            f"a number <= {_fmt(reach)} m (as deep as the scene's peg goes into its hole)",
+            table["insertion_depth"],
+        )
+
+    recoveries = _parse_recoveries(check, name, table, tuple(recovery_parameters), scene, scene_description)
     specs = skill_parameters[skill] + tuple(spec for r in recoveries for spec in recovery_parameters[r])
     parameters = _parse_parameters(check, name, table, specs)
-    randomization = _parse_randomization(check, name, table)
     objectives = _parse_objectives(check, name, table)
     timing = _parse_timing(check, name, table)
     if episode_duration * timing.tree_rate < 1.0 - 1e-9:
@@ -443,6 +461,7 @@ def _parse_scenario(
         learning=learning,
         source=check.source,
         scene=scene,
+        scene_description=scene_description,
         recoveries=recoveries,
     )
 
@@ -461,13 +480,18 @@ def _parse_names(check: _Checker, value: Any, dotted: str, allowed: tuple[str, .
 
 
 def _parse_recoveries(
-    check: _Checker, name: str, table: dict[str, Any], known: tuple[str, ...], scene: str
+    check: _Checker,
+    name: str,
+    table: dict[str, Any],
+    known: tuple[str, ...],
+    scene: str,
+    scene_description: SceneDescription,
 ) -> tuple[str, ...]:
     if "recoveries" not in table:
         return ()
     dotted = _dotted(name, "recoveries")
     recoveries = _parse_names(check, table["recoveries"], dotted, known, "recovery behaviors")
-    if recoveries and scene == SINGLE_ARM_SCENE:
+    if recoveries and scene_description.helper is None:
         raise check.fail(dotted, f"recoveries need the free arm of a dual-arm scene; scene is {scene}")
     return recoveries
 
@@ -597,6 +621,264 @@ def _parse_timing(check: _Checker, name: str, table: dict[str, Any]) -> Timing:
 
 
 # ---------------------------------------------------------------------------------------
+# The scene: a preset, and what [NAME.scene] changes in it
+
+_SCENE_KEYS = (
+    "preset",
+    "peg_diameter",
+    "peg_length",
+    "peg_mass",
+    "peg_friction",
+    "hole_diameter",
+    "hole_depth",
+    "box_size",
+    "box_position",
+    "box_friction",
+    "table_friction",
+    "obstacles",
+    "helper_base",
+)
+_OBSTACLE_KEYS = ("name", "size", "mass", "on", "position", "friction")
+_OBSTACLE_PLACES = ("table", "hole")
+_PEG_DIAMETER = _Range(0.005, 0.09, unit="m")  # below the gripper's 0.1 m opening
+_PEG_LENGTH = _Range(0.02, 0.25, unit="m")
+_PEG_MASS = _Range(0.0, 2.0, low_open=True, unit="kg")  # a 2 kg peg weighs half what the grasp holds
+_HOLE_DIAMETER = _Range(0.005, 0.3, unit="m")
+_HOLE_DEPTH = _Range(0.0, 0.3, low_open=True, unit="m")
+_BOX_SIZE = _Range(0.03, 0.4, unit="m")
+_COORDINATE = _Range(-2.0, 2.0, unit="m")
+_FRICTION = _Range(0.0, 2.0, low_open=True)
+_OBSTACLE_SIZE = _Range(0.01, 0.3, unit="m")
+_OBSTACLE_MASS = _Range(0.0, 20.0, low_open=True, unit="kg")
+_OBSTACLE_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+# m: horizontal distance from an arm's base at which it holds a tool pointing down over the box
+ARM_REACH = (0.4, 0.7)
+ARM_SPACING = 0.8  # m between the two arms' bases at least
+START_CLEARANCE = 0.05  # m: the peg tip starts at least this far above the box's top
+
+
+def _shown(value: Any) -> str:
+    """A found value after 'got': lists of numbers written out, the rest as `_describe` does."""
+    numbers = isinstance(value, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    if numbers and value:
+        return "[" + ", ".join(_fmt(v) for v in value) + "]"
+    return _describe(value)
+
+
+def _vector(check: _Checker, value: Any, dotted: str, length: int, rule: _Range, what: str) -> tuple[float, ...]:
+    """A list of `length` numbers, each checked against `rule` (the error names its index)."""
+    if not isinstance(value, list) or len(value) != length:
+        raise check.wrong(dotted, f"a list of {length} numbers ({what})", value)
+    return tuple(check.number_value(item, f"{dotted}[{index}]", rule) for index, item in enumerate(value))
+
+
+def _conflict(
+    check: _Checker, path: tuple[str, ...], given: Mapping[str, Any], *blame: tuple[str, str]
+) -> ScenarioError:
+    """Scene values that do not fit together: the error names the last of `blame`'s keys the table gives,
+    with what that key would have to be."""
+    for key, expected in reversed(blame):
+        if key in given:
+            return check.fail(_dotted(*path, key), f"expected {expected}, got {_shown(given[key])}")
+    key, expected = blame[-1]
+    return check.fail(_dotted(*path, "preset"), f"the preset's {key} does not fit: expected {expected}")
+
+
+def _scene_preset(
+    check: _Checker, name: str, table: Mapping[str, Any], scenes: Mapping[str, Callable[[], SceneDescription]]
+) -> tuple[str, dict[str, Any]]:
+    """The preset `scene` names (as a string, or as the table's `preset`) and the table's changes."""
+    value = table.get("scene", SINGLE_ARM_SCENE)
+    if isinstance(value, str):
+        if value not in scenes:
+            raise check.wrong(_dotted(name, "scene"), f"one of {_names(scenes)}", value)
+        return value, {}
+    if not isinstance(value, dict):
+        raise check.wrong(_dotted(name, "scene"), f"a preset name (one of {_names(scenes)}) or a table", value)
+    check.check_keys(value, _SCENE_KEYS, name, "scene")
+    preset = value.get("preset", SINGLE_ARM_SCENE)
+    if preset not in scenes:
+        raise check.wrong(_dotted(name, "scene", "preset"), f"one of {_names(scenes)}", preset)
+    return preset, value
+
+
+def _parse_scene(
+    check: _Checker,
+    name: str,
+    table: Mapping[str, Any],
+    scenes: Mapping[str, Callable[[], SceneDescription]],
+    randomization: Randomization,
+) -> tuple[str, SceneDescription]:
+    """The preset's name and the scene the scenario's episodes build: the preset, changed by the
+    [NAME.scene] table, every value in range and all of them fitting together."""
+    preset, given = _scene_preset(check, name, table, scenes)
+    scene = scenes[preset]()
+    if not given:
+        return preset, scene
+    path = (name, "scene")
+
+    def number(key: str, rule: _Range, default: float) -> float:
+        return check.number(given, key, rule, *path, default=default)
+
+    def vector(key: str, length: int, rule: _Range, what: str, default: tuple[float, ...]) -> tuple[float, ...]:
+        return _vector(check, given[key], _dotted(*path, key), length, rule, what) if key in given else default
+
+    box, peg = scene.box, scene.peg
+    box = dataclasses.replace(
+        box,
+        size=vector("box_size", 3, _BOX_SIZE, "x, y, z in m", box.size),
+        nominal_position=vector("box_position", 2, _COORDINATE, "x, y in m", box.nominal_position),
+        hole_diameter=number("hole_diameter", _HOLE_DIAMETER, box.hole_diameter),
+        hole_depth=number("hole_depth", _HOLE_DEPTH, box.hole_depth),
+        friction=number("box_friction", _FRICTION, box.friction),
+    )
+    peg = dataclasses.replace(
+        peg,
+        diameter=number("peg_diameter", _PEG_DIAMETER, peg.diameter),
+        length=number("peg_length", _PEG_LENGTH, peg.length),
+        mass=number("peg_mass", _PEG_MASS, peg.mass),
+        friction=number("peg_friction", _FRICTION, peg.friction),
+    )
+    scene = dataclasses.replace(
+        scene, box=box, peg=peg, table_friction=number("table_friction", _FRICTION, scene.table_friction)
+    )
+    _check_peg_and_box(check, path, given, scene)
+    if "obstacles" in given:
+        margin = randomization.box_offset_sigma * randomization.box_offset_truncation
+        obstacles = _parse_obstacles(check, given["obstacles"], _dotted(*path, "obstacles"), scene, margin)
+        scene = dataclasses.replace(scene, obstacles=obstacles)
+    if "helper_base" in given:
+        scene = _moved_helper(check, _dotted(*path, "helper_base"), given["helper_base"], scene, preset)
+    return preset, scene
+
+
+def _check_peg_and_box(
+    check: _Checker, path: tuple[str, ...], given: Mapping[str, Any], scene: SceneDescription
+) -> None:
+    """The peg fits the hole, the hole the box, the box stands on the table within the peg arm's
+    reach, and the peg starts above it."""
+    box, peg = scene.box, scene.peg
+    if peg.diameter >= box.hole_diameter:
+        raise _conflict(
+            check, path, given,
+            ("peg_diameter", f"a number < {_fmt(box.hole_diameter)} m (the hole_diameter: the peg fits the hole)"),
+            ("hole_diameter", f"a number > {_fmt(peg.diameter)} m (the peg_diameter: the hole is wider than the peg)"),
+        )
+    if box.hole_diameter > box.max_hole_diameter + 1e-12:
+        raise _conflict(
+            check, path, given,
+            ("hole_diameter", f"a number <= {_fmt(box.max_hole_diameter)} m (the widest hole the box's top holds)"),
+            ("box_size", f"a box at least {_fmt(HoleBox.side_for_hole(box.hole_diameter))} m wide in x and y "
+             f"(for the {_fmt(box.hole_diameter)} m hole)"),
+        )
+    if box.hole_depth >= box.height:
+        raise _conflict(
+            check, path, given,
+            ("hole_depth", f"a number < {_fmt(box.height)} m (the box's height: the hole needs a bottom)"),
+            ("box_size", f"a box higher than the hole_depth ({_fmt(box.hole_depth)} m)"),
+        )
+    if scene.start_tip_height - box.height < START_CLEARANCE - 1e-12:
+        clearance = f"the peg tip starts {_fmt(START_CLEARANCE)} m above the box's top at least"
+        raise _conflict(
+            check, path, given,
+            ("box_size", f"a box at most {_fmt(scene.start_tip_height - START_CLEARANCE)} m high ({clearance})"),
+            ("peg_length", f"a number <= {_fmt(peg.length - START_CLEARANCE + scene.start_tip_height - box.height)} m "
+             f"({clearance})"),
+        )
+    x, y = box.nominal_position
+    low, high = ARM_REACH
+    if not low <= math.hypot(x, y) <= high:
+        where = f"a position {_fmt(low)} to {_fmt(high)} m from the peg arm's base at (0, 0) (it reaches the hole)"
+        raise _conflict(check, path, given, ("box_position", where))
+    table_x, table_y = scene.table_half_size[:2]
+    if abs(x) + box.size[0] / 2 > table_x or abs(y) + box.size[1] / 2 > table_y:
+        where = f"a box that stands on the table (within x +-{_fmt(table_x)} m, y +-{_fmt(table_y)} m)"
+        raise _conflict(check, path, given, ("box_size", where), ("box_position", where))
+    if scene.peg_on_table is not None:
+        px, py = scene.peg_on_table
+        reach = peg.diameter / 2
+        if abs(px - x) < box.size[0] / 2 + reach and abs(py - y) < box.size[1] / 2 + reach:
+            where = f"a box clear of where the dropped peg stands ({_fmt(px)}, {_fmt(py)})"
+            raise _conflict(check, path, given, ("box_size", where), ("box_position", where))
+
+
+def _parse_obstacles(
+    check: _Checker, value: Any, dotted: str, scene: SceneDescription, margin: float
+) -> tuple[Obstacle, ...]:
+    """[[NAME.scene.obstacles]]: free boxes resting on the table or on the hole (replacing the preset's)."""
+    if not isinstance(value, list):
+        raise check.wrong(dotted, "a list of obstacle tables ([[NAME.scene.obstacles]])", value)
+    obstacles: list[Obstacle] = []
+    for index, item in enumerate(value):
+        obstacle = _parse_obstacle(check, item, f"{dotted}[{index}]", scene, margin)
+        if any(other.name == obstacle.name for other in obstacles):
+            raise check.fail(f"{dotted}[{index}].name", f"expected distinct names, got {obstacle.name} again")
+        obstacles.append(obstacle)
+    return tuple(obstacles)
+
+
+def _parse_obstacle(check: _Checker, item: Any, dotted: str, scene: SceneDescription, margin: float) -> Obstacle:
+    if not isinstance(item, dict):
+        raise check.wrong(dotted, "a table of obstacle keys", item)
+    check.check_keys_at(item, _OBSTACLE_KEYS, dotted)
+    name_expected = "a name of letters, digits and _ (not box or peg)"
+    if "name" not in item:
+        raise check.missing(f"{dotted}.name", name_expected)
+    name = item["name"]
+    if not isinstance(name, str) or not _OBSTACLE_NAME.match(name) or name in ("box", "peg"):
+        raise check.wrong(f"{dotted}.name", name_expected, name)
+    for key in ("size", "mass"):
+        if key not in item:
+            raise check.missing(f"{dotted}.{key}", "x, y, z in m" if key == "size" else _OBSTACLE_MASS.expectation())
+    size = _vector(check, item["size"], f"{dotted}.size", 3, _OBSTACLE_SIZE, "x, y, z in m")
+    half = (size[0] / 2, size[1] / 2, size[2] / 2)
+    mass = check.number_value(item["mass"], f"{dotted}.mass", _OBSTACLE_MASS)
+    friction = check.number_value(item.get("friction", 0.3), f"{dotted}.friction", _FRICTION)
+    on = item.get("on", "table")
+    if on not in _OBSTACLE_PLACES:
+        raise check.wrong(f"{dotted}.on", f"one of {_names(_OBSTACLE_PLACES)}", on)
+    key = f"{dotted}.position"
+    box = scene.box
+    if on == "hole":  # an offset from the centre of the hole's opening, resting on the box's top
+        x, y = _vector(check, item.get("position", [0.0, 0.0]), key, 2, _COORDINATE, "x, y in m from the hole")
+        if abs(x) > box.size[0] / 2 or abs(y) > box.size[1] / 2:
+            limit = f"(|x| <= {_fmt(box.size[0] / 2)} m, |y| <= {_fmt(box.size[1] / 2)} m)"
+            raise check.fail(key, f"expected an offset over the box top {limit}, got {_shown(item['position'])}")
+        return Obstacle(name, half, mass, (x, y, half[2]), friction, on_hole=True)
+    if "position" not in item:
+        raise check.missing(key, 'x, y in m on the table (or on = "hole")')
+    x, y = _vector(check, item["position"], key, 2, _COORDINATE, "x, y in m on the table")
+    table_x, table_y = scene.table_half_size[:2]
+    bx, by = box.nominal_position
+    if abs(x) + half[0] > table_x or abs(y) + half[1] > table_y:
+        problem = f"on the table (within x +-{_fmt(table_x)} m, y +-{_fmt(table_y)} m)"
+    elif abs(x - bx) < half[0] + box.size[0] / 2 + margin and abs(y - by) < half[1] + box.size[1] / 2 + margin:
+        problem = f"clear of the box wherever the randomization puts it (up to {_fmt(margin)} m off)"
+    else:
+        return Obstacle(name, half, mass, (x, y, half[2]), friction)
+    raise check.fail(key, f"expected a position with the obstacle {problem}, got {_shown(item['position'])}")
+
+
+def _moved_helper(check: _Checker, dotted: str, value: Any, scene: SceneDescription, preset: str) -> SceneDescription:
+    """helper_base = [x, y]: the free arm stands there (its joints and yaw as the preset's)."""
+    if scene.helper is None:
+        raise check.fail(dotted, f"the scene has no helper arm (preset {preset}); expected a dual-arm preset")
+    x, y = _vector(check, value, dotted, 2, _COORDINATE, "x, y in m")
+    bx, by = scene.box.nominal_position
+    low, high = ARM_REACH
+    table_x, table_y = scene.table_half_size[:2]
+    if not low <= math.hypot(x - bx, y - by) <= high:
+        problem = f"{_fmt(low)} to {_fmt(high)} m from the box (where it reaches the hole)"
+    elif math.hypot(x, y) < ARM_SPACING:
+        problem = f"at least {_fmt(ARM_SPACING)} m from the peg arm's base at (0, 0)"
+    elif abs(x) > table_x or abs(y) > table_y:
+        problem = f"on the table (within x +-{_fmt(table_x)} m, y +-{_fmt(table_y)} m)"
+    else:
+        return dataclasses.replace(scene, helper=scene.helper.moved_to(x, y))
+    raise check.fail(dotted, f"expected a base {problem}, got {_shown(value)}")
+
+
+# ---------------------------------------------------------------------------------------
 # Public API
 
 
@@ -604,16 +886,17 @@ def load_scenarios(
     path: str | Path,
     skill_parameters: Mapping[str, tuple[ParameterSpec, ...]],
     recovery_parameters: Mapping[str, tuple[ParameterSpec, ...]] | None = None,
-    scenes: Iterable[str] = (SINGLE_ARM_SCENE,),
+    scenes: Mapping[str, Callable[[], SceneDescription]] | None = None,
 ) -> dict[str, Scenario]:
     """Read and validate every scenario in `path`, in file order.
 
     `skill_parameters` maps each known skill name to its declared parameters, and
-    `recovery_parameters` each recovery behavior's; `scenes` are the scene names. Raises
-    `ScenarioError` (one line) for the first problem found.
+    `recovery_parameters` each recovery behavior's; `scenes` maps each preset scene's name to
+    the function that builds it (default: the single-arm scene only). Raises `ScenarioError`
+    (one line) for the first problem found.
     """
     recovery_parameters = recovery_parameters or {}
-    scenes = tuple(scenes)
+    scenes = scenes or {SINGLE_ARM_SCENE: single_arm_scene}
     source = str(path)
     check = _Checker(source)
     try:

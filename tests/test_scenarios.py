@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from backends.scene import SCENES
 from btmg_cli.scenarios import (
     ObjectiveWeights,
     Randomization,
@@ -136,7 +137,7 @@ tree_rate = 25.0
 description = "second"
 skill = "peg_insertion"
 episode_duration = 600
-insertion_depth = 0.09
+insertion_depth = 0.045
 min_inserts_for_success = 1
 evaluations = 1
 """
@@ -160,7 +161,7 @@ evaluations = 1
     other = scenarios["other"]
     assert other.episode_duration == 600.0
     assert type(other.episode_duration) is float
-    assert other.insertion_depth == 0.09
+    assert other.insertion_depth == 0.045
 
 
 def test_default_timing_ratios() -> None:
@@ -633,11 +634,11 @@ def test_learning_defaults_and_validation(tmp_path, monkeypatch):
 
 PUSH = ParameterSpec("push_force", "N", 0.0, 40.0, 25.0, "push")
 RECOVERY_REGISTRY = {"push": (PUSH,), "pick-place": ()}
-SCENE_NAMES = ("single-arm", "heavy-obstacle")
+PRESETS = {name: SCENES[name] for name in ("single-arm", "heavy-obstacle")}
 
 
 def load_with_recoveries(tmp_path: Path, text: str) -> dict[str, Scenario]:
-    return load_scenarios(write(tmp_path, text), REGISTRY, RECOVERY_REGISTRY, SCENE_NAMES)
+    return load_scenarios(write(tmp_path, text), REGISTRY, RECOVERY_REGISTRY, PRESETS)
 
 
 def recovery_error(tmp_path: Path, text: str) -> str:
