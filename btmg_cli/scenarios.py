@@ -939,6 +939,8 @@ def _inherited(check: _Checker, document: Mapping[str, Any], name: str) -> dict[
 
     The chain is followed to its root (a scenario that extends nothing), so a scenario states
     only what differs from the one it extends; the merged table is validated as if written out.
+    A `[NAME.scene]` table changes the scene it inherits, even one named by a string; a string
+    `scene` picks that preset afresh.
     """
     chain = [name]
     while "extends" in document[chain[-1]]:
@@ -954,7 +956,10 @@ def _inherited(check: _Checker, document: Mapping[str, Any], name: str) -> dict[
         chain.append(parent)
     merged: dict[str, Any] = {}
     for ancestor in reversed(chain):
-        merged = _merge(merged, {k: v for k, v in document[ancestor].items() if k != "extends"})
+        own = {k: v for k, v in document[ancestor].items() if k != "extends"}
+        if isinstance(merged.get("scene"), str) and isinstance(own.get("scene"), dict):
+            merged["scene"] = {"preset": merged["scene"]}  # a scene table changes the preset it inherits
+        merged = _merge(merged, own)
     return merged
 
 

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+import pickle
 import textwrap
 from pathlib import Path
 
 import pytest
 
-from backends.scene import SCENES
+from backends.scene import SCENES, Obstacle
 from btmg_cli.scenarios import (
     ObjectiveWeights,
     Randomization,
@@ -756,3 +757,269 @@ episode_duration = 9.0
 def test_a_bad_extends_is_one_line_naming_the_key(tmp_path: Path, extra: str, expected: str) -> None:
     message = error_of(tmp_path, MINIMAL + "\n" + extra)
     assert f"{FILE}: {expected}" in message and "\n" not in message
+
+
+# --------------------------------------------------------------------------- [NAME.scene]
+
+
+def load_scene(tmp_path: Path, text: str) -> dict[str, Scenario]:
+    return load_scenarios(write(tmp_path, text), REGISTRY, RECOVERY_REGISTRY, SCENES)
+
+
+def test_a_scene_table_changes_the_preset_it_names(tmp_path: Path) -> None:
+    text = MINIMAL + textwrap.dedent(
+        """
+        [baseline.scene]
+        preset = "single-arm"
+        peg_diameter = 0.0485
+        peg_length = 0.06
+        peg_mass = 0.2
+        peg_friction = 0.4
+        hole_diameter = 0.051
+        hole_depth = 0.08
+        box_size = [0.16, 0.14, 0.09]
+        box_position = [0.5, 0.05]
+        box_friction = 0.5
+        table_friction = 0.6
+
+        [[baseline.scene.obstacles]]
+        name = "block"
+        size = [0.07, 0.07, 0.04]
+        mass = 0.3
+        on = "hole"
+
+        [[baseline.scene.obstacles]]
+        name = "crate"
+        size = [0.05, 0.06, 0.05]
+        mass = 1
+        position = [0.3, 0.4]
+        friction = 0.5
+        """
+    )
+    scenario = load_scene(tmp_path, text)["baseline"]
+    scene = scenario.scene_description
+    assert scenario.scene == "single-arm" and scene.gripper is None
+    assert (scene.peg.diameter, scene.peg.length, scene.peg.mass, scene.peg.friction) == (0.0485, 0.06, 0.2, 0.4)
+    assert scene.peg.flange_offset == SCENES["single-arm"]().peg.flange_offset  # what is not given stays
+    box = scene.box
+    assert (box.hole_diameter, box.hole_depth) == (0.051, 0.08)
+    assert (box.size, box.nominal_position) == ((0.16, 0.14, 0.09), (0.5, 0.05))
+    assert (box.friction, scene.table_friction) == (0.5, 0.6)
+    block, crate = scene.obstacles
+    assert block == Obstacle("block", (0.035, 0.035, 0.02), 0.3, (0.0, 0.0, 0.02), on_hole=True)  # resting on the hole
+    assert crate == Obstacle("crate", (0.025, 0.03, 0.025), 1.0, (0.3, 0.4, 0.025), 0.5)  # resting on the table
+    assert pickle.loads(pickle.dumps(scenario)) == scenario  # how it reaches a spawned worker
+
+
+def test_a_string_scene_is_the_preset_itself_and_a_table_may_move_the_free_arm(tmp_path: Path) -> None:
+    text = MINIMAL + 'scene = "heavy-obstacle"\nrecoveries = ["push"]\n'
+    assert load_scene(tmp_path, text)["baseline"].scene_description == SCENES["heavy-obstacle"]()
+    moved = MINIMAL + '[baseline.scene]\npreset = "dual-arm"\nhelper_base = [1.05, 0.1]\n'
+    scene = load_scene(tmp_path, moved)["baseline"].scene_description
+    preset = SCENES["dual-arm"]().helper
+    assert scene.helper.base_position == (1.05, 0.1, 0.0)
+    idle_x, idle_y, idle_z = preset.idle_position
+    assert scene.helper.idle_position == pytest.approx((idle_x - 0.05, idle_y + 0.1, idle_z))  # it moves with the base
+    assert scene.helper.start_configuration == preset.start_configuration
+    cleared = load_scene(tmp_path, MINIMAL + '[baseline.scene]\npreset = "light-obstacle"\nobstacles = []\n')
+    assert cleared["baseline"].scene_description.obstacles == ()
+
+
+def test_an_extending_scene_table_changes_only_what_it_states(tmp_path: Path) -> None:
+    text = MINIMAL + 'scene = "heavy-obstacle"\nrecoveries = ["push"]\n'
+    text += '[tight]\nextends = "baseline"\n[tight.scene]\npeg_diameter = 0.0485\n'
+    text += '[tighter]\nextends = "tight"\n[tighter.scene]\nhole_diameter = 0.049\n'
+    scenarios = load_scene(tmp_path, text)
+    heavy = SCENES["heavy-obstacle"]()
+    for name, hole in (("tight", 0.050), ("tighter", 0.049)):
+        scene = scenarios[name].scene_description
+        assert scenarios[name].scene == "heavy-obstacle" and scenarios[name].recoveries == ("push",)
+        assert (scene.peg.diameter, scene.box.hole_diameter) == (0.0485, hole)
+        assert (scene.obstacles, scene.helper, scene.peg.length) == (heavy.obstacles, heavy.helper, heavy.peg.length)
+
+
+OBSTACLE = '[[baseline.scene.obstacles]]\nname = "a"\nsize = [0.05, 0.05, 0.05]\nmass = 1.0\n'
+
+
+@pytest.mark.parametrize(
+    ("lines", "message"),
+    [
+        (
+            "[baseline.scene]\npeg_radius = 0.02",
+            "baseline.scene.peg_radius: unknown key; expected one of preset, peg_diameter, peg_length",
+        ),
+        (
+            '[baseline.scene]\npreset = "moon"',
+            'baseline.scene.preset: expected one of single-arm, dual-arm, light-obstacle',
+        ),
+        (
+            "scene = 3",
+            "baseline.scene: expected a preset name (one of single-arm, dual-arm, light-obstacle, "
+            "heavy-obstacle, dropped-peg) or a table, got 3",
+        ),
+        (
+            "[baseline.scene]\npeg_diameter = 0.2",
+            "baseline.scene.peg_diameter: expected a number in [0.005, 0.09] m, got 0.2",
+        ),
+        (
+            "[baseline.scene]\npeg_diameter = true",
+            "baseline.scene.peg_diameter: expected a number in [0.005, 0.09] m, got the boolean true",
+        ),
+        ("[baseline.scene]\npeg_mass = 0", "baseline.scene.peg_mass: expected a number in (0, 2] kg, got 0"),
+        ("[baseline.scene]\nbox_friction = 0", "baseline.scene.box_friction: expected a number in (0, 2], got 0"),
+        ("[baseline.scene]\ntable_friction = -1", "baseline.scene.table_friction: expected a number in (0, 2], got -1"),
+        # the peg fits the hole: the error is on the key the table states
+        (
+            "[baseline.scene]\npeg_diameter = 0.05",
+            "baseline.scene.peg_diameter: expected a number < 0.05 m (the hole_diameter: the peg fits "
+            "the hole), got 0.05",
+        ),
+        (
+            "[baseline.scene]\nhole_diameter = 0.046",
+            "baseline.scene.hole_diameter: expected a number > 0.047 m (the peg_diameter: the hole is "
+            "wider than the peg), got 0.046",
+        ),
+        # the hole fits the box
+        (
+            "[baseline.scene]\nhole_diameter = 0.08",
+            "baseline.scene.hole_diameter: expected a number <= 0.0746518 m (the widest hole the box's "
+            "top holds), got 0.08",
+        ),
+        (
+            "[baseline.scene]\nbox_size = [0.08, 0.15, 0.1]",
+            "baseline.scene.box_size: expected a box at least 0.115137 m wide in x and y (for the 0.05 "
+            "m hole), got [0.08, 0.15, 0.1]",
+        ),
+        (
+            "[baseline.scene]\nhole_depth = 0.1",
+            "baseline.scene.hole_depth: expected a number < 0.1 m (the box's height: the hole needs a bottom), got 0.1",
+        ),
+        (
+            "[baseline.scene]\nbox_size = [0.15, 0.15, 0.05]",
+            "baseline.scene.box_size: expected a box higher than the hole_depth (0.094 m), got [0.15, 0.15, 0.05]",
+        ),
+        (
+            "[baseline.scene]\nbox_size = [0.15, 0.15]",
+            "baseline.scene.box_size: expected a list of 3 numbers (x, y, z in m), got a list of 2 items",
+        ),
+        (
+            "[baseline.scene]\nbox_size = [0.15, 0.15, 1.0]",
+            "baseline.scene.box_size[2]: expected a number in [0.03, 0.4] m, got 1.0",
+        ),
+        # the peg starts above the box, the box stands on the table within the arm's reach
+        (
+            "[baseline.scene]\nbox_size = [0.15, 0.15, 0.4]",
+            "baseline.scene.box_size: expected a box at most 0.35 m high (the peg tip starts 0.05 m "
+            "above the box's top at least), got [0.15, 0.15, 0.4]",
+        ),
+        (
+            "[baseline.scene]\nbox_size = [0.15, 0.15, 0.3]\npeg_length = 0.2",
+            "baseline.scene.peg_length: expected a number <= 0.099 m (the peg tip starts 0.05 m above "
+            "the box's top at least), got 0.2",
+        ),
+        (
+            "[baseline.scene]\nbox_position = [0.2, 0.0]",
+            "baseline.scene.box_position: expected a position 0.4 to 0.7 m from the peg arm's base at "
+            "(0, 0) (it reaches the hole), got [0.2, 0]",
+        ),
+        (
+            "[baseline.scene]\nbox_size = [0.4, 0.4, 0.1]\nbox_position = [0.7, 0.0]",
+            "baseline.scene.box_position: expected a box that stands on the table (within x +-0.8 m, y "
+            "+-0.8 m), got [0.7, 0]",
+        ),
+        (
+            '[baseline.scene]\npreset = "dropped-peg"\nbox_size = [0.36, 0.3, 0.1]\nbox_position = [0.6, -0.3]',
+            "baseline.scene.box_position: expected a box clear of where the dropped peg stands (0.78, "
+            "-0.35), got [0.6, -0.3]",
+        ),
+        # the success depth is one the scene's peg reaches
+        (
+            "[baseline.scene]\nhole_depth = 0.015",
+            "baseline.insertion_depth: expected a number <= 0.015 m (as deep as the scene's peg goes "
+            "into its hole), got 0.02",
+        ),
+        (
+            "[baseline.scene]\npeg_length = 0.019",
+            "baseline.scene.peg_length: expected a number in [0.02, 0.25] m, got 0.019",
+        ),
+        # obstacles
+        (
+            "[baseline.scene]\nobstacles = 3",
+            "baseline.scene.obstacles: expected a list of obstacle tables ([[NAME.scene.obstacles]]), got 3",
+        ),
+        (
+            OBSTACLE + 'on = "hole"\ncolour = "red"',
+            "baseline.scene.obstacles[0].colour: unknown key; expected one of name, size, mass, on, position, friction",
+        ),
+        (
+            '[[baseline.scene.obstacles]]\nname = "a"\nsize = [0.05, 0.05, 0.05]\non = "hole"',
+            "baseline.scene.obstacles[0].mass: missing required key; expected a number in (0, 20] kg",
+        ),
+        (
+            OBSTACLE.replace('"a"', '"box"') + 'on = "hole"',
+            'baseline.scene.obstacles[0].name: expected a name of letters, digits and _ (not box or '
+            'peg), got the string "box"',
+        ),
+        (
+            OBSTACLE + 'on = "hole"\n' + OBSTACLE + 'on = "hole"',
+            "baseline.scene.obstacles[1].name: expected distinct names, got a again",
+        ),
+        (
+            OBSTACLE.replace("1.0", "0") + 'on = "hole"',
+            "baseline.scene.obstacles[0].mass: expected a number in (0, 20] kg, got 0",
+        ),
+        (
+            OBSTACLE.replace("0.05]", "0.5]") + 'on = "hole"',
+            "baseline.scene.obstacles[0].size[2]: expected a number in [0.01, 0.3] m, got 0.5",
+        ),
+        (
+            OBSTACLE + 'on = "shelf"',
+            'baseline.scene.obstacles[0].on: expected one of table, hole, got the string "shelf"',
+        ),
+        (
+            OBSTACLE,
+            'baseline.scene.obstacles[0].position: missing required key; expected x, y in m on the '
+            'table (or on = "hole")',
+        ),
+        (
+            OBSTACLE + "position = [0.6, 0.1]",
+            "baseline.scene.obstacles[0].position: expected a position with the obstacle clear of the "
+            "box wherever the randomization puts it (up to 0.024 m off), got [0.6, 0.1]",
+        ),
+        (
+            OBSTACLE + "position = [0.3, 0.79]",
+            "baseline.scene.obstacles[0].position: expected a position with the obstacle on the table "
+            "(within x +-0.8 m, y +-0.8 m), got [0.3, 0.79]",
+        ),
+        (
+            OBSTACLE + 'on = "hole"\nposition = [0.1, 0.0]',
+            "baseline.scene.obstacles[0].position: expected an offset over the box top (|x| <= 0.075 "
+            "m, |y| <= 0.075 m), got [0.1, 0]",
+        ),
+        # the free arm
+        (
+            "[baseline.scene]\nhelper_base = [1.1, 0.0]",
+            "baseline.scene.helper_base: the scene has no helper arm (preset single-arm); expected a dual-arm preset",
+        ),
+        (
+            '[baseline.scene]\npreset = "dual-arm"\nhelper_base = [1.5, 0.0]',
+            "baseline.scene.helper_base: expected a base 0.4 to 0.7 m from the box (where it reaches "
+            "the hole), got [1.5, 0]",
+        ),
+        (
+            '[baseline.scene]\npreset = "dual-arm"\nhelper_base = [0.5, -0.6]',
+            "baseline.scene.helper_base: expected a base at least 0.8 m from the peg arm's base at (0, "
+            "0), got [0.5, -0.6]",
+        ),
+        (
+            'recoveries = ["push"]\n[baseline.scene]\nhole_diameter = 0.06',
+            "baseline.recoveries: recoveries need the free arm of a dual-arm scene; scene is single-arm",
+        ),
+    ],
+)
+def test_bad_scene_values_name_the_key_in_one_line(tmp_path: Path, lines: str, message: str) -> None:
+    with pytest.raises(ScenarioError) as info:
+        load_scene(tmp_path, MINIMAL + lines + "\n")
+    error = str(info.value)
+    assert error.startswith(f"{FILE}: ") and message in error, error
+    assert "\n" not in error
