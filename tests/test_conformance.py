@@ -266,3 +266,48 @@ def test_a_baseline_episode_with_default_parameters_inserts(robot, baseline):
     result = EpisodeRunner(baseline, robot.name).run(seed=2)
     assert result.success, result.failure_reason
     assert result.insertion_depth >= baseline.insertion_depth
+
+
+# --------------------------------------------------------------------------- a scene from the scenario file
+
+TIGHT_SCENARIO = """
+[tight]
+extends = "baseline"
+description = "The baseline with a 48.5 mm peg: 1.5 mm diametral clearance in the 50 mm hole."
+episode_duration = 6.0
+
+[tight.scene]
+peg_diameter = 0.0485
+"""
+
+
+def test_a_scene_table_that_extends_baseline_builds_its_peg_and_runs_an_episode(robot, tmp_path):
+    """The peg's side-to-side play in the hole, pushed against the wall each way, is the scene's
+    1.5 mm clearance: the engine built the scenario file's peg, not the preset's 47 mm one."""
+    from btmg_cli.catalog import load_catalogued_scenarios
+    from btmg_cli.episode import EpisodeRunner
+    from skills.motion_nodes import peg_tip
+    from tests.conftest import SCENARIOS_FILE
+
+    path = tmp_path / "scenarios.toml"
+    path.write_text(SCENARIOS_FILE.read_text() + TIGHT_SCENARIO)
+    scenario = load_catalogued_scenarios(path)["tight"]
+    clearance = scenario.scene_description.box.hole_diameter - scenario.scene_description.peg.diameter
+    assert clearance == pytest.approx(0.0015)
+    runner = EpisodeRunner(scenario, robot.name)
+    assert runner.robot.scene.peg.diameter == 0.0485
+    result = runner.run(seed=0)  # the default parameters insert this one on every engine (checked)
+    assert result.success, result.failure_reason
+    assert result.max_insertion_depth >= scenario.insertion_depth
+    # inserted: soft sideways, 10 N towards +x then -x (the ring's flat faces), pressed down by 5 N
+    controller, built, timing = runner.controller, runner.robot, scenario.timing
+    controller.stop_spiral()
+    controller.set_stiffness(np.array([0.0, 0.0, 0.0, 50.0, 50.0, 50.0]))
+    offsets = []
+    for push in (10.0, -10.0):
+        controller.set_wrench(np.array([push, 0.0, -5.0, 0.0, 0.0, 0.0]))
+        for _ in range(round(2.5 * timing.controller_rate)):
+            controller.step()
+            built.advance(runner.torques, timing.physics_steps_per_control)
+        offsets.append(peg_tip(built)[0] - built.object_pose("box").position[0])
+    assert offsets[0] - offsets[1] == pytest.approx(clearance, abs=0.0003)  # 47 mm peg: 2.7 to 3.0 mm
