@@ -84,10 +84,10 @@ class HoleBox:
         wall_z = floor + wall_h
         parts = [BoxPrimitive((0.0, 0.0, floor / 2), (sx, sy, floor / 2))]
         # outer frame: two slabs along x, two along y, around a square opening
-        slab_y = (sy - opening) / 2
+        slab_x, slab_y = (sx - opening) / 2, (sy - opening) / 2
         for sign in (-1.0, 1.0):
             parts.append(BoxPrimitive((0.0, sign * (opening + slab_y), wall_z), (sx, slab_y, wall_h)))
-            parts.append(BoxPrimitive((sign * (opening + slab_y), 0.0, wall_z), (slab_y, opening, wall_h)))
+            parts.append(BoxPrimitive((sign * (opening + slab_x), 0.0, wall_z), (slab_x, opening, wall_h)))
         # ring: each segment tangent to the hole, wide enough to close the gaps at r_out
         half_width = r_out * math.tan(math.pi / self.ring_segments)
         half_depth = (r_out - r_in) / 2

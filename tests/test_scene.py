@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from backends.scene import EpisodeSetup, HoleBox, SceneDescription
+from backends.scene import START_LINK_HEIGHT, EpisodeSetup, HoleBox, SceneDescription
 
 
 @pytest.fixture(scope="module")
@@ -25,6 +25,8 @@ def test_start_configurations_hold_the_peg_above_the_box_pointing_down(robot, in
     assert above_top == pytest.approx(0.30, abs=0.01)
     assert off_axis <= 0.09
     assert robot.state.tcp_rotation[:, 2] @ np.array([0.0, 0.0, -1.0]) > 0.999  # peg axis down
+    assert tip[2] == pytest.approx(scene.start_tip_height, abs=1e-4)  # the last link START_LINK_HEIGHT up
+    assert scene.start_tip_height == START_LINK_HEIGHT - scene.peg.tip_offset
 
 
 def test_hole_is_a_polygon_whose_inscribed_diameter_is_the_hole():
@@ -36,6 +38,21 @@ def test_hole_is_a_polygon_whose_inscribed_diameter_is_the_hole():
         assert radial - part.half_size[0] == pytest.approx(box.hole_diameter / 2)
     # 3 mm diametral clearance for the 47 mm peg
     assert box.hole_diameter - SceneDescription().peg.diameter == pytest.approx(0.003)
+
+
+@pytest.mark.parametrize("hole_diameter", [0.02, 0.05, 0.07])
+def test_the_widest_hole_a_box_holds_keeps_its_ring_inside_the_box(hole_diameter):
+    side = HoleBox.side_for_hole(hole_diameter)
+    box = HoleBox(size=(side, side + 0.05, 0.1), hole_diameter=hole_diameter)
+    assert box.max_hole_diameter == pytest.approx(hole_diameter)  # the one is the other's inverse
+    for part in box.primitives():
+        corners = [
+            (part.center[0] + sx * part.half_size[0] * np.cos(part.yaw) - sy * part.half_size[1] * np.sin(part.yaw),
+             part.center[1] + sx * part.half_size[0] * np.sin(part.yaw) + sy * part.half_size[1] * np.cos(part.yaw))
+            for sx in (-1, 1) for sy in (-1, 1)
+        ]  # fmt: skip
+        for x, y in corners:
+            assert abs(x) <= box.size[0] / 2 + 1e-9 and abs(y) <= box.size[1] / 2 + 1e-9
 
 
 def test_box_moves_with_the_episode_offset(robot):
