@@ -80,3 +80,26 @@ def test_obstacle_slots_become_free_bodies_that_rest_on_the_table():
     # the arm's state is still the arm's, with the obstacle's free joint in the model
     assert robot.state.jacobian.shape == (6, 7)
     np.testing.assert_allclose(robot.state.q, start_q, atol=1e-3)
+
+
+def test_a_scenario_file_scene_reaches_spawned_workers(tmp_path):
+    """Executors send the scenario to spawned processes: its scene (here a moved box) goes with it."""
+    import dataclasses
+
+    from btmg_cli.catalog import load_catalogued_scenarios
+    from btmg_cli.executors import EpisodeJob, make_executor
+    from tests.conftest import SCENARIOS_FILE
+
+    path = tmp_path / "scenarios.toml"
+    moved = '[moved]\nextends = "baseline"\ndescription = "d"\nepisode_duration = 0.5\n'
+    path.write_text(SCENARIOS_FILE.read_text() + moved + "[moved.scene]\nbox_position = [0.5, 0.05]\n")
+    scenarios = load_catalogued_scenarios(path)
+    jobs = [EpisodeJob(dict(scenarios["moved"].parameters), seed) for seed in (0, 1)]
+    results = {}
+    for name, workers in (("moved", 1), ("moved", 2), ("baseline", 1)):
+        executor = make_executor(dataclasses.replace(scenarios[name], episode_duration=0.5), "mujoco", workers)
+        results[name, workers] = list(executor.map(jobs))
+        executor.close()
+    assert results["moved", 2] == results["moved", 1]
+    distances = {key: [r["final_goal_distance"] for r in runs] for key, runs in results.items()}
+    assert distances["moved", 1] != distances["baseline", 1]  # the goal moved with the box
