@@ -37,7 +37,6 @@ ENGINE_MODULES = ("mujoco", "dartpy", "pybullet")
 
 BUILD_EVERY_SCENARIO = f"""
 import json, sys
-from backends.scene import SCENES
 from btmg_cli.catalog import load_catalogued_scenarios
 from btmg_cli.episode import scenario_tree
 from skills.behavior_tree import problems, walk
@@ -53,7 +52,7 @@ for name, scenario in load_catalogued_scenarios({str(SCENARIOS_FILE)!r}).items()
             "printed": all(node.name in text for node in walk(root)),
             "lines": len(text.splitlines()),
             "nodes": sum(1 for _ in walk(root)),
-            "problems": problems(root, provided_by(SCENES[scenario.scene](), targets)),
+            "problems": problems(root, provided_by(scenario.scene_description, targets)),
         }}
 adapters = [m for m in sys.modules if m.startswith("backends.") and m.endswith("_backend")]
 loaded = sorted([m for m in sys.modules if m in {ENGINE_MODULES!r}] + adapters)
