@@ -94,8 +94,8 @@ def learn_command(
         bool | None,
         typer.Option(
             "--start-from-hand-set/--no-start-from-hand-set",
-            help="The first point of the initial design is the scenario's hand-set parameters (a reference the"
-            " best is never chosen from), or all are random [default: start-from-hand-set].",
+            help="The first point of the initial design is the scenario's hand-set parameters (they race for the"
+            " best too: learning must beat them), or all are random [default: start-from-hand-set].",
             show_default=False,
         ),
     ] = None,
@@ -316,6 +316,12 @@ def against_hand_set(pareto: dict[str, Any], o: Objectives) -> str:
     hand_set = pareto["hand_set"]["held_out"]
     if best is None or hand_set is None:
         return "no held-out episodes (--held-out 0): the best was not compared with the hand-set parameters"
+    if pareto["policies"][pareto["best"]]["proposed_by"] == "hand-set":
+        return (
+            f"the race kept the hand-set parameters: no learned policy did better on the held-out episodes"
+            f" ({o.success_verb} {format_rate(best['successes'], best['evaluations'])},"
+            f" {o.measured_label} {best[o.measured]:.1f})"
+        )
     return (
         f"on the same {best['evaluations']} held-out episodes: best #{pareto['best']} {o.success_verb}"
         f" {format_rate(best['successes'], best['evaluations'])}, {o.measured_label} {best[o.measured]:.1f};"

@@ -55,10 +55,10 @@ SEED_EPISODE, SEED_PROPOSAL, SEED_HELD_OUT, SEED_FRESH = 0, 1, 2, 3
 # is never a learning seed, whatever the budgets
 SEED_KIND_SHIFT = 30
 BEST_RULE = (
-    "raced on held-out episodes among the successful policies, dropping the unreliable and those another"
-    " beat on cost with at least as many successes on the same episodes (paired t-test, 95%): highest 95%"
-    " Wilson lower bound of the held-out success rate, counted only up to the success target, then the"
-    " lowest held-out cost"
+    "raced on held-out episodes among the successful policies (the hand-set parameters among them),"
+    " dropping the unreliable and those another beat on cost with at least as many successes on the same"
+    " episodes (paired t-test, 95%): highest 95% Wilson lower bound of the held-out success rate, counted"
+    " only up to the success target, then the lowest held-out cost"
 )
 BEST_RULE_WITHOUT_HELD_OUT = (
     "no held-out episodes (--held-out 0): highest 95% Wilson lower bound of the learning success rate,"
@@ -544,8 +544,13 @@ class Learner:
         return keys
 
     def learned_successful_policies(self) -> list[dict[str, Any]]:
-        """What the race and the best are chosen from: the hand-set start is the reference, not a candidate."""
+        """The successful policies the learner proposed (the hand-set start is raced on its own key)."""
         return [r for r in self.successful_policies() if r["proposed_by"] != HAND_SET_SOURCE]
+
+    def hand_set_record(self) -> dict[str, Any] | None:
+        """The first successful evaluation of the hand-set parameters, if any: it stands for them in
+        pareto.json when they win the race."""
+        return next((r for r in self.successful_policies() if r["proposed_by"] == HAND_SET_SOURCE), None)
 
     def entrants(self) -> list[dict[str, Any]]:
         """Per repetition, the successful policies with the most learning successes (then least cost),
@@ -565,8 +570,12 @@ class Learner:
     def race_successful_policies(self) -> tuple[RaceResult | None, list[dict[str, Any]]]:
         """The held-out race, and the hand-set parameters on the winner's held-out episodes.
 
-        The hand-set policy is a reference, not an entrant: whether learning beat it is what a
-        user asks first, answered on the same episodes. Episodes already in heldout.jsonl are reused.
+        The hand-set parameters race too when they passed the learning rule: learning must beat
+        them on held-out episodes to replace them, so a run never hands back a policy the user's
+        own parameters beat (on the baseline, bo sometimes settles on fast, hard-pressing policies
+        whose force is twice the hand-set one's). They run on the winner's held-out episodes
+        either way, for the comparison a user asks for first. Episodes already in heldout.jsonl
+        are reused.
         """
         if self.config.held_out == 0:
             return None, []
@@ -594,6 +603,7 @@ class Learner:
             return {key: cache[key][first : first + count] for key, first, count in requests}
 
         contenders = [key for key in entrants if key != HAND_SET]
+        contenders += [HAND_SET] if self.hand_set_record() is not None else []
         result = race(contenders, budget, evaluate, self.objectives.objective, self.config.success_target)
         if result.winner is None:
             return result, []
@@ -617,6 +627,9 @@ class Learner:
         reference, o = self.reference, self.objectives
         front = self.front_keys()
         runners = {} if selection is None else {runner.key: runner for runner in selection.runners}
+        hand_set_record = self.hand_set_record()
+        if HAND_SET in runners and hand_set_record is not None:  # the hand-set parameters raced as this record
+            runners[(hand_set_record["repetition"], hand_set_record["iteration"])] = runners.pop(HAND_SET)
         policies = []
         for r in self.successful_policies():
             key = (r["repetition"], r["iteration"])
@@ -648,6 +661,8 @@ class Learner:
             )
         policies.sort(key=lambda p: (p[o.cost], -p[o.reward], p["repetition"], p["iteration"]))
         best_key = self.best_without_held_out() if selection is None else selection.winner
+        if best_key == HAND_SET and hand_set_record is not None:
+            best_key = (hand_set_record["repetition"], hand_set_record["iteration"])
         best = next(
             (i for i, p in enumerate(policies) if (p["repetition"], p["iteration"]) == best_key), None
         )

@@ -271,14 +271,17 @@ def test_a_learning_run_writes_its_files(reference_run):
         hypervolume([p["insertion_reward"] for p in front], [p["force_cost"] for p in front], reference)
     )
     best = pareto["policies"][pareto["best"]]
-    assert best["proposed_by"] != "hand-set"  # the reference is never the pick
+    # the hand-set parameters raced too: learning has to beat them on held-out episodes
+    hand_set_policy = next(p for p in pareto["policies"] if p["proposed_by"] == "hand-set")
+    assert hand_set_policy["held_out"] is not None
     assert best["held_out"]["evaluations"] == 4 and pareto["best_selection"]["held_out_budget"] == 4
     # the hand-set parameters ran on the best's held-out episodes, for the comparison a user asks for
     def seeds_of(key):
         lines = [line for line in held_out if (line["repetition"], line["iteration"]) == key]
         return [e["seed"] for line in lines for e in line["episodes"]]
 
-    assert seeds_of((-1, -1)) == seeds_of((best["repetition"], best["iteration"]))
+    best_key = (-1, -1) if best["proposed_by"] == "hand-set" else (best["repetition"], best["iteration"])
+    assert seeds_of((-1, -1))[:4] == seeds_of(best_key)
     assert pareto["hand_set"]["held_out"]["evaluations"] == 4
     summary = json.loads((out / "summary.json").read_text())
     assert summary["versions"]["scikit-optimize"] == "0.10.2"
