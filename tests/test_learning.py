@@ -274,15 +274,17 @@ def test_a_learning_run_writes_its_files(reference_run):
     # the hand-set parameters raced too: learning has to beat them on held-out episodes
     hand_set_policy = next(p for p in pareto["policies"] if p["proposed_by"] == "hand-set")
     assert hand_set_policy["held_out"] is not None
-    assert best["held_out"]["evaluations"] == 4 and pareto["best_selection"]["held_out_budget"] == 4
+    raced = [p["held_out"]["evaluations"] for p in pareto["policies"] if p["held_out"] is not None]
+    assert sum(raced) == pareto["best_selection"]["held_out_budget"] == 4 and best["held_out"] is not None
     # the hand-set parameters ran on the best's held-out episodes, for the comparison a user asks for
     def seeds_of(key):
         lines = [line for line in held_out if (line["repetition"], line["iteration"]) == key]
         return [e["seed"] for line in lines for e in line["episodes"]]
 
     best_key = (-1, -1) if best["proposed_by"] == "hand-set" else (best["repetition"], best["iteration"])
-    assert seeds_of((-1, -1))[:4] == seeds_of(best_key)
-    assert pareto["hand_set"]["held_out"]["evaluations"] == 4
+    count = best["held_out"]["evaluations"]
+    assert seeds_of((-1, -1))[:count] == seeds_of(best_key)
+    assert pareto["hand_set"]["held_out"]["evaluations"] == count
     summary = json.loads((out / "summary.json").read_text())
     assert summary["versions"]["scikit-optimize"] == "0.10.2"
     assert summary["timings"]["mean_optimizer_seconds_per_iteration"] > 0
