@@ -28,7 +28,7 @@ import numpy as np
 
 from backends.robot_interface import RobotBackend
 from recovery.behavior import FINGERTIP_CLEARANCE, FREE_ARM, PEG_ARM, PEG_IN_HAND, RecoveryBehavior, has_gripper
-from recovery.pick_place import APPROACH_HEIGHT, TOLERANCE
+from recovery.pick_place import APPROACH_HEIGHT, TOLERANCE, pick_and_carry
 from skills.behavior_tree import Inverter, Node, Sequence
 from skills.motion_nodes import (
     GoToLinear,
@@ -92,19 +92,11 @@ TARGETS: tuple[NamedTarget, ...] = (
 def actions(parameters: Mapping[str, float]) -> list[Node]:
     up = (0.0, 0.0, APPROACH_HEIGHT)
     lift = (0.0, 0.0, LIFT)
-    free = {"arm": FREE_ARM, "tolerance": TOLERANCE}
     peg_arm = {"arm": PEG_ARM, "tolerance": TOLERANCE}
+    names = ("OpenFreeHand", "AbovePeg", "ToPeg", "PickPeg", "LiftPeg", "AboveExchange", "SetPegDown", "ReleasePeg",
+             "FreeHandUp", "FreeHandToIdle")  # fmt: skip
     return [
-        GripperOpen("OpenFreeHand", arm=FREE_ARM),
-        GoToLinear("AbovePeg", target="peg top grasp", offset=up, **free),
-        GoToLinear("ToPeg", arm=FREE_ARM, target="peg top grasp", tolerance=GRASP_TOLERANCE),
-        GripperClose("PickPeg", arm=FREE_ARM),
-        GoToLinear("LiftPeg", target="tcp", offset=lift, **free),
-        GoToLinear("AboveExchange", target="exchange spot", offset=lift, **free),
-        GoToLinear("SetPegDown", target="exchange spot", **free),
-        GripperOpen("ReleasePeg", arm=FREE_ARM),
-        GoToLinear("FreeHandUp", target="tcp", offset=up, **free),
-        GoToLinear("FreeHandToIdle", target="idle pose", **free),
+        *pick_and_carry(names, FREE_ARM, ("peg top grasp", GRASP_TOLERANCE, {}), "exchange spot", up, lift),
         GripperOpen("OpenPegHand", arm=PEG_ARM),
         GoToLinear("PegArmAbovePeg", target="peg grasp", offset=up, **peg_arm),
         GoToLinear("PegArmToPeg", arm=PEG_ARM, target="peg grasp", tolerance=GRASP_TOLERANCE),

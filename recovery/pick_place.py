@@ -72,19 +72,40 @@ TARGETS: tuple[NamedTarget, ...] = (
 def actions(parameters: Mapping[str, float]) -> list[Node]:
     up = (0.0, 0.0, APPROACH_HEIGHT)
     lift = (0.0, 0.0, parameters["lift_height"])
-    hand = {"arm": FREE_ARM, "tolerance": TOLERANCE}
+    names = ("OpenHand", "AboveObstacle", "ToGrasp", "Grasp", "Lift", "AbovePlace", "Lower", "Release", "Retreat",
+             "ToIdle")  # fmt: skip
     return [
         GoToLinear("PegArmMakesRoom", arm=PEG_ARM, target="tcp", offset=MAKE_ROOM_OFFSET, tolerance=TOLERANCE),
-        GripperOpen("OpenHand", arm=FREE_ARM),
-        GoToLinear("AboveObstacle", target="obstacle grasp", offset=up, **hand),
-        GoToLinear("ToGrasp", target="obstacle grasp", **hand),
-        GripperClose("Grasp", arm=FREE_ARM, force=parameters["grip_force"]),
-        GoToLinear("Lift", target="tcp", offset=lift, **hand),
-        GoToLinear("AbovePlace", target="place spot", offset=lift, **hand),
-        GoToLinear("Lower", target="place spot", **hand),
-        GripperOpen("Release", arm=FREE_ARM),
-        GoToLinear("Retreat", target="tcp", offset=up, **hand),
-        GoToLinear("ToIdle", target="idle pose", **hand),
+        *pick_and_carry(names, FREE_ARM, ("obstacle grasp", TOLERANCE, {"force": parameters["grip_force"]}),
+                        "place spot", up, lift),  # fmt: skip
+    ]
+
+
+def pick_and_carry(
+    names: tuple[str, ...],
+    arm: int,
+    grasp: tuple[str, float, dict[str, float]],
+    spot: str,
+    up: tuple[float, float, float],
+    lift: tuple[float, float, float],
+) -> list[Node]:
+    """Open, take `grasp` (target, arrival tolerance, GripperClose ports) from `up` above it, carry
+    it `lift` high to `spot`, set it down, release and go back to the idle pose: one node per
+    name, the ten steps every carry of the free arm makes (pick-place's block, pick-exchange's peg)."""
+    target, grasp_tolerance, close = grasp
+    hand = {"arm": arm, "tolerance": TOLERANCE}
+    opening, above, to_grasp, closing, lifting, above_spot, lower, release, retreat, idle = names
+    return [
+        GripperOpen(opening, arm=arm),
+        GoToLinear(above, target=target, offset=up, **hand),
+        GoToLinear(to_grasp, arm=arm, target=target, tolerance=grasp_tolerance),
+        GripperClose(closing, arm=arm, **close),
+        GoToLinear(lifting, target="tcp", offset=lift, **hand),
+        GoToLinear(above_spot, target=spot, offset=lift, **hand),
+        GoToLinear(lower, target=spot, **hand),
+        GripperOpen(release, arm=arm),
+        GoToLinear(retreat, target="tcp", offset=up, **hand),
+        GoToLinear(idle, target="idle pose", **hand),
     ]
 
 
