@@ -572,10 +572,8 @@ class Learner:
 
         The hand-set parameters race too when they passed the learning rule: learning must beat
         them on held-out episodes to replace them, so a run never hands back a policy the user's
-        own parameters beat (on the baseline, bo sometimes settles on fast, hard-pressing policies
-        whose force is twice the hand-set one's). They run on the winner's held-out episodes
-        either way, for the comparison a user asks for first. Episodes already in heldout.jsonl
-        are reused.
+        own parameters beat. They run on the winner's held-out episodes either way, for the
+        comparison a user asks for first. Episodes already in heldout.jsonl are reused.
         """
         if self.config.held_out == 0:
             return None, []
