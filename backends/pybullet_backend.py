@@ -37,7 +37,17 @@ Engine facts this module handles:
 - Most of the physics time goes into contacts of the flange's mesh hull with the box's
   primitives once the peg is fully inserted (measured ~0.7 ms per step, ~0.05 ms in free
   space); solver iterations and SAT collision do not change that.
-- Robot self-collision is off (PyBullet's default for URDFs), the arm collides with the world.
+- Robot self-collision is off (PyBullet's default for URDFs), the arm collides with the world;
+  a welded base is never checked against the table it stands on.
+- Collision groups (group in the partner's mask both ways): world (table, the box's floor and
+  frame), arm links, peg, obstacles, ring, cover. The hole's 16 ring segments are a static body
+  of their own met by the peg only; hands, links and obstacles meet, in its place, a cover of 4
+  boxes (another static body) filling the frame's square opening down to the square
+  circumscribing the hole, inside the ring's material with the box top as its top (as in
+  MuJoCo's backend). A block resting on the hole, or fingers at full insertion, touch 4 large
+  faces instead of 16 narrow ones (the light block: ~10 contacts a step on the ring before,
+  ~3.6 on the cover); only the hole's 4 corners between the circle and the square differ,
+  where nothing but the peg goes.
 - Contact points and forces are those of the last stepSimulation. `peg_contact_wrench` sums
   normal and both lateral friction forces of the peg link's contacts as forces on the peg.
   It reads the contact list unfiltered: asked for the contacts of one body, PyBullet swaps A
@@ -125,7 +135,7 @@ from backends.engine_adapter import ArmLayout, EngineAdapter, EpisodeStart, PegS
 from backends.quiet_import import import_quietly
 from backends.robot_interface import ARM_JOINTS, Pose, RobotState
 from backends.robot_model import FINGER_JOINTS, FLANGE_LINK, PALM_LINK, PEG_LINK, TCP_LINK, peg_inertia, urdf_for_arm
-from backends.scene import Obstacle
+from backends.scene import BoxPrimitive, Obstacle
 
 p = import_quietly("pybullet")  # it prints a build-time banner when imported
 
@@ -140,6 +150,35 @@ GEAR_MAX_FORCE = 1000.0  # N the finger coupling may exert
 FRICTION_ANCHOR = 1  # finger, palm and peg contacts keep their friction anchors
 NON_CONTACT_INNER_ITERATIONS = 4  # solver passes over joint rows (finger gears, limits) per iteration
 GEAR_ERP = 5.0  # the finger gear removes drift GEAR_ERP times as fast as the global ERP (0.2 per step): at once
+# collision groups (a pair collides when each one's group is in the other's mask; see the module notes)
+WORLD, ARM, PEG, OBJECT, RING, COVER = 1, 2, 4, 8, 16, 32
+MASKS = {
+    WORLD: ARM | PEG | OBJECT,  # table and the box's floor and frame
+    ARM: WORLD | ARM | PEG | OBJECT | COVER,  # every arm link but a welded peg; an arm never meets itself
+    PEG: WORLD | ARM | PEG | OBJECT | RING,
+    OBJECT: WORLD | ARM | PEG | OBJECT | COVER,  # obstacles
+    RING: PEG,  # the hole's 16 ring segments: the peg only
+    COVER: ARM | OBJECT,  # the hole's cover: everything but the peg
+}
+HOLE_COVER = True  # the hole's ring for the peg, a square cover for the rest (module notes); False: the scene's box
+
+
+def hole_cover(frame: list[BoxPrimitive], radius: float) -> list[BoxPrimitive]:
+    """Four boxes filling the outer frame's square opening down to a square of half side `radius`
+    (as in MuJoCo's backend): the square circumscribes the hole, so the cover lies inside the ring's
+    material, with the box top as its top."""
+    top = max(part.center[2] + part.half_size[2] for part in frame)
+    bottom = min(part.center[2] - part.half_size[2] for part in frame)
+    opening = min(
+        abs(q.center[0]) - q.half_size[0] if q.center[0] else abs(q.center[1]) - q.half_size[1] for q in frame
+    )
+    half_depth, z, half_height = (opening - radius) / 2, (top + bottom) / 2, (top - bottom) / 2
+    cover = []
+    for sign in (-1.0, 1.0):
+        offset = sign * (radius + half_depth)
+        cover.append(BoxPrimitive((0.0, offset, z), (opening, half_depth, half_height)))
+        cover.append(BoxPrimitive((offset, 0.0, z), (half_depth, radius, half_height)))
+    return cover
 
 
 def _arm_urdf(scene, layout: ArmLayout) -> str:
@@ -316,6 +355,7 @@ class PybulletBackend(EngineAdapter):
             )
             if hand:
                 p.changeDynamics(body, link, frictionAnchor=FRICTION_ANCHOR, physicsClientId=c)
+            self._set_group(body, link, PEG if link == peg_link else ARM)
         p.setJointMotorControlArray(body, arm.dofs, p.VELOCITY_CONTROL, forces=arm.zeros, physicsClientId=c)
         if arm.fingers:
             # q_left + ratio * q_right = 0 at the velocity level (and, with erp, in position):
@@ -347,10 +387,24 @@ class PybulletBackend(EngineAdapter):
             physicsClientId=c,
         )
         self._set_surface(body, scene.table_friction)
+        self._set_group(body, -1, WORLD)
+        for arm in self._arms:  # a welded base stands on the table: the pair is never checked
+            p.setCollisionFilterPair(arm.body, body, -1, -1, 0, physicsClientId=c)
 
     def _build_box(self, position: np.ndarray) -> None:
+        """The box as one static body, or (HOLE_COVER) three: floor and frame, the ring, the cover."""
+        hole = self.scene.box
+        parts = hole.primitives()
+        if not HOLE_COVER:
+            self._bodies["box"] = self._static_boxes(parts, position, WORLD)
+            return
+        ring = len(parts) - hole.ring_segments  # the ring's segments are the last parts
+        self._bodies["box"] = self._static_boxes(parts[:ring], position, WORLD)
+        self._static_boxes(parts[ring:], position, RING)
+        self._static_boxes(hole_cover(parts[1:ring], hole.hole_diameter / 2), position, COVER)
+
+    def _static_boxes(self, parts: list[BoxPrimitive], position: np.ndarray, group: int) -> int:
         c = self._client
-        parts = self.scene.box.primitives()
         shape = p.createCollisionShapeArray(
             shapeTypes=[p.GEOM_BOX] * len(parts),
             halfExtents=[part.half_size for part in parts],
@@ -365,7 +419,8 @@ class PybulletBackend(EngineAdapter):
             physicsClientId=c,
         )
         self._set_surface(body, self.scene.box.friction)
-        self._bodies["box"] = body
+        self._set_group(body, -1, group)
+        return body
 
     def _build_peg(self) -> None:
         """The dual-arm scene's free peg: a true (implicit) cylinder, its frame at its centre, z to the tip."""
@@ -387,6 +442,7 @@ class PybulletBackend(EngineAdapter):
             frictionAnchor=FRICTION_ANCHOR,
             physicsClientId=c,
         )
+        self._set_group(body, -1, PEG)
         self._peg, self._peg_link = body, -1
 
     def _build_obstacle(self, obstacle: Obstacle, position: np.ndarray) -> None:
@@ -400,7 +456,11 @@ class PybulletBackend(EngineAdapter):
         )
         self._set_surface(body, obstacle.friction)
         p.changeDynamics(body, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
+        self._set_group(body, -1, OBJECT)
         self._bodies[obstacle.name] = body
+
+    def _set_group(self, body: int, link: int, group: int) -> None:
+        p.setCollisionFilterGroupMask(body, link, group, MASKS[group], physicsClientId=self._client)
 
     def _set_surface(self, body: int, friction: float) -> None:
         p.changeDynamics(
