@@ -15,6 +15,13 @@ Engine facts this module handles (both scenes):
   gives bit-identical rollouts. Arm links never collide with their own arm (self-collision
   off), only with the world, the objects and the other arm; a welded base link is not checked
   against the table it stands on (in MuJoCo both belong to the world body).
+- The hole's 16 ring segments are a welded body of their own (`box_ring`) met by the peg only
+  (blacklisted against every other body node); everything else meets, in its place, a cover of
+  4 boxes (`box_cover`, blacklisted against the peg) filling the frame's square opening down to
+  the square circumscribing the hole, inside the ring's material with the box top as its top (as
+  in MuJoCo's backend). The light block resting on the hole touched all 16 segments (~72 ODE
+  contacts a step, ~2.5 ms); on the cover it has ~4 (~0.4 ms). Only the hole's 4 corners between
+  the circle and the square differ, where nothing but the peg goes.
 - The arm links' collision meshes are replaced by their convex hulls, which is what MuJoCo
   collides. ODE collides meshes triangle by triangle: the raw flange mesh resting on the box top
   (the end stop of a full insertion) gave ~300 contacts and made those steps ~20x slower; the
@@ -144,7 +151,7 @@ from backends.robot_model import (
     peg_inertia,
     urdf_for_arm,
 )
-from backends.scene import Obstacle, SceneDescription
+from backends.scene import BoxPrimitive, Obstacle, SceneDescription
 
 _LINEAR_FIRST = np.array([3, 4, 5, 0, 1, 2])
 ROOT_LINK_MASS = 1.0  # kg, given to a massless root link (welded: no effect on the dynamics)
@@ -162,6 +169,7 @@ GRIP_LAYER = 30e-6  # m: the depth a closing finger keeps in what it presses (se
 # m/s: a closing finger whose speed away from the hand axis rises by more than this in one step has hit something
 # (no force of the scene does that: closing pushes it inwards; 0.05 m/s is 50 um of travel in a 1 ms step)
 FINGER_IMPACT_SPEED = 0.05
+HOLE_COVER = True  # the hole's ring for the peg, a square cover for the rest (module notes); False: the scene's box
 
 
 class DartBackend(EngineAdapter):
@@ -216,6 +224,14 @@ class DartBackend(EngineAdapter):
         collision_filter = world.getConstraintSolver().getCollisionOption().collisionFilter
         for arm in self.arms:
             collision_filter.addBodyNodePairToBlackList(arm.getRootBodyNode(), self._table.getRootBodyNode())
+        if HOLE_COVER:  # the ring meets the peg only, the cover everything but the peg
+            ring, cover = self._hole_parts
+            collision_filter.addBodyNodePairToBlackList(cover, self._peg)
+            others = [arm.getBodyNode(i) for arm in self.arms for i in range(arm.getNumBodyNodes())]
+            others += [body for name, body in self._bodies.items() if name != "box"]
+            for body in others:
+                if body.getName() not in (PEG_NAME, PEG_LINK):  # the free peg or the welded one
+                    collision_filter.addBodyNodePairToBlackList(ring, body)
 
         self._tcp_bodies = [arm.getBodyNode(link) for arm, link in zip(self.arms, self._tcp_links, strict=True)]
         self._flanges = [arm.getBodyNode(FLANGE_LINK) for arm in self.arms]
@@ -260,9 +276,18 @@ class DartBackend(EngineAdapter):
         self.world.addSkeleton(self._table)
 
     def _build_box(self, position: np.ndarray) -> None:
-        box = build_box(self.scene, position)
+        box = build_box(self.scene, position, "box", with_ring=not HOLE_COVER)
         self.world.addSkeleton(box)
         self._bodies["box"] = box.getRootBodyNode()
+        if HOLE_COVER:
+            hole = self.scene.box
+            parts = hole.primitives()
+            ring = build_boxes("box_ring", parts[len(parts) - hole.ring_segments :], position, hole.friction)
+            frame = parts[1 : len(parts) - hole.ring_segments]
+            cover = build_boxes("box_cover", hole_cover(frame, hole.hole_diameter / 2), position, hole.friction)
+            self.world.addSkeleton(ring)
+            self.world.addSkeleton(cover)
+            self._hole_parts = (ring.getRootBodyNode(), cover.getRootBodyNode())
 
     def _build_obstacle(self, obstacle: Obstacle, position: np.ndarray) -> None:
         # under the minimum rule an object that meets the fingers at theirs carries it (module docstring)
@@ -618,11 +643,40 @@ def build_table(scene: SceneDescription) -> dart.dynamics.Skeleton:
     return skeleton
 
 
-def build_box(scene: SceneDescription, position: np.ndarray) -> dart.dynamics.Skeleton:
-    skeleton, body = _welded_body("box", position)
-    for i, part in enumerate(scene.box.primitives()):
-        _add_box_shape(body, f"box_part_{i}", part.half_size, part.center, part.yaw, scene.box.friction)
+def build_box(
+    scene: SceneDescription, position: np.ndarray, name: str = "box", with_ring: bool = True
+) -> dart.dynamics.Skeleton:
+    """The hole box: floor, frame and (`with_ring`) the ring of the hole, as one welded body."""
+    parts = scene.box.primitives()
+    if not with_ring:
+        parts = parts[: len(parts) - scene.box.ring_segments]
+    return build_boxes(name, parts, position, scene.box.friction)
+
+
+def build_boxes(name: str, parts: list[BoxPrimitive], position: np.ndarray, friction: float) -> dart.dynamics.Skeleton:
+    """A welded body of box primitives (frame `position`), its shapes named `{name}_part_{i}`."""
+    skeleton, body = _welded_body(name, position)
+    for i, part in enumerate(parts):
+        _add_box_shape(body, f"{name}_part_{i}", part.half_size, part.center, part.yaw, friction)
     return skeleton
+
+
+def hole_cover(frame: list[BoxPrimitive], radius: float) -> list[BoxPrimitive]:
+    """Four boxes filling the outer frame's square opening down to a square of half side `radius`
+    (as in MuJoCo's backend): the square circumscribes the hole, so the cover lies inside the ring's
+    material, with the box top as its top."""
+    top = max(part.center[2] + part.half_size[2] for part in frame)
+    bottom = min(part.center[2] - part.half_size[2] for part in frame)
+    opening = min(
+        abs(q.center[0]) - q.half_size[0] if q.center[0] else abs(q.center[1]) - q.half_size[1] for q in frame
+    )
+    half_depth, z, half_height = (opening - radius) / 2, (top + bottom) / 2, (top - bottom) / 2
+    cover = []
+    for sign in (-1.0, 1.0):
+        offset = sign * (radius + half_depth)
+        cover.append(BoxPrimitive((0.0, offset, z), (opening, half_depth, half_height)))
+        cover.append(BoxPrimitive((offset, 0.0, z), (half_depth, radius, half_height)))
+    return cover
 
 
 def build_obstacle(obstacle: Obstacle, position: np.ndarray, friction: float) -> dart.dynamics.Skeleton:
