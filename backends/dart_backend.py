@@ -151,7 +151,7 @@ from backends.robot_model import (
     peg_inertia,
     urdf_for_arm,
 )
-from backends.scene import BoxPrimitive, Obstacle, SceneDescription
+from backends.scene import BoxPrimitive, Obstacle, SceneDescription, hole_cover
 
 _LINEAR_FIRST = np.array([3, 4, 5, 0, 1, 2])
 ROOT_LINK_MASS = 1.0  # kg, given to a massless root link (welded: no effect on the dynamics)
@@ -659,24 +659,6 @@ def build_boxes(name: str, parts: list[BoxPrimitive], position: np.ndarray, fric
     for i, part in enumerate(parts):
         _add_box_shape(body, f"{name}_part_{i}", part.half_size, part.center, part.yaw, friction)
     return skeleton
-
-
-def hole_cover(frame: list[BoxPrimitive], radius: float) -> list[BoxPrimitive]:
-    """Four boxes filling the outer frame's square opening down to a square of half side `radius`
-    (as in MuJoCo's backend): the square circumscribes the hole, so the cover lies inside the ring's
-    material, with the box top as its top."""
-    top = max(part.center[2] + part.half_size[2] for part in frame)
-    bottom = min(part.center[2] - part.half_size[2] for part in frame)
-    opening = min(
-        abs(q.center[0]) - q.half_size[0] if q.center[0] else abs(q.center[1]) - q.half_size[1] for q in frame
-    )
-    half_depth, z, half_height = (opening - radius) / 2, (top + bottom) / 2, (top - bottom) / 2
-    cover = []
-    for sign in (-1.0, 1.0):
-        offset = sign * (radius + half_depth)
-        cover.append(BoxPrimitive((0.0, offset, z), (opening, half_depth, half_height)))
-        cover.append(BoxPrimitive((offset, 0.0, z), (half_depth, radius, half_height)))
-    return cover
 
 
 def build_obstacle(obstacle: Obstacle, position: np.ndarray, friction: float) -> dart.dynamics.Skeleton:

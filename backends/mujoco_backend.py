@@ -56,7 +56,7 @@ import numpy as np
 from backends.engine_adapter import NOMINAL_SETUP, ArmLayout, EngineAdapter, EpisodeStart, PegStart, episode_start
 from backends.robot_interface import ARM_JOINTS, Pose, SimulationDiverged, rotation_to_quaternion
 from backends.robot_model import FLANGE_LINK, peg_inertia, urdf_with_gripper
-from backends.scene import BoxPrimitive, Obstacle
+from backends.scene import Obstacle, hole_cover
 
 WORLD_COLLISION = (1, 2 | 4 | 8)  # contype, conaffinity
 RING, COVER = 32, 64  # the hole's ring, met by the peg only; the hole's cover, met by all but the peg
@@ -80,28 +80,6 @@ DIVERGENCE_WARNINGS = tuple(int(w) for w in (_BAD.mjWARN_BADQPOS, _BAD.mjWARN_BA
 # divergence they announce is reported by the episode instead
 ENGINE_WARNINGS: collections.deque[str] = collections.deque(maxlen=20)
 mujoco.set_mju_user_warning(ENGINE_WARNINGS.append)
-
-
-def hole_cover(frame: list[BoxPrimitive], radius: float) -> list[BoxPrimitive]:
-    """Four boxes filling the outer frame's square opening down to a square of half side `radius`.
-
-    The square circumscribes the hole, so the cover lies inside the ring's material: whatever
-    rests on the box top around the hole rests on it at the same height as on the ring, on 4
-    large faces instead of 16 narrow ones.
-    """
-    top = max(part.center[2] + part.half_size[2] for part in frame)
-    bottom = min(part.center[2] - part.half_size[2] for part in frame)
-    # the frame's inner faces: its opening's half side
-    opening = min(
-        abs(p.center[0]) - p.half_size[0] if p.center[0] else abs(p.center[1]) - p.half_size[1] for p in frame
-    )
-    half_depth, z, half_height = (opening - radius) / 2, (top + bottom) / 2, (top - bottom) / 2
-    cover = []
-    for sign in (-1.0, 1.0):
-        offset = sign * (radius + half_depth)
-        cover.append(BoxPrimitive((0.0, offset, z), (opening, half_depth, half_height)))
-        cover.append(BoxPrimitive((offset, 0.0, z), (half_depth, radius, half_height)))
-    return cover
 
 
 class MujocoBackend(EngineAdapter):

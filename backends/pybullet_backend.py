@@ -135,7 +135,7 @@ from backends.engine_adapter import ArmLayout, EngineAdapter, EpisodeStart, PegS
 from backends.quiet_import import import_quietly
 from backends.robot_interface import ARM_JOINTS, Pose, RobotState
 from backends.robot_model import FINGER_JOINTS, FLANGE_LINK, PALM_LINK, PEG_LINK, TCP_LINK, peg_inertia, urdf_for_arm
-from backends.scene import BoxPrimitive, Obstacle
+from backends.scene import BoxPrimitive, Obstacle, hole_cover
 
 p = import_quietly("pybullet")  # it prints a build-time banner when imported
 
@@ -161,24 +161,6 @@ MASKS = {
     COVER: ARM | OBJECT,  # the hole's cover: everything but the peg
 }
 HOLE_COVER = True  # the hole's ring for the peg, a square cover for the rest (module notes); False: the scene's box
-
-
-def hole_cover(frame: list[BoxPrimitive], radius: float) -> list[BoxPrimitive]:
-    """Four boxes filling the outer frame's square opening down to a square of half side `radius`
-    (as in MuJoCo's backend): the square circumscribes the hole, so the cover lies inside the ring's
-    material, with the box top as its top."""
-    top = max(part.center[2] + part.half_size[2] for part in frame)
-    bottom = min(part.center[2] - part.half_size[2] for part in frame)
-    opening = min(
-        abs(q.center[0]) - q.half_size[0] if q.center[0] else abs(q.center[1]) - q.half_size[1] for q in frame
-    )
-    half_depth, z, half_height = (opening - radius) / 2, (top + bottom) / 2, (top - bottom) / 2
-    cover = []
-    for sign in (-1.0, 1.0):
-        offset = sign * (radius + half_depth)
-        cover.append(BoxPrimitive((0.0, offset, z), (opening, half_depth, half_height)))
-        cover.append(BoxPrimitive((offset, 0.0, z), (half_depth, radius, half_height)))
-    return cover
 
 
 def _arm_urdf(scene, layout: ArmLayout) -> str:

@@ -345,3 +345,25 @@ SCENES = {
     "heavy-obstacle": lambda: dual_arm_scene(obstacles=(HEAVY_OBSTACLE,)),
     "dropped-peg": lambda: dual_arm_scene(peg_on_table=DROPPED_PEG_POSITION),
 }
+
+
+def hole_cover(frame: list[BoxPrimitive], radius: float) -> list[BoxPrimitive]:
+    """Four boxes filling the outer frame's square opening down to a square of half side `radius`.
+
+    The square circumscribes the hole, so the cover lies inside the ring's material: whatever
+    rests on the box top around the hole rests on it at the same height as on the ring, on 4
+    large faces instead of 16 narrow ones. Engines let only the peg meet the ring, and
+    everything else the cover.
+    """
+    top = max(part.center[2] + part.half_size[2] for part in frame)
+    bottom = min(part.center[2] - part.half_size[2] for part in frame)
+    opening = min(
+        abs(q.center[0]) - q.half_size[0] if q.center[0] else abs(q.center[1]) - q.half_size[1] for q in frame
+    )
+    half_depth, z, half_height = (opening - radius) / 2, (top + bottom) / 2, (top - bottom) / 2
+    cover = []
+    for sign in (-1.0, 1.0):
+        offset = sign * (radius + half_depth)
+        cover.append(BoxPrimitive((0.0, offset, z), (opening, half_depth, half_height)))
+        cover.append(BoxPrimitive((offset, 0.0, z), (half_depth, radius, half_height)))
+    return cover
