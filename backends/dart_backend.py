@@ -151,7 +151,7 @@ from backends.robot_model import (
     peg_inertia,
     urdf_for_arm,
 )
-from backends.scene import BoxPrimitive, Obstacle, SceneDescription, hole_cover
+from backends.scene import HOLE_COVER, BoxPrimitive, Obstacle, SceneDescription, hole_cover
 
 _LINEAR_FIRST = np.array([3, 4, 5, 0, 1, 2])
 ROOT_LINK_MASS = 1.0  # kg, given to a massless root link (welded: no effect on the dynamics)
@@ -169,7 +169,6 @@ GRIP_LAYER = 30e-6  # m: the depth a closing finger keeps in what it presses (se
 # m/s: a closing finger whose speed away from the hand axis rises by more than this in one step has hit something
 # (no force of the scene does that: closing pushes it inwards; 0.05 m/s is 50 um of travel in a 1 ms step)
 FINGER_IMPACT_SPEED = 0.05
-HOLE_COVER = True  # the hole's ring for the peg, a square cover for the rest (module notes); False: the scene's box
 
 
 class DartBackend(EngineAdapter):

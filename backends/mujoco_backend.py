@@ -56,7 +56,7 @@ import numpy as np
 from backends.engine_adapter import NOMINAL_SETUP, ArmLayout, EngineAdapter, EpisodeStart, PegStart, episode_start
 from backends.robot_interface import ARM_JOINTS, Pose, SimulationDiverged, rotation_to_quaternion
 from backends.robot_model import FLANGE_LINK, peg_inertia, urdf_with_gripper
-from backends.scene import Obstacle, hole_cover
+from backends.scene import HOLE_COVER, Obstacle, hole_cover
 
 WORLD_COLLISION = (1, 2 | 4 | 8)  # contype, conaffinity
 RING, COVER = 32, 64  # the hole's ring, met by the peg only; the hole's cover, met by all but the peg
@@ -71,7 +71,6 @@ IMPRATIO = 100.0
 LIMIT_SOLREF = (0.002, 1.0)  # finger end stops: stiff, so the opening force does not push through them
 NOSLIP_ITERATIONS = 0  # the noslip post-pass (removes creep) doubles the step cost; impratio 100 holds grasps as well
 ARM_PREFIXES = ("", "helper_")
-HOLE_COVER = True  # the hole's ring for the peg, a square cover for the rest (module docstring); False: the scene's box
 TABLE_AS_PLANE = True  # the table's top face as a plane (module docstring); False: the scene's box, for comparisons
 # MuJoCo's alarms that it reset its data (bad position, velocity or acceleration): a divergence
 _BAD = mujoco.mjtWarning

@@ -135,7 +135,7 @@ from backends.engine_adapter import ArmLayout, EngineAdapter, EpisodeStart, PegS
 from backends.quiet_import import import_quietly
 from backends.robot_interface import ARM_JOINTS, Pose, RobotState
 from backends.robot_model import FINGER_JOINTS, FLANGE_LINK, PALM_LINK, PEG_LINK, TCP_LINK, peg_inertia, urdf_for_arm
-from backends.scene import BoxPrimitive, Obstacle, hole_cover
+from backends.scene import HOLE_COVER, BoxPrimitive, Obstacle, hole_cover
 
 p = import_quietly("pybullet")  # it prints a build-time banner when imported
 
@@ -160,7 +160,6 @@ MASKS = {
     RING: PEG,  # the hole's 16 ring segments: the peg only
     COVER: ARM | OBJECT,  # the hole's cover: everything but the peg
 }
-HOLE_COVER = True  # the hole's ring for the peg, a square cover for the rest (module notes); False: the scene's box
 
 
 def _arm_urdf(scene, layout: ArmLayout) -> str:

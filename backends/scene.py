@@ -347,6 +347,11 @@ SCENES = {
 }
 
 
+# the hole's ring for the peg, the square cover (`hole_cover`) for everything else, on every engine;
+# False builds the scene's box as one body, for comparisons
+HOLE_COVER = True
+
+
 def hole_cover(frame: list[BoxPrimitive], radius: float) -> list[BoxPrimitive]:
     """Four boxes filling the outer frame's square opening down to a square of half side `radius`.
 
