@@ -269,8 +269,23 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
                 self._finger_qpos[layout.index] = [int(j.qposadr[0]) for j in fingers]
                 self._finger_dofs[layout.index] = [int(j.dofadr[0]) for j in fingers]
                 hand_bodies += [m.body(f"{prefix}{name}").id for name in (FLANGE_LINK, "finger_left", "finger_right")]
-        # views of each arm's block of qfrc_applied (MjData's array properties cost a microsecond a call)
-        self._applied_torques = [self.data.qfrc_applied[dofs] for dofs in self._arm_dofs]
+        # views into MjData made once: its array properties build a new array object on every access
+        d = self.data
+        self._applied_torques = [d.qfrc_applied[dofs] for dofs in self._arm_dofs]
+        self._applied = d.qfrc_applied
+        self._divergence_counters = [d.warning[kind] for kind in DIVERGENCE_WARNINGS]  # live: reset zeroes them
+        self._jacobian_rows = (self._jac_scratch[:3], self._jac_scratch[3:])  # mj_jacSite's jacp, jacr
+        # per arm: (state, TCP site, copies into the state as (destination, source) pairs)
+        self._state_sources = [
+            (state, site, (
+                (state.q, d.qpos[qpos]), (state.dq, d.qvel[dofs]), (state.jacobian, self._jac_scratch[:, dofs]),
+                (state.mass_matrix, self._full_mass[dofs, dofs]), (state.bias, d.qfrc_bias[dofs]),
+                (state.tcp_position, d.site_xpos[site]), (state.tcp_rotation.reshape(9), d.site_xmat[site]),
+            ))
+            for state, site, qpos, dofs in zip(
+                self.states, self._tcp_sites, self._arm_qpos, self._arm_dofs, strict=True
+            )
+        ]
         # the palm is fused into the flange body: the hands' geoms, which are not the peg's environment
         self._hand_geom = np.isin(m.geom_bodyid, sorted(hand_bodies))
         if not self.peg_welded:
@@ -339,9 +354,8 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
     def advance(self, joint_torques: np.ndarray, physics_steps: int) -> None:
         self.check_finite()
         self.replay(joint_torques, physics_steps)
-        warnings = self.data.warning
-        for kind in DIVERGENCE_WARNINGS:
-            if warnings[kind].number:
+        for counter in self._divergence_counters:
+            if counter.number:
                 last = ENGINE_WARNINGS[-1].strip() if ENGINE_WARNINGS else "a bad value in the state"
                 raise SimulationDiverged(f"MuJoCo reset its state: {last}")
         if self._pending_drops:
@@ -354,9 +368,8 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
             applied[:] = torques
         if self._finger_dofs:
             self._update_finger_commands()
-            applied = d.qfrc_applied
             for arm, fingers in self._finger_dofs.items():
-                applied[fingers] = self.finger_commands[arm]
+                self._applied[fingers] = self.finger_commands[arm]
         mujoco.mj_step2(m, d)
         if physics_steps > 1:
             mujoco.mj_step(m, d, physics_steps - 1)
@@ -365,17 +378,12 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
     def _refresh_states(self) -> None:
         m, d = self.model, self.data
         mujoco.mj_fullM(m, d, self._full_mass)
-        jac = self._jac_scratch
-        for s, site, qpos, dofs in zip(self.states, self._tcp_sites, self._arm_qpos, self._arm_dofs, strict=True):
-            s.q[:] = d.qpos[qpos]
-            s.dq[:] = d.qvel[dofs]
-            mujoco.mj_jacSite(m, d, jac[:3], jac[3:], site)
-            s.jacobian[:] = jac[:, dofs]
-            s.mass_matrix[:] = self._full_mass[dofs, dofs]
-            s.bias[:] = d.qfrc_bias[dofs]
-            s.tcp_position[:] = d.site_xpos[site]
-            s.tcp_rotation.flat[:] = d.site_xmat[site]
-            np.dot(s.jacobian, s.dq, out=s.tcp_twist)
+        translation_rows, rotation_rows = self._jacobian_rows
+        for state, site, copies in self._state_sources:
+            mujoco.mj_jacSite(m, d, translation_rows, rotation_rows, site)
+            for destination, source in copies:
+                destination[...] = source
+            np.dot(state.jacobian, state.dq, out=state.tcp_twist)
 
     # ------------------------------------------------------------------ readers
 
