@@ -60,7 +60,7 @@ def measure(backend: str, scenario_name: str, seed: int, clock: Callable[[], flo
     closed = clock() - start
     del runner.robot.advance  # back to the class method
 
-    robot, substeps = runner.robot, scenario.timing.physics_steps_per_control
+    robot, substeps = runner.robot, runner.timing.physics_steps_per_control
     robot.reset(draw_setup(scenario, seed))
     start = clock()
     for torques, grip in periods:
@@ -82,9 +82,10 @@ def main() -> None:
     clock = CLOCKS[args.clock]
     backends = sorted(BACKENDS) if args.backend == "all" else [args.backend]
     print(f"scenarios {args.scenarios}, seeds {args.seeds}, {args.repeats} repeats each, {args.clock} clock")
-    print("speeds in simulated seconds per second; us/step = physics alone; ratio = closed loop / physics alone")
+    print("speeds in simulated seconds per second; us/step = physics alone, per step of 'dt ms' (the scenario's")
+    print("step on that engine); us/ms = the same per simulated ms; ratio = closed loop / physics alone")
     header = f"{'engine':>8} {'scenario':>32} {'seed':>4} {'sim s':>6} {'closed x':>9} {'physics x':>10}"
-    print(f"{header} {'us/step':>8} {'ratio':>6}")
+    print(f"{header} {'dt ms':>5} {'us/step':>8} {'us/ms':>6} {'ratio':>6}")
     for backend in backends:
         info = backend_info(backend)
         if not info.available:
@@ -100,7 +101,9 @@ def main() -> None:
                 # the ratio is taken within each run (same machine load), then the median
                 ratio = statistics.median(r[3] / r[2] for r in runs)
                 ratios.append(ratio)
-                speeds = f"{sim / closed:>9.1f} {sim / physics:>10.1f} {physics / steps * 1e6:>8.1f} {ratio:>6.2f}"
+                dt_ms = sim / steps * 1e3
+                per_step = f"{dt_ms:>5.1f} {physics / steps * 1e6:>8.1f} {physics / sim * 1e3:>6.1f}"
+                speeds = f"{sim / closed:>9.1f} {sim / physics:>10.1f} {per_step} {ratio:>6.2f}"
                 print(f"{backend:>8} {scenario_name:>32} {seed:>4} {sim:>6.1f} {speeds}", flush=True)
             print(f"{backend:>8} {scenario_name:>32} median ratio {statistics.median(ratios):.2f}", flush=True)
 

@@ -169,7 +169,7 @@ class EpisodeRunner:
         self.scenario = scenario
         self.recovery_history = recovery_history
         self.scene = scene or scenario.scene_description
-        self.timing = scenario.timing
+        self.timing = scenario.timing.for_engine(backend_name)
         self.with_recovery = with_recovery
         self.robot: RobotBackend = make_backend(backend_name, self.scene, self.timing.physics_dt)
         self.torques = np.zeros((len(self.robot.arm_names), 7))

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from backends import BACKENDS
 from backends.scene import ARM_REACH, HoleBox, Obstacle, SceneDescription, single_arm_scene
 from skills.parameters import ParameterSpec
 from skills.peg_insertion_task import ObjectiveWeights, Randomization
@@ -67,27 +68,40 @@ def _integer_ratio(numerator: float, denominator: float) -> int | None:
 
 @dataclass(frozen=True)
 class Timing:
-    """Physics, controller and behavior-tree rates in Hz, nested by integer ratios."""
+    """Physics, controller and behavior-tree rates in Hz, nested by integer ratios.
+
+    `physics_rate_by_engine` gives an engine its own physics rate (e.g. MuJoCo's implicit
+    integrator keeps its results at 2 ms steps, where the others need 1 ms); `for_engine` is
+    the timing an episode on that engine runs with.
+    """
 
     physics_rate: float = 1000.0
     controller_rate: float = 500.0
     tree_rate: float = 10.0
+    physics_rate_by_engine: tuple[tuple[str, float], ...] = ()  # (engine, Hz)
 
     def __post_init__(self) -> None:
-        for name in ("physics_rate", "controller_rate", "tree_rate"):
-            rate = getattr(self, name)
+        engine_rates = tuple((f"physics_rate_by_engine.{e}", rate) for e, rate in self.physics_rate_by_engine)
+        for name, rate in (*((n, getattr(self, n)) for n in ("physics_rate", "controller_rate", "tree_rate")),
+                           *engine_rates):  # fmt: skip
             if not (math.isfinite(rate) and rate > 0):
                 raise ValueError(f"{name} must be a finite number > 0 Hz, got {rate!r}")
-        if _integer_ratio(self.physics_rate, self.controller_rate) is None:
-            raise ValueError(
-                f"controller_rate {self.controller_rate:g} Hz does not divide "
-                f"physics_rate {self.physics_rate:g} Hz an integer number of times"
-            )
+        for name, rate in (("physics_rate", self.physics_rate), *engine_rates):
+            if _integer_ratio(rate, self.controller_rate) is None:
+                raise ValueError(
+                    f"controller_rate {self.controller_rate:g} Hz does not divide "
+                    f"{name} {rate:g} Hz an integer number of times"
+                )
         if _integer_ratio(self.controller_rate, self.tree_rate) is None:
             raise ValueError(
                 f"tree_rate {self.tree_rate:g} Hz does not divide "
                 f"controller_rate {self.controller_rate:g} Hz an integer number of times"
             )
+
+    def for_engine(self, engine: str) -> Timing:
+        """The rates an episode on `engine` runs at: its own physics rate where one is given."""
+        rate = dict(self.physics_rate_by_engine).get(engine)
+        return self if rate is None else Timing(rate, self.controller_rate, self.tree_rate)
 
     @property
     def physics_dt(self) -> float:
@@ -303,6 +317,7 @@ _START_CONFIGURATION = _Range(*START_CONFIGURATION_RANGE, integer=True)
 _RANDOMIZATION_KEYS = tuple(f.name for f in dataclasses.fields(Randomization))
 _OBJECTIVE_KEYS = tuple(f.name for f in dataclasses.fields(ObjectiveWeights))
 _TIMING_KEYS = tuple(f.name for f in dataclasses.fields(Timing))
+_RATE_KEYS = ("physics_rate", "controller_rate", "tree_rate")
 _LEARNING_KEYS = tuple(f.name for f in dataclasses.fields(Learning))
 
 _MISSING = object()
@@ -690,9 +705,20 @@ def _parse_learning(check: _Checker, name: str, table: dict[str, Any], specs: tu
 
 def _parse_timing(check: _Checker, name: str, table: dict[str, Any]) -> Timing:
     path, given = check.open_section(table, name, "timing", _TIMING_KEYS)
-    rates = check.numbers(given, _TIMING_KEYS[1:], _RATE, path, Timing())
+    rates = check.numbers(given, _RATE_KEYS[1:], _RATE, path, Timing())
     rates["physics_rate"] = check.number(given, "physics_rate", _PHYSICS_RATE, *path, default=Timing().physics_rate)
-    physics, controller, tree = (rates[key] for key in _TIMING_KEYS)
+    physics, controller, tree = (rates[key] for key in _RATE_KEYS)
+    by_engine = check.section(given, "physics_rate_by_engine", *path)
+    check.check_keys(by_engine, sorted(BACKENDS), *path, "physics_rate_by_engine")
+    engine_rates = {engine: check.number(by_engine, engine, _PHYSICS_RATE, *path, "physics_rate_by_engine")
+                    for engine in sorted(by_engine)}  # fmt: skip
+    for engine, rate in engine_rates.items():
+        if _integer_ratio(rate, controller) is None:
+            raise check.fail(
+                _dotted(*path, "physics_rate_by_engine", engine),
+                f"expected a rate that controller_rate ({_fmt(controller)} Hz) divides an integer "
+                f"number of times, got {rate!r} (ratio {rate / controller:.6g})",
+            )
     if _integer_ratio(physics, controller) is None:
         raise check.fail(
             _dotted(*path, "controller_rate"),
@@ -705,7 +731,7 @@ def _parse_timing(check: _Checker, name: str, table: dict[str, Any]) -> Timing:
             f"expected a rate that divides controller_rate ({_fmt(controller)} Hz) an "
             f"integer number of times, got {tree!r} (ratio {controller / tree:.6g})",
         )
-    return Timing(physics, controller, tree)
+    return Timing(physics, controller, tree, tuple(engine_rates.items()))
 
 
 # ---------------------------------------------------------------------------------------

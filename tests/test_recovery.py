@@ -7,6 +7,8 @@ on MuJoCo with and without its recovery, and on every engine for how far the gra
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -15,6 +17,7 @@ from backends.robot_interface import RobotBackend
 from backends.scene import SCENES, EpisodeSetup
 from btmg_cli.catalog import load_catalogued_scenarios, scenario_specs
 from btmg_cli.episode import EpisodeRunner
+from btmg_cli.scenarios import Timing
 from recovery import RECOVERIES
 from recovery.production import build_production, production_targets
 from skills.behavior_tree import (
@@ -205,7 +208,8 @@ def test_production_tree_without_recoveries_is_the_skill() -> None:
 
 
 def test_static_recovery_clears_the_hole_then_inserts_and_fails_without_it(scenarios) -> None:
-    scenario = scenarios["static-recovery"]
+    # at 1 ms steps on MuJoCo too, where the numbers below were recorded
+    scenario = dataclasses.replace(scenarios["static-recovery"], timing=Timing())
     with_recovery = EpisodeRunner(scenario, "mujoco").run(0)
     assert with_recovery.success and with_recovery.recoveries_run == ["PickPlace"]
     # bit for bit what the hand-named tree gave before the declared conditions and the planner (MuJoCo 4.1)

@@ -260,7 +260,7 @@ def test_section_must_be_a_table(tmp_path: Path) -> None:
             "reward",
             "success_weight, goal_proximity_weight, box_distance_weight, force_weight",
         ),
-        ("timing", "sim_rate", "physics_rate, controller_rate, tree_rate"),
+        ("timing", "sim_rate", "physics_rate, controller_rate, tree_rate, physics_rate_by_engine"),
     ],
 )
 def test_unknown_key(tmp_path: Path, table: str, key: str, expected: str) -> None:
@@ -493,6 +493,28 @@ def test_integer_timing_ratios_accepted(tmp_path: Path) -> None:
     timing = load(tmp_path, text)["baseline"].timing
     assert timing.physics_steps_per_control == 3
     assert timing.control_steps_per_tick == 10
+
+
+def test_an_engine_may_have_its_own_physics_rate(tmp_path: Path) -> None:
+    text = with_line(MINIMAL, "timing", "physics_rate = 1000\nphysics_rate_by_engine = { mujoco = 500 }")
+    timing = load(tmp_path, text)["baseline"].timing
+    mujoco = timing.for_engine("mujoco")
+    assert (mujoco.physics_dt, mujoco.physics_steps_per_control, mujoco.controller_rate) == (0.002, 1, 500.0)
+    assert timing.for_engine("dart").physics_dt == timing.for_engine("pybullet").physics_dt == 0.001
+
+
+@pytest.mark.parametrize(
+    ("rates", "dotted", "expected"),
+    [
+        ("{ bullet = 500 }", "physics_rate_by_engine.bullet", "unknown key; expected one of dart, mujoco, pybullet"),
+        ("{ mujoco = 750 }", "physics_rate_by_engine.mujoco", "expected a rate that controller_rate (500 Hz) divides"),
+        ("{ dart = 10 }", "physics_rate_by_engine.dart", "expected a number in [100, 100000] Hz, got 10"),
+        ("500", "physics_rate_by_engine", "expected a table, got 500"),
+    ],
+)
+def test_bad_engine_physics_rates_named(tmp_path: Path, rates: str, dotted: str, expected: str) -> None:
+    message = error_of(tmp_path, with_line(MINIMAL, "timing", f"physics_rate_by_engine = {rates}"))
+    assert message.startswith(f"{FILE}: baseline.timing.{dotted}: {expected}")
 
 
 def test_equal_rates_accepted(tmp_path: Path) -> None:
