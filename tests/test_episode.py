@@ -25,6 +25,15 @@ def test_default_parameters_insert_the_peg(mujoco_runner, baseline):
     assert result.contact_force_integral > 0
 
 
+def test_an_engine_steps_at_the_physics_rate_its_scenario_gives_it(mujoco_runner, baseline):
+    """The bundled baseline steps MuJoCo at 2 ms, one step per control period; the episode still lasts its 18 s."""
+    assert dict(baseline.timing.physics_rate_by_engine) == {"mujoco": 500.0}
+    assert mujoco_runner.robot.physics_dt == 0.002 and mujoco_runner.timing.physics_steps_per_control == 1
+    result = mujoco_runner.run(seed=2)
+    assert result.simulated_time == pytest.approx(baseline.episode_duration)
+    assert mujoco_runner.robot.time == pytest.approx(baseline.episode_duration)
+
+
 def test_without_force_the_peg_is_not_inserted(mujoco_runner, baseline):
     params = dict(baseline.parameters, force=0.0)
     result = mujoco_runner.run(seed=2, parameters=params)
