@@ -237,10 +237,11 @@ def new_learn_config(chosen: Scenario, scenarios: Path, given: dict[str, Any]) -
     learning = chosen.learning
     budget = given["iterations"] or learning.iterations
     evals = given["evals"] or chosen.evaluations
+    backend = given["backend"] or DEFAULT_BACKEND
     return LearnConfig(
         scenario=chosen.name,
         scenarios_file=str(Path(scenarios).resolve()),
-        backend=given["backend"] or DEFAULT_BACKEND,
+        backend=backend,
         optimizer=given["optimizer"] or learning.optimizer,
         iterations=budget,
         initial=given["initial"] or default_initial(budget, learning.initial_points),
@@ -256,6 +257,7 @@ def new_learn_config(chosen: Scenario, scenarios: Path, given: dict[str, Any]) -
         seed=given["seed"] or 0,
         parameters=dict(chosen.parameters),
         learnable=learnable_names(chosen),
+        physics_rate=chosen.timing.for_engine(backend).physics_rate,
     )
 
 

@@ -99,6 +99,9 @@ def default_initial(iterations: int, scenario_initial: int) -> int:
     return max(1, min(scenario_initial, iterations // 4))
 
 
+LEGACY_PHYSICS_RATE = 1000.0  # Hz: what every engine stepped at before config.json recorded it
+
+
 @dataclass(frozen=True)
 class LearnConfig:
     scenario: str
@@ -119,6 +122,7 @@ class LearnConfig:
     seed: int
     parameters: dict[str, float]  # the starting (and fixed, for non-learnable) values
     learnable: list[str]
+    physics_rate: float = 1000.0  # Hz: the rate the backend's episodes step at (the scenario's timing for it)
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
@@ -129,6 +133,7 @@ class LearnConfig:
         if not isinstance(data, dict):
             raise CheckpointError(f"{source}: expected a JSON object of learning settings")
         names = [f.name for f in dataclasses.fields(cls)]
+        data = {"physics_rate": LEGACY_PHYSICS_RATE} | data
         for name in names:
             if name not in data:
                 raise CheckpointError(f"{source}: {name}: missing; expected the settings btmg learn wrote")
@@ -147,6 +152,9 @@ class LearnConfig:
             raise CheckpointError(f"{source}: optimizer: expected one of {expected}, got {data['optimizer']!r}")
         if data["initial"] > data["iterations"] or data["min_successes"] > data["evals"]:
             raise CheckpointError(f"{source}: initial and min_successes: expected at most iterations and evals")
+        rate = data["physics_rate"]
+        if isinstance(rate, bool) or not isinstance(rate, int | float) or not math.isfinite(rate) or rate <= 0:
+            raise CheckpointError(f"{source}: physics_rate: expected a rate > 0 Hz, got {rate!r}")
         target = data["success_target"]
         if isinstance(target, bool) or not isinstance(target, int | float) or not 0.0 < target < 1.0:
             raise CheckpointError(f"{source}: success_target: expected a number in (0, 1), got {target!r}")
@@ -389,6 +397,12 @@ class Learner:
         warn: Callable[[str], None] = lambda message: None,
     ) -> None:
         """Reads the checkpoint: CheckpointError (one line, naming file and line) if it is not sound."""
+        physics_rate = scenario.timing.for_engine(config.backend).physics_rate
+        if physics_rate != config.physics_rate:  # its episodes would not be those of the run so far
+            raise CheckpointError(
+                f"{folder.config}: physics_rate: the run stepped {config.backend} at {config.physics_rate:g} Hz; "
+                f"the scenario now gives {physics_rate:g} Hz; expected the physics the run was learned with"
+            )
         self.config = config
         self.warn = warn
         self.scenario = scenario

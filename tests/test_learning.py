@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -415,6 +416,24 @@ def test_resume_refuses_changed_settings_naming_them(reference_run, extra, named
     assert refused.returncode == 2 and "Traceback" not in refused.stderr
     assert named in refused.stderr and len(refused.stderr.strip().splitlines()) == 1
     assert {name: (out / name).read_text() for name in before} == before
+
+
+def test_resume_refuses_a_run_learned_at_another_physics_rate(reference_run, tmp_path):
+    """A run's config.json says the rate its episodes stepped at; a scenario now stepping its engine
+    at another rate would mix two physics in one run."""
+    _, reference = reference_run
+    out = tmp_path / "run"
+    shutil.copytree(reference, out)
+    config = json.loads((out / "config.json").read_text())
+    assert config["physics_rate"] == 500.0  # the bundled scenarios step MuJoCo at 2 ms
+    (out / "config.json").write_text(json.dumps({k: v for k, v in config.items() if k != "physics_rate"}))
+    before = (out / "evaluations.jsonl").read_text()
+    refused = resume(out, "--iterations", "6")  # an older run without the key stepped at 1 kHz
+    assert refused.returncode == 2 and "Traceback" not in refused.stderr
+    assert len(refused.stderr.strip().splitlines()) == 1
+    expected = "config.json: physics_rate: the run stepped mujoco at 1000 Hz; the scenario now gives 500 Hz"
+    assert expected in refused.stderr
+    assert (out / "evaluations.jsonl").read_text() == before
 
 
 def test_a_resumed_race_reuses_its_episodes_and_ends_the_same(reference_run, tmp_path):
