@@ -122,7 +122,7 @@ class LearnConfig:
     seed: int
     parameters: dict[str, float]  # the starting (and fixed, for non-learnable) values
     learnable: list[str]
-    physics_rate: float = 1000.0  # Hz: the rate the backend's episodes step at (the scenario's timing for it)
+    physics_rate: float  # Hz: the rate the backend's episodes step at (the scenario's timing for it)
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
