@@ -66,6 +66,9 @@ def _integer_ratio(numerator: float, denominator: float) -> int | None:
     return None
 
 
+_RATE_KEYS = ("physics_rate", "controller_rate", "tree_rate")  # Timing's rates, physics first
+
+
 @dataclass(frozen=True)
 class Timing:
     """Physics, controller and behavior-tree rates in Hz, nested by integer ratios.
@@ -82,8 +85,7 @@ class Timing:
 
     def __post_init__(self) -> None:
         engine_rates = tuple((f"physics_rate_by_engine.{e}", rate) for e, rate in self.physics_rate_by_engine)
-        for name, rate in (*((n, getattr(self, n)) for n in ("physics_rate", "controller_rate", "tree_rate")),
-                           *engine_rates):  # fmt: skip
+        for name, rate in (*((n, getattr(self, n)) for n in _RATE_KEYS), *engine_rates):
             if not (math.isfinite(rate) and rate > 0):
                 raise ValueError(f"{name} must be a finite number > 0 Hz, got {rate!r}")
         for name, rate in (("physics_rate", self.physics_rate), *engine_rates):
@@ -317,7 +319,6 @@ _START_CONFIGURATION = _Range(*START_CONFIGURATION_RANGE, integer=True)
 _RANDOMIZATION_KEYS = tuple(f.name for f in dataclasses.fields(Randomization))
 _OBJECTIVE_KEYS = tuple(f.name for f in dataclasses.fields(ObjectiveWeights))
 _TIMING_KEYS = tuple(f.name for f in dataclasses.fields(Timing))
-_RATE_KEYS = ("physics_rate", "controller_rate", "tree_rate")
 _LEARNING_KEYS = tuple(f.name for f in dataclasses.fields(Learning))
 
 _MISSING = object()
