@@ -278,8 +278,8 @@ class EngineAdapter(RobotBackend, SceneBuilder):
         wrench = np.zeros(6)
         tip = self.state.tcp_position if self.peg_welded else self._free_peg_pose().position
         for force, point in self._peg_contacts():
-            wrench[:3] += force
-            wrench[3:] += np.cross(point - tip, force)
+            (fx, fy, fz), (rx, ry, rz) = force.tolist(), (point - tip).tolist()
+            wrench += (fx, fy, fz, ry * fz - rz * fy, rz * fx - rx * fz, rx * fy - ry * fx)  # np.cross costs ~10x
         return wrench
 
     def _positions_set(self) -> None:

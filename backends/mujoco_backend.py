@@ -51,6 +51,7 @@ Dual-arm scene (scene.gripper set):
 from __future__ import annotations
 
 import collections
+import itertools
 from collections.abc import Iterator
 
 import mujoco
@@ -92,6 +93,15 @@ DIVERGENCE_WARNINGS = tuple(int(w) for w in (_BAD.mjWARN_BADQPOS, _BAD.mjWARN_BA
 # divergence they announce is reported by the episode instead
 ENGINE_WARNINGS: collections.deque[str] = collections.deque(maxlen=20)
 mujoco.set_mju_user_warning(ENGINE_WARNINGS.append)
+
+
+def arm_torque_view(applied: np.ndarray, starts: list[int]) -> np.ndarray:
+    """A writable (arms, 7) view of qfrc_applied whose row i is the 7 dofs from starts[i]."""
+    spacing = starts[1] - starts[0] if len(starts) > 1 else ARM_JOINTS
+    if any(b - a != spacing for a, b in itertools.pairwise(starts)) or spacing < ARM_JOINTS:
+        raise ValueError(f"the arms' dofs start at {starts}: not evenly spaced, no single view holds them")
+    row, column = applied.strides[0] * spacing, applied.strides[0]
+    return np.lib.stride_tricks.as_strided(applied[starts[0] :], (len(starts), ARM_JOINTS), (row, column))
 
 
 class MujocoSceneBuilder(SceneBuilder):
@@ -271,17 +281,27 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
                 hand_bodies += [m.body(f"{prefix}{name}").id for name in (FLANGE_LINK, "finger_left", "finger_right")]
         # views into MjData made once: its array properties build a new array object on every access
         d = self.data
-        self._applied_torques = [d.qfrc_applied[dofs] for dofs in self._arm_dofs]
+        # the arms' torques in qfrc_applied as one (arms, 7) view when their dofs are evenly spaced
+        # (always, in the scenes built here): one assignment a period instead of one per arm
+        self._arm_torques = arm_torque_view(d.qfrc_applied, [int(dofs.start) for dofs in self._arm_dofs])
         self._applied = d.qfrc_applied
         self._divergence_counters = [d.warning[kind] for kind in DIVERGENCE_WARNINGS]  # live: reset zeroes them
         self._jacobian_rows = (self._jac_scratch[:3], self._jac_scratch[3:])  # mj_jacSite's jacp, jacr
         # per arm: (state, TCP site, copies into the state as (destination, source) pairs)
+        # An arm that is the whole model (the single-arm scenes: nv = 7) has MuJoCo write its
+        # Jacobian and mass matrix straight into its state; otherwise they are copied from the
+        # model-wide arrays.
+        whole_model = len(self.states) == 1 and m.nv == ARM_JOINTS
+        if whole_model:
+            self._full_mass = self.states[0].mass_matrix
+            self._jacobian_rows = (self.states[0].jacobian[:3], self.states[0].jacobian[3:])
         self._state_sources = [
             (state, site, (
-                (state.q, d.qpos[qpos]), (state.dq, d.qvel[dofs]), (state.jacobian, self._jac_scratch[:, dofs]),
-                (state.mass_matrix, self._full_mass[dofs, dofs]), (state.bias, d.qfrc_bias[dofs]),
+                (state.q, d.qpos[qpos]), (state.dq, d.qvel[dofs]), (state.bias, d.qfrc_bias[dofs]),
                 (state.tcp_position, d.site_xpos[site]), (state.tcp_rotation.reshape(9), d.site_xmat[site]),
-            ))
+            ) + (() if whole_model else (
+                (state.jacobian, self._jac_scratch[:, dofs]), (state.mass_matrix, self._full_mass[dofs, dofs]),
+            )))
             for state, site, qpos, dofs in zip(
                 self.states, self._tcp_sites, self._arm_qpos, self._arm_dofs, strict=True
             )
@@ -352,7 +372,9 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
     # ------------------------------------------------------------------ stepping
 
     def advance(self, joint_torques: np.ndarray, physics_steps: int) -> None:
-        self.check_finite()
+        # No check_finite here: MuJoCo checks qpos, qvel and qacc itself on every step and resets
+        # with a warning on a NaN or a value past 1e10, which the counters below turn into
+        # SimulationDiverged (a NaN state yields NaN torques, hence a bad qacc, within the step).
         self.replay(joint_torques, physics_steps)
         for counter in self._divergence_counters:
             if counter.number:
@@ -364,8 +386,7 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
 
     def replay(self, joint_torques: np.ndarray, physics_steps: int) -> None:
         m, d = self.model, self.data
-        for applied, torques in zip(self._applied_torques, np.reshape(joint_torques, self._torque_shape), strict=True):
-            applied[:] = torques
+        self._arm_torques[...] = joint_torques.reshape(self._torque_shape)
         if self._finger_dofs:
             self._update_finger_commands()
             for arm, fingers in self._finger_dofs.items():
