@@ -12,11 +12,17 @@ machine it leaves out the time spent waiting for a core.
 
     python benchmarks/episode_speed.py [--backend all|dart|mujoco|pybullet] [--scenarios baseline ...]
                                        [--seeds 0 1 2] [--repeats 3] [--clock wall|cpu]
+
+`--from-run FOLDER` measures the episodes a `btmg learn` run really ran instead (its scenario,
+engine, parameters and seeds, `--sample` of them spread evenly over its evaluations.jsonl) and
+prints what all of the run's episodes cost at those rates: the closed loop, and the physics
+alone, the floor no work outside the engine can go below, per worker for `--workers` workers.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import time
 from collections.abc import Callable
@@ -49,14 +55,21 @@ def record_periods(runner: EpisodeRunner) -> list[Period]:
     return periods
 
 
-def measure(backend: str, scenario_name: str, seed: int, clock: Callable[[], float]) -> tuple[float, int, float, float]:
+def measure(
+    backend: str,
+    scenario_name: str,
+    seed: int,
+    clock: Callable[[], float],
+    parameters: dict[str, float] | None = None,
+    scenarios: Path = SCENARIOS,
+) -> tuple[float, int, float, float]:
     """(simulated s, physics steps, closed-loop s, physics-alone s) of one episode."""
-    scenario = load_catalogued_scenarios(SCENARIOS)[scenario_name]
+    scenario = load_catalogued_scenarios(scenarios)[scenario_name]
     runner = EpisodeRunner(scenario, backend)
-    runner.run(seed)  # warm-up: compiled kernel loaded, caches warm
+    runner.run(seed, parameters)  # warm-up: compiled kernel loaded, caches warm
     periods = record_periods(runner)
     start = clock()
-    result = runner.run(seed)
+    result = runner.run(seed, parameters)
     closed = clock() - start
     del runner.robot.advance  # back to the class method
 
@@ -70,6 +83,29 @@ def measure(backend: str, scenario_name: str, seed: int, clock: Callable[[], flo
     return result.simulated_time, len(periods) * substeps, closed, physics
 
 
+def measure_run(folder: Path, sample: int, workers: int, clock: Callable[[], float]) -> None:
+    """The episodes of a learning run, sampled: what the run's episodes cost in the closed loop and in physics."""
+    config = json.loads((folder / "config.json").read_text())
+    episodes = [e for line in (folder / "evaluations.jsonl").open() for e in json.loads(line)["episodes"]]
+    chosen = [episodes[round(i * (len(episodes) - 1) / max(sample - 1, 1))] for i in range(min(sample, len(episodes)))]
+    print(f"{folder}: {config['scenario']} on {config['backend']}, {len(episodes)} episodes, {len(chosen)} measured")
+    print(f"{'seed':>10} {'success':>7} {'sim s':>6} {'closed s':>9} {'physics s':>10} {'us/step':>8} {'ratio':>6}")
+    closed_total = physics_total = 0.0
+    for episode in chosen:
+        sim, steps, closed, physics = measure(
+            config["backend"], config["scenario"], episode["seed"], clock, episode["parameters"],
+            Path(config["scenarios_file"]),
+        )  # fmt: skip
+        closed_total, physics_total = closed_total + closed, physics_total + physics
+        print(f"{episode['seed']:>10} {episode['success']!s:>7} {sim:>6.1f} {closed:>9.3f} {physics:>10.3f}"
+              f" {physics / steps * 1e6:>8.1f} {physics / closed:>6.2f}", flush=True)  # fmt: skip
+    per_closed, per_physics = closed_total / len(chosen), physics_total / len(chosen)
+    print(f"per episode: closed loop {per_closed:.3f} s, physics alone {per_physics:.3f} s")
+    share = len(episodes) / workers
+    print(f"all {len(episodes)} episodes on {workers} workers: closed loop {per_closed * share:.0f} s,"
+          f" physics alone (the floor) {per_physics * share:.0f} s")  # fmt: skip
+
+
 def main() -> None:
     formatter = argparse.RawDescriptionHelpFormatter
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=formatter)
@@ -78,8 +114,14 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--repeats", type=int, default=3, help="runs per seed; the median is reported")
     parser.add_argument("--clock", default="wall", choices=sorted(CLOCKS), help="wall clock or process CPU time")
+    parser.add_argument("--from-run", type=Path, help="a `btmg learn` output folder: measure its episodes")
+    parser.add_argument("--sample", type=int, default=20, help="with --from-run: episodes measured")
+    parser.add_argument("--workers", type=int, default=2, help="with --from-run: workers the totals are shared by")
     args = parser.parse_args()
     clock = CLOCKS[args.clock]
+    if args.from_run is not None:
+        measure_run(args.from_run, args.sample, args.workers, clock)
+        return
     backends = sorted(BACKENDS) if args.backend == "all" else [args.backend]
     print(f"scenarios {args.scenarios}, seeds {args.seeds}, {args.repeats} repeats each, {args.clock} clock")
     print("speeds in simulated seconds per second; us/step = physics alone, per step of 'dt ms' (the scenario's")
