@@ -52,11 +52,12 @@ from __future__ import annotations
 
 import collections
 import itertools
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 
 import mujoco
 import numpy as np
 
+from backends import mujoco_loop
 from backends.engine_adapter import (
     NOMINAL_SETUP,
     ArmLayout,
@@ -68,7 +69,7 @@ from backends.engine_adapter import (
     episode_start,
     validate_scene,
 )
-from backends.robot_interface import ARM_JOINTS, Pose, SimulationDiverged, rotation_to_quaternion
+from backends.robot_interface import ARM_JOINTS, ArmController, Pose, SimulationDiverged, rotation_to_quaternion
 from backends.robot_model import FLANGE_LINK, peg_inertia, urdf_with_gripper
 from backends.scene import HOLE_COVER, Obstacle, SceneDescription, hole_cover
 
@@ -286,7 +287,6 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
         self._arm_torques = arm_torque_view(d.qfrc_applied, [int(dofs.start) for dofs in self._arm_dofs])
         self._applied = d.qfrc_applied
         self._divergence_counters = [d.warning[kind] for kind in DIVERGENCE_WARNINGS]  # live: reset zeroes them
-        self._jacobian_rows = (self._jac_scratch[:3], self._jac_scratch[3:])  # mj_jacSite's jacp, jacr
         # per arm: (state, TCP site, copies into the state as (destination, source) pairs)
         # An arm that is the whole model (the single-arm scenes: nv = 7) has MuJoCo write its
         # Jacobian and mass matrix straight into its state; otherwise they are copied from the
@@ -294,7 +294,8 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
         whole_model = len(self.states) == 1 and m.nv == ARM_JOINTS
         if whole_model:
             self._full_mass = self.states[0].mass_matrix
-            self._jacobian_rows = (self.states[0].jacobian[:3], self.states[0].jacobian[3:])
+        self._jacobian = self.states[0].jacobian if whole_model else self._jac_scratch  # (6, nv), mj_jacSite's
+        self._jacobian_rows = (self._jacobian[:3], self._jacobian[3:])
         self._state_sources = [
             (state, site, (
                 (state.q, d.qpos[qpos]), (state.dq, d.qvel[dofs]), (state.bias, d.qfrc_bias[dofs]),
@@ -306,6 +307,21 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
                 self.states, self._tcp_sites, self._arm_qpos, self._arm_dofs, strict=True
             )
         ]
+        # what the compiled control loop reads and writes, besides the controllers' own (mujoco_loop)
+        self._finger_arms = sorted(self._finger_dofs)
+        self._finger_command = np.zeros(len(self._finger_arms))
+        index = np.int64
+        self._loop_arguments = (
+            np.array(DIVERGENCE_WARNINGS, dtype=index), tuple(state.buffer for state in self.states),
+            d.qpos, d.qvel, d.qfrc_bias, d.site_xpos, d.site_xmat,
+            np.array([q.start for q in self._arm_qpos], dtype=index), np.array(self._tcp_sites, dtype=index),
+            self._jacobian, self._full_mass,
+        )  # fmt: skip
+        self._loop_actuation = (
+            self._applied, np.array([dofs.start for dofs in self._arm_dofs], dtype=index),
+            np.array([self._finger_dofs[arm] for arm in self._finger_arms], dtype=index).reshape(-1, 2),
+            self._finger_command, d.warning.number,
+        )  # fmt: skip
         # the palm is fused into the flange body: the hands' geoms, which are not the peg's environment
         self._hand_geom = np.isin(m.geom_bodyid, sorted(hand_bodies))
         if not self.peg_welded:
@@ -371,6 +387,33 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
 
     # ------------------------------------------------------------------ stepping
 
+    def run_control_periods(
+        self, controllers: Sequence[ArmController], joint_torques: np.ndarray, periods: int, physics_steps: int
+    ) -> None:
+        """The reference loop compiled (mujoco_loop.run_periods): bit-identical, no Python between
+        periods. The reference loop runs instead while an obstacle's drop is pending (it is placed
+        between periods) or where the compiled loop cannot be had."""
+        step = getattr(controllers[0], "compiled_step", None) if controllers else None
+        compiled = mujoco_loop.AVAILABLE and not self._pending_drops and step is not None
+        if not compiled or any(getattr(c, "compiled_step", None) is not step for c in controllers):
+            super().run_control_periods(controllers, joint_torques, periods, physics_steps)
+            return
+        self._update_finger_commands()
+        for gripper, arm in enumerate(self._finger_arms):
+            self._finger_command[gripper] = self.finger_commands[arm]
+        controls = tuple(controller.compiled_arguments for controller in controllers)
+        torques = joint_torques.reshape(self._torque_shape)
+        ran = mujoco_loop.run_periods(
+            periods, physics_steps, self.model._address, self.data._address, step, controls, torques,
+            *self._loop_actuation, *self._loop_arguments,
+        )  # fmt: skip
+        if ran < periods:
+            self._raise_divergence()
+
+    def _raise_divergence(self) -> None:
+        last = ENGINE_WARNINGS[-1].strip() if ENGINE_WARNINGS else "a bad value in the state"
+        raise SimulationDiverged(f"MuJoCo reset its state: {last}")
+
     def advance(self, joint_torques: np.ndarray, physics_steps: int) -> None:
         # No check_finite here: MuJoCo checks qpos, qvel and qacc itself on every step and resets
         # with a warning on a NaN or a value past 1e10, which the counters below turn into
@@ -378,8 +421,7 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
         self.replay(joint_torques, physics_steps)
         for counter in self._divergence_counters:
             if counter.number:
-                last = ENGINE_WARNINGS[-1].strip() if ENGINE_WARNINGS else "a bad value in the state"
-                raise SimulationDiverged(f"MuJoCo reset its state: {last}")
+                self._raise_divergence()
         if self._pending_drops:
             self._drop_due()
         self._refresh_states()

@@ -30,7 +30,9 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -106,6 +108,20 @@ class Pose:
     quaternion: np.ndarray
 
 
+class ArmController(Protocol):
+    """What an engine needs of an arm's controller to run control periods itself.
+
+    `step()` computes this period's joint torques from the arm's state. `compiled_step` is the
+    same computation as a compiled (numba) function that compiled code may call as
+    `compiled_step(*compiled_arguments)`; its arguments are arrays and numbers only.
+    """
+
+    compiled_step: Any
+    compiled_arguments: tuple[Any, ...]
+
+    def step(self) -> np.ndarray: ...
+
+
 class SimulationDiverged(RuntimeError):
     """`advance` found the engine's state no longer a simulation: non-finite values, or the
     engine's own alarm (MuJoCo resets its data on a bad acceleration). The episode ends there;
@@ -154,6 +170,21 @@ class RobotBackend(ABC):
         Raises SimulationDiverged instead of stepping a state that is not finite (some engines
         slow to seconds per step on one) or when the engine reports that it diverged.
         """
+
+    def run_control_periods(
+        self, controllers: Sequence[ArmController], joint_torques: np.ndarray, periods: int, physics_steps: int
+    ) -> None:
+        """`periods` control periods: each controller's step (which writes its arm's row of
+        `joint_torques`), then `advance(joint_torques, physics_steps)`.
+
+        The reference loop; an engine whose C API compiled code can call runs it compiled
+        instead, with bit-identical results. Raises what `advance` raises.
+        """
+        steps = [controller.step for controller in controllers]
+        for _ in range(periods):
+            for step in steps:
+                step()
+            self.advance(joint_torques, physics_steps)
 
     def check_finite(self) -> None:
         """SimulationDiverged if any arm's state holds NaN or infinity (one sum per arm, no allocation)."""

@@ -1,8 +1,10 @@
 """Speed of a scenario's episode per engine: closed loop against the physics alone, in the same process and run.
 
-Closed loop: the real episode (tree at 10 Hz, controller at 500 Hz, physics at 1 kHz).
+Closed loop: the real episode (tree at 10 Hz, controller at 500 Hz, physics at the scenario's
+rate for the engine; MuJoCo runs the control periods compiled, `run_control_periods`).
 Physics alone: the same backend replays the joint torques and gripper commands the closed loop
-recorded, period by period, with no controller, no tree and no state refresh. The ratio of the
+recorded, one `replay` call from Python per period, with no controller, no tree and no state
+refresh (that call's own Python, ~2 us, is in it). The ratio of the
 two is what the Python/compiled control path costs; 1.0 would mean it is free.
 
 Printed per engine, scenario and seed: simulated seconds per wall second of the closed loop
@@ -31,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from backends import BACKENDS, backend_info
+from backends.robot_interface import RobotBackend
 from btmg_cli.catalog import load_catalogued_scenarios
 from btmg_cli.episode import EpisodeRunner, draw_setup
 
@@ -41,17 +44,14 @@ CLOCKS: dict[str, Callable[[], float]] = {"wall": time.perf_counter, "cpu": time
 Period = tuple[np.ndarray, np.ndarray]  # the torques of all arms and the gripper force of each
 
 
-def record_periods(runner: EpisodeRunner) -> list[Period]:
-    """Wrap the backend's advance to keep a copy of every control period's commands of the next episode."""
+def record_periods(runner: EpisodeRunner, seed: int, parameters: dict[str, float] | None) -> list[Period]:
+    """Every control period's commands of one episode (an `after_period` hook: that episode takes
+    the reference loop, so it is recorded apart from the timed one)."""
     periods: list[Period] = []
-    robot = runner.robot
-    advance = robot.advance
+    def record(robot: RobotBackend) -> None:
+        periods.append((runner.torques.copy(), robot.gripper_force.copy()))
 
-    def recording_advance(joint_torques: np.ndarray, physics_steps: int) -> None:
-        periods.append((joint_torques.copy(), robot.gripper_force.copy()))
-        advance(joint_torques, physics_steps)
-
-    robot.advance = recording_advance  # type: ignore[method-assign]
+    runner.run(seed, parameters, after_period=record)
     return periods
 
 
@@ -66,12 +66,11 @@ def measure(
     """(simulated s, physics steps, closed-loop s, physics-alone s) of one episode."""
     scenario = load_catalogued_scenarios(scenarios)[scenario_name]
     runner = EpisodeRunner(scenario, backend)
-    runner.run(seed, parameters)  # warm-up: compiled kernel loaded, caches warm
-    periods = record_periods(runner)
+    periods = record_periods(runner, seed, parameters)  # also the warm-up: compiled code loaded, caches warm
+    runner.run(seed, parameters)  # the compiled control loop's warm-up (MuJoCo)
     start = clock()
     result = runner.run(seed, parameters)
     closed = clock() - start
-    del runner.robot.advance  # back to the class method
 
     robot, substeps = runner.robot, runner.timing.physics_steps_per_control
     robot.reset(draw_setup(scenario, seed))

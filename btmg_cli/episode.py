@@ -232,10 +232,7 @@ class EpisodeRunner:
                     time_to_success = robot.time
             try:
                 if after_period is None:
-                    for _ in range(periods):
-                        for step in steps:
-                            step()
-                        advance(torques, substeps)
+                    robot.run_control_periods(self.controllers, torques, periods, substeps)
                 else:
                     for _ in range(periods):
                         for step in steps:

@@ -72,8 +72,10 @@ class CartesianImpedanceController:
         if self.torque.shape != (kernel.N,) or not self.torque.flags.c_contiguous:
             raise ValueError(f"torque buffer must be a contiguous array of {kernel.N}")
         self._scratch = np.zeros(kernel.SCRATCH_SHAPE)
-        # bound once: the step is called 500 times a simulated second
-        self._kernel_arguments = (state.buffer, self.command, self.internal, self._scratch, self.torque, control_dt)
+        # bound once: the step is called 500 times a simulated second. An engine that runs the
+        # control periods compiled calls compiled_step(*compiled_arguments) (robot_interface.ArmController)
+        self.compiled_step = kernel.control_step
+        self.compiled_arguments = (state.buffer, self.command, self.internal, self._scratch, self.torque, control_dt)
 
     def reset(self) -> None:
         """Hold the current pose with the default stiffness and posture; call after a backend reset."""
@@ -104,7 +106,7 @@ class CartesianImpedanceController:
 
     def step(self) -> np.ndarray:
         """Compute the joint torques for this control period (returns the controller's own buffer)."""
-        kernel.control_step(*self._kernel_arguments)
+        kernel.control_step(*self.compiled_arguments)
         return self.torque
 
     # --- commands, written by motion-generator nodes

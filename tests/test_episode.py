@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 from backends import BACKENDS
+from btmg_cli.catalog import load_catalogued_scenarios
 from btmg_cli.episode import EpisodeRunner, draw_setup
+from tests.conftest import SCENARIOS_FILE
 
 
 def test_default_parameters_insert_the_peg(mujoco_runner, baseline):
@@ -89,3 +91,24 @@ def test_a_nan_in_the_state_ends_the_episode_as_diverged_and_the_next_one_runs(b
     json.dumps(diverged.to_json(), allow_nan=False)  # strict JSON: nothing NaN or infinite
     assert runner.run(0).to_json() == EpisodeRunner(short, backend).run(0).to_json()  # the next one is clean
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(
+    ("name", "physics_rate"), [("baseline", None), ("static-recovery", 1000.0), ("block-falls-on-the-hole", None)]
+)
+def test_mujoco_runs_the_control_periods_compiled_with_the_reference_loops_results(name, physics_rate):
+    """An `after_period` hook makes the episode take the reference loop (one Python step and
+    advance per period); without it MuJoCo runs the periods compiled. One arm and two (grippers),
+    one and two physics steps per period, an obstacle dropped at 1 s (the reference loop runs until
+    it falls): the same episode."""
+    scenario = load_catalogued_scenarios(SCENARIOS_FILE)[name]
+    timing = scenario.timing if physics_rate is None else dataclasses.replace(
+        scenario.timing, physics_rate=physics_rate, physics_rate_by_engine=()
+    )
+    scenario = dataclasses.replace(scenario, episode_duration=6.0, timing=timing)
+    compiled, reference = EpisodeRunner(scenario, "mujoco"), EpisodeRunner(scenario, "mujoco")
+    periods = []
+    assert compiled.run(3).to_json() == reference.run(3, after_period=periods.append).to_json()
+    assert len(periods) == round(6.0 / compiled.timing.controller_dt)
+    for a, b in zip(compiled.robot.states, reference.robot.states, strict=True):
+        assert np.array_equal(a.buffer, b.buffer)
