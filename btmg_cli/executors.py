@@ -42,10 +42,6 @@ class EpisodeJob:
 
 
 class EpisodeExecutor(Protocol):
-    #: True when `map` may be called again before an earlier map's results are all consumed
-    #: (the new jobs queue behind the earlier ones): the learner then proposes while episodes run
-    overlapping: bool
-
     def map(self, jobs: Iterable[EpisodeJob]) -> Iterator[dict[str, Any]]:
         """Episode results (EpisodeResult.to_json()) in the order of `jobs`, as they complete."""
 
@@ -54,8 +50,6 @@ class EpisodeExecutor(Protocol):
 
 class SerialExecutor:
     """Runs episodes in this process; `watch` (if given) watches each (a video's frames)."""
-
-    overlapping = True  # each map is a generator: its episodes run when its results are read
 
     def __init__(self, scenario: Scenario, backend: str, watch: Watch | None = None) -> None:
         from btmg_cli.episode import EpisodeRunner
@@ -89,8 +83,6 @@ def _run_job(job: EpisodeJob) -> dict[str, Any]:
 
 class ProcessPoolEpisodeExecutor:
     """Runs episodes on `workers` processes (spawned: no engine state is inherited)."""
-
-    overlapping = True  # every map's jobs are submitted at once, in order, to one queue
 
     def __init__(self, scenario: Scenario, backend: str, workers: int) -> None:
         self.pool = ProcessPoolExecutor(

@@ -26,14 +26,13 @@ Files in the run folder (JSON, readable by any tool):
 
 from __future__ import annotations
 
-import collections
 import dataclasses
 import json
 import math
 import os
 import platform
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -382,7 +381,6 @@ def held_out_check(config: LearnConfig, objectives: Objectives) -> Callable[[Any
 
 PolicyKey = tuple[int, int]  # (repetition, iteration)
 Proposal = tuple[dict[str, float], str, float]  # learnable values, who proposed them, optimizer seconds
-Triple = tuple[int, int, Proposal]  # repetition, iteration, proposal
 HAND_SET: PolicyKey = (-1, -1)  # the scenario's parameters, in heldout.jsonl
 HAND_SET_SOURCE = "hand-set"  # proposed_by of the initial design's first point
 
@@ -419,7 +417,6 @@ class Learner:
             self.specs, self.reference, config.success_target
         )
         self.records = RunFolder.read(folder.evaluations, evaluation_check(config, self.objectives), warn)
-        self.last_record_time = time.perf_counter()
         for repetition in range(config.repetitions):
             self.repetition_records(repetition)
         self.optimizer_seconds: list[float] = []
@@ -441,15 +438,10 @@ class Learner:
         return done
 
     def learn_repetitions(self) -> None:
-        """All repetitions at once. A repetition's proposals depend only on its own history, so its
-        results are those of a run of that repetition alone, in any interleaving (a resumed run
-        too), and the records come in the same order either way.
-
-        The initial designs go to the executor first, all together. On an executor that takes a
-        new `map` while earlier ones run (`overlapping`), a repetition proposes its next batch as
-        soon as its last one is recorded and hands it over at once: the optimizer runs while the
-        workers run the other repetitions' episodes. Otherwise the repetitions go in rounds: each
-        unfinished one proposes its next batch, then all their episodes run together."""
+        """All repetitions at once: each round, every unfinished repetition proposes its next set,
+        and all their episodes go to the executor together, so repetitions x evals jobs fill the
+        workers. A repetition's proposals depend only on its own history, so its results are
+        those of a run of that repetition alone, in any interleaving (a resumed run too)."""
         cfg = self.config
         # candidates that do not depend on results are proposed together (and run in parallel)
         independent_until = cfg.iterations if self.proposer.name == "random" else cfg.initial
@@ -460,32 +452,16 @@ class Learner:
                 (repetition, iteration, self.propose(repetition, iteration, []))
                 for iteration in range(done, independent_until)
             ]
-        if not getattr(self.executor, "overlapping", False):
+        self.evaluate(batch)
+        while True:
+            batch = []
+            for repetition in range(cfg.repetitions):
+                records = self.repetition_records(repetition)
+                if len(records) < cfg.iterations:
+                    batch += [(repetition, i, proposal) for i, proposal in self.propose_batch(repetition, records)]
+            if not batch:
+                return
             self.evaluate(batch)
-            while batch := [b for repetition in range(cfg.repetitions) for b in self.next_batch(repetition)]:
-                self.evaluate(batch)
-            return
-        streams: collections.deque[tuple[list[Triple], Iterator[dict[str, Any]]]] = collections.deque()
-        self.last_record_time = time.perf_counter()
-        streams.append((batch, self.submit(batch)))
-        for repetition in sorted(set(range(cfg.repetitions)) - {r for r, _, _ in batch}):
-            streams.append((guided := self.next_batch(repetition), self.submit(guided)))
-        while streams:
-            batch, results = streams.popleft()
-            for position, triple in enumerate(batch):
-                self.record(triple, results)
-                repetition = triple[0]
-                if all(later[0] != repetition for later in batch[position + 1 :]):  # its last in this batch
-                    guided = self.next_batch(repetition)
-                    if guided:
-                        streams.append((guided, self.submit(guided)))
-
-    def next_batch(self, repetition: int) -> list[Triple]:
-        """The repetition's next guided batch (its unevaluated members), or [] when it is complete."""
-        records = self.repetition_records(repetition)
-        if len(records) >= self.config.iterations:
-            return []
-        return [(repetition, iteration, proposal) for iteration, proposal in self.propose_batch(repetition, records)]
 
     def batch_start(self, iteration: int) -> int:
         """The first iteration of the guided batch `iteration` belongs to: batches are fixed from
@@ -549,43 +525,34 @@ class Learner:
             record["successful"],
         )
 
-    def evaluate(self, batch: list[Triple]) -> None:
+    def evaluate(self, batch: list[tuple[int, int, Proposal]]) -> None:
         """(repetition, iteration, proposal) triples: their episodes run together, records are
         appended in batch order as their episodes complete."""
-        self.last_record_time = time.perf_counter()
-        results = self.submit(batch)
-        for triple in batch:
-            self.record(triple, results)
-
-    def submit(self, batch: list[Triple]) -> Iterator[dict[str, Any]]:
-        """Hand the batch's episodes to the executor; its results, in batch order, as they complete."""
+        if not batch:
+            return
         jobs = [
             EpisodeJob({**self.config.parameters, **values}, seed)
             for repetition, iteration, (values, _, _) in batch
             for seed in self.config.episode_seeds(repetition, iteration)
         ]
-        return self.executor.map(jobs) if jobs else iter(())
-
-    def record(self, triple: Triple, results: Iterator[dict[str, Any]]) -> None:
-        """The proposal's episodes from `results`, summarised and appended. evaluation_seconds:
-        wall time since the previous record, or since its batch was handed over (rounds) or the
-        first batch was (overlapping)."""
-        repetition, iteration, (values, source, optimizer_seconds) = triple
-        episodes = [next(results) for _ in range(self.config.evals)]
-        record = {
-            "repetition": repetition,
-            "iteration": iteration,
-            "proposed_by": source,
-            "parameters": {**self.config.parameters, **values},
-            **summarize_episodes(episodes, self.config.min_successes, self.objectives),
-            "optimizer_seconds": optimizer_seconds,
-            "evaluation_seconds": time.perf_counter() - self.last_record_time,
-            "episodes": episodes,
-        }
-        RunFolder.append(self.folder.evaluations, record)
-        self.last_record_time = time.perf_counter()
-        self.records.append(record)
-        self.on_record(record)
+        start = time.perf_counter()
+        results = self.executor.map(jobs)
+        for repetition, iteration, (values, source, optimizer_seconds) in batch:
+            episodes = [next(results) for _ in range(self.config.evals)]
+            record = {
+                "repetition": repetition,
+                "iteration": iteration,
+                "proposed_by": source,
+                "parameters": {**self.config.parameters, **values},
+                **summarize_episodes(episodes, self.config.min_successes, self.objectives),
+                "optimizer_seconds": optimizer_seconds,
+                "evaluation_seconds": time.perf_counter() - start,
+                "episodes": episodes,
+            }
+            start = time.perf_counter()
+            RunFolder.append(self.folder.evaluations, record)
+            self.records.append(record)
+            self.on_record(record)
 
     # ------------------------------------------------------------------ successful policies and the race
     def successful_policies(self) -> list[dict[str, Any]]:

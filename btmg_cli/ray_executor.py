@@ -191,8 +191,6 @@ def death(error: BaseException) -> str:
 class RayEpisodeExecutor:
     """Episodes on `workers` Ray actors (default: one per CPU of the cluster)."""
 
-    overlapping = False  # a map dispatches from its own queue as it is read and drains the earlier one
-
     def __init__(
         self,
         scenario: Scenario,
