@@ -8,7 +8,10 @@ protocol instead (10 repetitions x 40 iterations x 5 episodes, 2000 episodes) wi
 and prints its wall time.
 
     python benchmarks/learn_speed.py [--repetitions 4] [--iterations 14] [--initial 4] [--evals 5]
-    python benchmarks/learn_speed.py --paper
+    python benchmarks/learn_speed.py --paper [--keep FOLDER]
+
+`--keep FOLDER` keeps the runs' output folders there (FOLDER/one, FOLDER/two), e.g. for
+`benchmarks/episode_speed.py --from-run FOLDER/two`, which measures the physics floor of its episodes.
 """
 
 from __future__ import annotations
@@ -51,6 +54,7 @@ def main() -> None:
     parser.add_argument("--evals", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--paper", action="store_true", help="10 x 40 x 5 with 2 workers: the paper's protocol")
+    parser.add_argument("--keep", type=Path, help="keep the runs' folders here (else a temporary folder)")
     args = parser.parse_args()
     if args.paper:
         args.repetitions, args.iterations, args.initial, args.evals = 10, 40, 10, 5
@@ -58,13 +62,14 @@ def main() -> None:
     print(f"baseline, {args.repetitions} x {args.iterations} iterations ({args.initial} initial) x {args.evals}"
           f" episodes = {episodes} episodes, seed {args.seed}")  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
-        two = learn(Path(tmp) / "two", 2, args)
-        bo = [r for r in records(Path(tmp) / "two", timings=True) if r["proposed_by"] == "bo"]
+        folder = Path(tmp) if args.keep is None else args.keep
+        two = learn(folder / "two", 2, args)
+        bo = [r for r in records(folder / "two", timings=True) if r["proposed_by"] == "bo"]
         if args.paper:
             print(f"2 workers: {two:.0f} s wall ({episodes / two:.1f} episodes/s)")
             return
-        one = learn(Path(tmp) / "one", 1, args)
-        same = records(Path(tmp) / "one") == records(Path(tmp) / "two")
+        one = learn(folder / "one", 1, args)
+        same = records(folder / "one") == records(folder / "two")
     optimizer = statistics.mean(r["optimizer_seconds"] for r in bo)
     print(f"optimizer per BO proposal: {optimizer:.3f} s (in the main process, one per repetition and round)")
     print(f"whole run: 1 worker {one:.1f} s, 2 workers {two:.1f} s, speed-up {one / two:.2f}")
