@@ -7,8 +7,9 @@ episode's result is bit-identical either way. It stops after a period in which M
 a divergence (before the state refresh, as `advance` raises) and returns the periods it ran.
 
 MuJoCo's C functions are reached through ctypes pointers into the libmujoco the mujoco package
-ships; `AVAILABLE` is False where that library is not found, and the backend keeps its Python
-loop. ctypes pointers cannot be cached by numba, so the loop compiles once per process (~1 s).
+ships; `AVAILABLE` is False where that library is not found or is not MuJoCo 4 (whose C
+signatures these are), and the backend keeps its Python loop. ctypes pointers cannot be cached
+by numba, so the loop compiles once per process (~1 s).
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ import os
 import mujoco
 import numpy as np
 from numba import njit
+
+from backends.robot_interface import ARM_JOINTS, state_offsets
 
 
 def _library() -> ctypes.CDLL | None:
@@ -34,7 +37,9 @@ def _library() -> ctypes.CDLL | None:
     return None
 
 
-_LIB = _library()
+_Q, _DQ, _J, _M, _BIAS, _POS, _ROT, _TWIST, _ = state_offsets(ARM_JOINTS)  # the RobotState buffer's parts
+# the C signatures below are MuJoCo 4's (mj_fullM took (m, dst, M) in 3.x)
+_LIB = _library() if int(mujoco.__version__.split(".")[0]) == 4 else None
 AVAILABLE = _LIB is not None
 _ADDRESS = ctypes.c_uint64  # mjModel*, mjData*, mjtNum*: pointers passed as 64-bit addresses
 
@@ -61,7 +66,7 @@ def run_periods(
     RobotState buffer (layout in backends/robot_interface.py); jacobian (6, nv) and full_mass
     (nv, nv): where MuJoCo writes them (the state's own arrays when the arm is the whole model).
     """
-    n_arms, n = torques.shape
+    n_arms, n = torques.shape[0], ARM_JOINTS
     nv = full_mass.shape[0]
     jacobian_rows = jacobian.ctypes.data
     rotation_rows = jacobian_rows + 3 * nv * 8
@@ -85,24 +90,17 @@ def run_periods(
         for arm in range(n_arms):
             state, dof, address, site = states[arm], arm_dofs[arm], qpos_starts[arm], sites[arm]
             _jacobian(model, data, jacobian_rows, rotation_rows, site)
-            # RobotState layout: q, dq, jacobian (6, n), mass matrix (n, n), bias, position, rotation, twist
-            j0 = 2 * n
-            m0 = j0 + 6 * n
-            b0 = m0 + n * n
-            p0 = b0 + n
-            r0 = p0 + 3
-            t0 = r0 + 9
             for i in range(n):
-                state[i] = qpos[address + i]
-                state[n + i] = qvel[dof + i]
-                state[b0 + i] = bias[dof + i]
+                state[_Q + i] = qpos[address + i]
+                state[_DQ + i] = qvel[dof + i]
+                state[_BIAS + i] = bias[dof + i]
                 for row in range(6):
-                    state[j0 + row * n + i] = jacobian[row, dof + i]
+                    state[_J + row * n + i] = jacobian[row, dof + i]
                 for column in range(n):
-                    state[m0 + i * n + column] = full_mass[dof + i, dof + column]
+                    state[_M + i * n + column] = full_mass[dof + i, dof + column]
             for i in range(3):
-                state[p0 + i] = site_xpos[site, i]
+                state[_POS + i] = site_xpos[site, i]
             for i in range(9):
-                state[r0 + i] = site_xmat[site, i]
-            np.dot(state[j0:m0].reshape(6, n), state[n : 2 * n], state[t0 : t0 + 6])
+                state[_ROT + i] = site_xmat[site, i]
+            np.dot(state[_J:_M].reshape(6, n), state[_DQ:_J], state[_TWIST : _TWIST + 6])
     return periods

@@ -41,6 +41,14 @@ from backends.scene import EpisodeSetup, SceneDescription
 ARM_JOINTS = 7  # joints of each arm; a state, a torque row and a Jacobian have this many columns
 
 
+def state_offsets(n_joints: int) -> tuple[int, ...]:
+    """Where each part of a RobotState buffer starts (q, dq, jacobian, mass matrix, bias, TCP
+    position, TCP rotation, TCP twist), then its size: compiled code reads the buffer by these."""
+    n = n_joints
+    sizes = (n, n, 6 * n, n * n, n, 3, 9, 6)
+    return tuple(int(sum(sizes[:i])) for i in range(len(sizes) + 1))
+
+
 class RobotState:
     """Arm state at the current simulated time, as views into one contiguous float64 buffer.
 
@@ -52,9 +60,8 @@ class RobotState:
     def __init__(self, n_joints: int) -> None:
         n = n_joints
         self.n_joints = n
-        sizes = (n, n, 6 * n, n * n, n, 3, 9, 6)
-        self.buffer = np.zeros(sum(sizes))
-        offsets = np.cumsum((0,) + sizes)
+        offsets = state_offsets(n)
+        self.buffer = np.zeros(offsets[-1])
         views = [self.buffer[a:b] for a, b in zip(offsets[:-1], offsets[1:], strict=True)]
         self.q, self.dq = views[0], views[1]
         self.jacobian = views[2].reshape(6, n)

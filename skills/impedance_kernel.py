@@ -18,16 +18,12 @@ import math
 import numpy as np
 from numba import njit
 
-N = 7  # arm joints
+from backends.robot_interface import ARM_JOINTS, state_offsets
 
-# RobotState layout for N joints
-S_Q, S_DQ = 0, N
-S_J = 2 * N
-S_M = S_J + 6 * N
-S_BIAS = S_M + N * N
-S_POS = S_BIAS + N
-S_ROT = S_POS + 3
-S_TWIST = S_ROT + 9
+N = ARM_JOINTS
+
+# RobotState layout for N joints (robot_interface.state_offsets)
+S_Q, S_DQ, S_J, S_M, S_BIAS, S_POS, S_ROT, S_TWIST, _ = state_offsets(N)
 
 # command layout
 C_GOAL_POS = 0  # 3: linear motion goal, world frame (m)
