@@ -27,7 +27,8 @@ Engine facts this module handles:
   pairs and ~33 contacts a step before); only the hole's 4 corners between the circle and the
   square differ, and nothing but the peg reaches into the hole.
 - The control period uses mj_step1 / mj_step2: the state the controller reads is exactly the one
-  the next integration starts from, at no extra cost over plain mj_step.
+  the next integration starts from, at no extra cost over plain mj_step. An episode's periods
+  between two ticks run as one compiled loop of the same calls (`mujoco_loop.py`).
 
 Dual-arm scene (scene.gripper set):
 - Both arms come from `urdf_with_gripper`; MuJoCo's URDF import fuses the fixed palm into link 7
@@ -287,7 +288,6 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
         self._arm_torques = arm_torque_view(d.qfrc_applied, [int(dofs.start) for dofs in self._arm_dofs])
         self._applied = d.qfrc_applied
         self._divergence_counters = [d.warning[kind] for kind in DIVERGENCE_WARNINGS]  # live: reset zeroes them
-        # per arm: (state, TCP site, copies into the state as (destination, source) pairs)
         # An arm that is the whole model (the single-arm scenes: nv = 7) has MuJoCo write its
         # Jacobian and mass matrix straight into its state; otherwise they are copied from the
         # model-wide arrays.
@@ -296,6 +296,7 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
             self._full_mass = self.states[0].mass_matrix
         self._jacobian = self.states[0].jacobian if whole_model else self._jac_scratch  # (6, nv), mj_jacSite's
         self._jacobian_rows = (self._jacobian[:3], self._jacobian[3:])
+        # per arm: (state, TCP site, copies into the state as (destination, source) pairs)
         self._state_sources = [
             (state, site, (
                 (state.q, d.qpos[qpos]), (state.dq, d.qvel[dofs]), (state.bias, d.qfrc_bias[dofs]),
@@ -311,16 +312,13 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
         self._finger_arms = sorted(self._finger_dofs)
         self._finger_command = np.zeros(len(self._finger_arms))
         index = np.int64
-        self._loop_arguments = (
-            np.array(DIVERGENCE_WARNINGS, dtype=index), tuple(state.buffer for state in self.states),
-            d.qpos, d.qvel, d.qfrc_bias, d.site_xpos, d.site_xmat,
-            np.array([q.start for q in self._arm_qpos], dtype=index), np.array(self._tcp_sites, dtype=index),
-            self._jacobian, self._full_mass,
-        )  # fmt: skip
-        self._loop_actuation = (
+        self._loop_arguments = (  # in run_periods' order, from `applied` on
             self._applied, np.array([dofs.start for dofs in self._arm_dofs], dtype=index),
             np.array([self._finger_dofs[arm] for arm in self._finger_arms], dtype=index).reshape(-1, 2),
-            self._finger_command, d.warning.number,
+            self._finger_command, d.warning.number, np.array(DIVERGENCE_WARNINGS, dtype=index),
+            tuple(state.buffer for state in self.states), d.qpos, d.qvel, d.qfrc_bias, d.site_xpos, d.site_xmat,
+            np.array([q.start for q in self._arm_qpos], dtype=index), np.array(self._tcp_sites, dtype=index),
+            self._jacobian, self._full_mass,
         )  # fmt: skip
         # the palm is fused into the flange body: the hands' geoms, which are not the peg's environment
         self._hand_geom = np.isin(m.geom_bodyid, sorted(hand_bodies))
@@ -403,11 +401,9 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
             self._finger_command[gripper] = self.finger_commands[arm]
         controls = tuple(controller.compiled_arguments for controller in controllers)
         torques = joint_torques.reshape(self._torque_shape)
-        ran = mujoco_loop.run_periods(
-            periods, physics_steps, self.model._address, self.data._address, step, controls, torques,
-            *self._loop_actuation, *self._loop_arguments,
-        )  # fmt: skip
-        if ran < periods:
+        model, data = self.model._address, self.data._address
+        arguments = (periods, physics_steps, model, data, step, controls, torques, *self._loop_arguments)
+        if mujoco_loop.run_periods(*arguments) < periods:
             self._raise_divergence()
 
     def _raise_divergence(self) -> None:
