@@ -53,7 +53,7 @@ from __future__ import annotations
 
 import collections
 import itertools
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 
 import mujoco
 import numpy as np
@@ -70,7 +70,14 @@ from backends.engine_adapter import (
     episode_start,
     validate_scene,
 )
-from backends.robot_interface import ARM_JOINTS, ArmController, Pose, SimulationDiverged, rotation_to_quaternion
+from backends.robot_interface import (
+    ARM_JOINTS,
+    ArmController,
+    Pose,
+    RobotBackend,
+    SimulationDiverged,
+    rotation_to_quaternion,
+)
 from backends.robot_model import FLANGE_LINK, peg_inertia, urdf_with_gripper
 from backends.scene import HOLE_COVER, Obstacle, SceneDescription, hole_cover
 
@@ -386,15 +393,21 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
     # ------------------------------------------------------------------ stepping
 
     def run_control_periods(
-        self, controllers: Sequence[ArmController], joint_torques: np.ndarray, periods: int, physics_steps: int
+        self,
+        controllers: Sequence[ArmController],
+        joint_torques: np.ndarray,
+        periods: int,
+        physics_steps: int,
+        after_period: Callable[[RobotBackend], None] | None = None,
     ) -> None:
         """The reference loop compiled (mujoco_loop.run_periods): bit-identical, no Python between
-        periods. The reference loop runs instead while an obstacle's drop is pending (it is placed
-        between periods) or where the compiled loop cannot be had."""
+        periods. The reference loop runs instead when `after_period` watches the periods, while an
+        obstacle's drop is pending (it is placed between periods) or where the compiled loop
+        cannot be had."""
         step = getattr(controllers[0], "compiled_step", None) if controllers else None
-        compiled = mujoco_loop.AVAILABLE and not self._pending_drops and step is not None
+        compiled = mujoco_loop.AVAILABLE and after_period is None and not self._pending_drops and step is not None
         if not compiled or any(getattr(c, "compiled_step", None) is not step for c in controllers):
-            super().run_control_periods(controllers, joint_torques, periods, physics_steps)
+            super().run_control_periods(controllers, joint_torques, periods, physics_steps, after_period)
             return
         self._update_finger_commands()
         for gripper, arm in enumerate(self._finger_arms):

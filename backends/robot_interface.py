@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -179,19 +179,28 @@ class RobotBackend(ABC):
         """
 
     def run_control_periods(
-        self, controllers: Sequence[ArmController], joint_torques: np.ndarray, periods: int, physics_steps: int
+        self,
+        controllers: Sequence[ArmController],
+        joint_torques: np.ndarray,
+        periods: int,
+        physics_steps: int,
+        after_period: Callable[[RobotBackend], None] | None = None,
     ) -> None:
         """`periods` control periods: each controller's step (which writes its arm's row of
-        `joint_torques`), then `advance(joint_torques, physics_steps)`.
+        `joint_torques`), then `advance(joint_torques, physics_steps)`, then `after_period(self)`
+        if given (a video's frames, the viewer).
 
         The reference loop; an engine whose C API compiled code can call runs it compiled
-        instead, with bit-identical results. Raises what `advance` raises.
+        instead when nothing watches the periods, with bit-identical results. Raises what
+        `advance` raises.
         """
         steps = [controller.step for controller in controllers]
         for _ in range(periods):
             for step in steps:
                 step()
             self.advance(joint_torques, physics_steps)
+            if after_period is not None:
+                after_period(self)
 
     def check_finite(self) -> None:
         """SimulationDiverged if any arm's state holds NaN or infinity (one sum per arm, no allocation)."""

@@ -203,7 +203,7 @@ class EpisodeRunner:
     ) -> EpisodeResult:
         """One episode. `after_tick` (if given) sees the robot after every tree period's physics:
         how a test or a trace watches an episode without copying this loop. `after_period` sees it
-        after every control period's (a video's frames); without it the inner loop is unchanged.
+        after every control period's (a video's frames; on MuJoCo it takes the reference loop).
         `on_tree` (if given) gets the episode's tree once it is bound, before its first tick: how a
         tick log subscribes to its status changes (`BehaviorTree.subscribe`). They only watch: the
         episode's result is the same with or without them."""
@@ -220,7 +220,6 @@ class EpisodeRunner:
         ticks = int(round(scenario.episode_duration * timing.tree_rate))
         periods = timing.control_steps_per_tick
         substeps = timing.physics_steps_per_control
-        steps, torques, advance = [c.step for c in self.controllers], self.torques, robot.advance
         status = Status.RUNNING
         time_to_success: float | None = None
         failure: str | None = None
@@ -231,14 +230,7 @@ class EpisodeRunner:
                 if status is Status.SUCCESS:
                     time_to_success = robot.time
             try:
-                if after_period is None:
-                    robot.run_control_periods(self.controllers, torques, periods, substeps)
-                else:
-                    for _ in range(periods):
-                        for step in steps:
-                            step()
-                        advance(torques, substeps)
-                        after_period(robot)
+                robot.run_control_periods(self.controllers, self.torques, periods, substeps, after_period)
             except SimulationDiverged as error:  # the loop's clock: an engine that reset itself lost its own
                 diverged_at = tick * timing.tree_dt
                 failure = f"simulation diverged at t = {diverged_at:.2f} s ({error})"
