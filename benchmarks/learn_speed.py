@@ -54,6 +54,7 @@ def main() -> None:
     parser.add_argument("--evals", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--paper", action="store_true", help="10 x 40 x 5 with 2 workers: the paper's protocol")
+    parser.add_argument("--repeats", type=int, default=1, help="pairs of runs, alternating; the fastest of each")
     parser.add_argument("--keep", type=Path, help="keep the runs' folders here (else a temporary folder)")
     args = parser.parse_args()
     if args.paper:
@@ -63,16 +64,22 @@ def main() -> None:
           f" episodes = {episodes} episodes, seed {args.seed}")  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp) if args.keep is None else args.keep
-        two = learn(folder / "two", 2, args)
-        bo = [r for r in records(folder / "two", timings=True) if r["proposed_by"] == "bo"]
         if args.paper:
+            two = learn(folder / "two", 2, args)
             print(f"2 workers: {two:.0f} s wall ({episodes / two:.1f} episodes/s)")
             return
-        one = learn(folder / "one", 1, args)
-        same = records(folder / "one") == records(folder / "two")
+        ones, twos, same = [], [], True
+        for repeat in range(args.repeats):
+            suffix = f"-{repeat}" if repeat else ""
+            ones.append(learn(folder / f"one{suffix}", 1, args))
+            twos.append(learn(folder / f"two{suffix}", 2, args))
+            same &= records(folder / f"one{suffix}") == records(folder / f"two{suffix}") == records(folder / "one")
+        bo = [r for r in records(folder / "two", timings=True) if r["proposed_by"] == "bo"]
     optimizer = statistics.mean(r["optimizer_seconds"] for r in bo)
-    print(f"optimizer per BO proposal: {optimizer:.3f} s (in the main process, one per repetition and round)")
-    print(f"whole run: 1 worker {one:.1f} s, 2 workers {two:.1f} s, speed-up {one / two:.2f}")
+    print(f"optimizer per BO proposal: {optimizer:.3f} s (on the workers, as they free up)")
+    walls = ", ".join(f"{one:.1f}/{two:.1f}" for one, two in zip(ones, twos, strict=True))
+    print(f"whole run (1 worker/2 workers, s): {walls}")
+    print(f"fastest: 1 worker {min(ones):.1f} s, 2 workers {min(twos):.1f} s, speed-up {min(ones) / min(twos):.2f}")
     print(f"1 and 2 workers gave identical evaluations: {same}")
 
 

@@ -13,7 +13,7 @@ from rich.console import Console
 from backends import BACKENDS, backend_info
 from btmg_cli import executors
 from btmg_cli.catalog import load_catalogued_scenarios, scenario_specs
-from btmg_cli.executors import EXECUTORS, EpisodeExecutor, ExecutorUnavailable
+from btmg_cli.executors import EXECUTORS, Executor, ExecutorUnavailable
 from btmg_cli.scenarios import Scenario, ScenarioError, get_scenario, parse_param_overrides
 
 # the top-level scenarios.toml, shipped inside the package (btmg_cli/scenarios.toml links to it)
@@ -119,7 +119,7 @@ def open_executor(
     executor: str,
     address: str | None,
     on_worker_lost: Callable[[str], None] | None = None,
-) -> EpisodeExecutor:
+) -> Executor:
     """make_executor, a failure to reach the cluster ending in one line."""
     try:
         return executors.make_executor(scenario, backend, workers, executor, address, on_worker_lost)

@@ -1,16 +1,23 @@
 """Where episodes run: in this process, on a pool of worker processes, or on a Ray cluster.
 
-The learner only calls `map(jobs)` and consumes results in job order as they arrive, so a
-cluster engine is one more class with the same two methods (`ray_executor.RayEpisodeExecutor`,
-`--executor ray`). Each worker builds its episode runner (engine model, compiled controller)
-once and reuses it for every job. Every executor gives the same results for the same jobs.
+Contract: every executor gives the same results for the same jobs. Two ways in:
+- `map(jobs)`: independent jobs; their results in job order, as they arrive.
+- `run(flow)`: work whose next jobs depend on earlier results (a learning run's proposals and
+  episodes). While a worker is free the executor asks the flow for a ready job, and hands each
+  result back as it arrives; it ends when no job is ready and none is running. A flow's results
+  must not depend on the order its jobs finish in, only its speed may.
+An executor implements `steps(flow)` (one step per result handed back) and gets both from
+`Executor`; a cluster engine is one more such class (`ray_executor.RayEpisodeExecutor`,
+`--executor ray`). A job is anything with `run(runner, watch)` and a `what` for messages; each
+worker builds its episode runner (engine model, compiled controller) once and reuses it.
 """
 
 from __future__ import annotations
 
 import multiprocessing
-from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import ProcessPoolExecutor
+import os
+from collections.abc import Callable, Hashable, Iterable, Iterator
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
@@ -25,6 +32,8 @@ if TYPE_CHECKING:
 Watch = Callable[["EpisodeRunner", int], Callable[["RobotBackend"], None]]
 
 EXECUTORS = ("local", "ray")
+PINNED_THREADS = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                                         "NUMBA_NUM_THREADS")}  # fmt: skip
 
 
 class ExecutorUnavailable(Exception):
@@ -35,21 +44,81 @@ class ExecutorFailed(RuntimeError):
     """The workers could not run the episodes (none could start, or one episode kept losing its worker)."""
 
 
+class Job(Protocol):
+    what: str  # for messages: "the episode with seed 7"
+
+    def run(self, runner: EpisodeRunner, watch: Watch | None = None) -> Any: ...
+
+
 @dataclass(frozen=True)
 class EpisodeJob:
     parameters: dict[str, float]
     seed: int
 
+    @property
+    def what(self) -> str:
+        return f"the episode with seed {self.seed}"
 
-class EpisodeExecutor(Protocol):
-    def map(self, jobs: Iterable[EpisodeJob]) -> Iterator[dict[str, Any]]:
-        """Episode results (EpisodeResult.to_json()) in the order of `jobs`, as they complete."""
+    def run(self, runner: EpisodeRunner, watch: Watch | None = None) -> dict[str, Any]:
+        """The episode's EpisodeResult.to_json()."""
+        hook = None if watch is None else watch(runner, self.seed)
+        return runner.run(self.seed, self.parameters, after_period=hook).to_json()
 
-    def close(self) -> None: ...
+
+class Flow(Protocol):
+    def ready(self) -> tuple[Hashable, Job] | None:
+        """The most urgent job whose inputs are known, with a tag for its result; None if none is."""
+
+    def done(self, tag: Hashable, result: Any) -> None: ...
 
 
-class SerialExecutor:
-    """Runs episodes in this process; `watch` (if given) watches each (a video's frames)."""
+class JobsInOrder:
+    """`map` as a flow: every job is ready at once, and `take` hands out results in job order."""
+
+    def __init__(self, jobs: Iterable[Job]) -> None:
+        self.jobs = list(jobs)
+        self.handed_out = 0
+        self.results: dict[Hashable, Any] = {}
+        self.following = 0
+
+    def ready(self) -> tuple[Hashable, Job] | None:
+        if self.handed_out == len(self.jobs):
+            return None
+        self.handed_out += 1
+        return self.handed_out - 1, self.jobs[self.handed_out - 1]
+
+    def done(self, tag: Hashable, result: Any) -> None:
+        self.results[tag] = result
+
+    def take(self) -> Iterator[Any]:
+        while self.following in self.results:
+            yield self.results.pop(self.following)
+            self.following += 1
+
+
+class Executor:
+    """`map` and `run` from the one loop each executor implements, `steps`."""
+
+    def steps(self, flow: Flow) -> Iterator[None]:
+        """Runs the flow's jobs, handing back each result; yields after each."""
+        raise NotImplementedError
+
+    def map(self, jobs: Iterable[Job]) -> Iterator[Any]:
+        """The jobs' results (an episode's: EpisodeResult.to_json()) in job order, as they complete."""
+        flow = JobsInOrder(jobs)
+        for _ in self.steps(flow):
+            yield from flow.take()
+
+    def run(self, flow: Flow) -> None:
+        for _ in self.steps(flow):
+            pass
+
+    def close(self) -> None:
+        pass
+
+
+class SerialExecutor(Executor):
+    """Runs jobs in this process; `watch` (if given) watches each episode (a video's frames)."""
 
     def __init__(self, scenario: Scenario, backend: str, watch: Watch | None = None) -> None:
         from btmg_cli.episode import EpisodeRunner
@@ -57,13 +126,11 @@ class SerialExecutor:
         self.runner = EpisodeRunner(scenario, backend)
         self.watch = watch
 
-    def map(self, jobs: Iterable[EpisodeJob]) -> Iterator[dict[str, Any]]:
-        for job in jobs:
-            hook = None if self.watch is None else self.watch(self.runner, job.seed)
-            yield self.runner.run(job.seed, job.parameters, after_period=hook).to_json()
-
-    def close(self) -> None:
-        pass
+    def steps(self, flow: Flow) -> Iterator[None]:
+        while (item := flow.ready()) is not None:
+            tag, job = item
+            flow.done(tag, job.run(self.runner, self.watch))
+            yield
 
 
 _worker_runner = None
@@ -71,20 +138,30 @@ _worker_runner = None
 
 def _start_worker(scenario: Scenario, backend: str) -> None:
     global _worker_runner
+    from threadpoolctl import threadpool_limits
+
     from btmg_cli.episode import EpisodeRunner
+
+    # one thread per worker in every thread pool: N workers on N cores, and a proposal's linear
+    # algebra does not spin threads against the other workers' episodes (3x slower proposals
+    # measured on 2 cores). The environment reaches the libraries loaded later (scipy's BLAS and
+    # scikit-learn's OpenMP, at the first proposal), threadpoolctl those already loaded (numpy's).
+    os.environ.update(PINNED_THREADS)
+    threadpool_limits(1)
 
     _worker_runner = EpisodeRunner(scenario, backend)
 
 
-def _run_job(job: EpisodeJob) -> dict[str, Any]:
+def _run_job(job: Job) -> Any:
     assert _worker_runner is not None, "worker was not initialised"
-    return _worker_runner.run(job.seed, job.parameters).to_json()
+    return job.run(_worker_runner)
 
 
-class ProcessPoolEpisodeExecutor:
-    """Runs episodes on `workers` processes (spawned: no engine state is inherited)."""
+class ProcessPoolEpisodeExecutor(Executor):
+    """Runs jobs on `workers` processes (spawned: no engine state is inherited)."""
 
     def __init__(self, scenario: Scenario, backend: str, workers: int) -> None:
+        self.workers = workers
         self.pool = ProcessPoolExecutor(
             max_workers=workers,
             mp_context=multiprocessing.get_context("spawn"),
@@ -92,8 +169,19 @@ class ProcessPoolEpisodeExecutor:
             initargs=(scenario, backend),
         )
 
-    def map(self, jobs: Iterable[EpisodeJob]) -> Iterator[dict[str, Any]]:
-        return self.pool.map(_run_job, list(jobs))
+    def steps(self, flow: Flow) -> Iterator[None]:
+        running: dict[Any, Hashable] = {}  # future -> tag, in the order handed out
+        while True:
+            # one job more than workers: a worker that finishes finds its next job queued
+            while len(running) <= self.workers and (item := flow.ready()) is not None:
+                tag, job = item
+                running[self.pool.submit(_run_job, job)] = tag
+            if not running:
+                return
+            finished, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in [f for f in running if f in finished]:
+                flow.done(running.pop(future), future.result())
+            yield
 
     def close(self) -> None:
         self.pool.shutdown(cancel_futures=True)
@@ -120,7 +208,7 @@ def make_executor(
     executor: str = "local",
     address: str | None = None,
     on_worker_lost: Callable[[str], None] | None = None,
-) -> EpisodeExecutor:
+) -> Executor:
     """local: in this process, or on `workers` processes (default 1); ray: on `workers` Ray actors
     (default: the cluster's CPUs) of a private local instance (`address` None) or of the cluster at
     `address` (auto, HOST:PORT, ray://HOST:PORT). `on_worker_lost` hears of each replaced worker."""

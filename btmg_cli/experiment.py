@@ -33,11 +33,11 @@ from typing import Any
 
 from backends import BACKENDS
 from btmg_cli.catalog import load_catalogued_scenarios, scenario_specs
-from btmg_cli.executors import EpisodeExecutor, EpisodeJob
+from btmg_cli.executors import EpisodeJob, Executor
 from btmg_cli.learning import CheckpointError, LearnConfig, Learner, RunFolder, fresh_seeds, write_json
 from btmg_cli.scenarios import OPTIMIZERS, Scenario, ScenarioError
 
-ExecutorFactory = Callable[[Scenario, str], EpisodeExecutor]
+ExecutorFactory = Callable[[Scenario, str], Executor]
 
 # btmg learn's settings an experiment may fix for every run (default: each scenario's own)
 LEARNING_KEYS = {

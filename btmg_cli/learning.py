@@ -27,6 +27,8 @@ Files in the run folder (JSON, readable by any tool):
 from __future__ import annotations
 
 import dataclasses
+import heapq
+import itertools
 import json
 import math
 import os
@@ -40,9 +42,9 @@ from typing import Any
 import numpy as np
 
 from btmg_cli.catalog import scenario_task
-from btmg_cli.executors import EpisodeExecutor, EpisodeJob
+from btmg_cli.executors import EpisodeJob, Executor
 from btmg_cli.held_out import RaceResult, race
-from btmg_cli.optimizers import PROPOSERS, Observation, random_parameters
+from btmg_cli.optimizers import PROPOSERS, Observation, Proposer, random_parameters
 from btmg_cli.pareto import hypervolume, pareto_mask
 from btmg_cli.scenarios import Scenario
 from btmg_cli.success_rates import rate_json, wilson_interval
@@ -176,6 +178,25 @@ class LearnConfig:
         if self.common_seeds:
             return [episode_seed(SEED_EPISODE, self.seed, repetition, e) for e in range(self.evals)]
         return [episode_seed(SEED_EPISODE, self.seed, repetition, iteration, e) for e in range(self.evals)]
+
+    @property
+    def independent_until(self) -> int:
+        """Iterations before this one propose without results (the initial design; all of random search)."""
+        return self.iterations if self.optimizer == "random" else self.initial
+
+    def batch_start(self, iteration: int) -> int:
+        """The first iteration of the guided batch `iteration` belongs to: batches are fixed from
+        the end of the initial design, so they do not depend on the budget (a run extended to
+        more iterations proposes what a run started with them does)."""
+        if iteration < self.initial:
+            return iteration
+        return self.initial + (iteration - self.initial) // self.batch * self.batch
+
+    def batch_index(self, iteration: int) -> int:
+        """0 for the iterations proposed without results, then 1, 2, ... for the guided batches."""
+        if iteration < self.independent_until:
+            return 0
+        return 1 + (iteration - self.initial) // self.batch
 
     def held_out_seeds(self, count: int) -> list[int]:
         return [episode_seed(SEED_HELD_OUT, self.seed, j) for j in range(count)]
@@ -385,6 +406,156 @@ HAND_SET: PolicyKey = (-1, -1)  # the scenario's parameters, in heldout.jsonl
 HAND_SET_SOURCE = "hand-set"  # proposed_by of the initial design's first point
 
 
+def propose(
+    config: LearnConfig, proposer: Proposer, repetition: int, iteration: int, history: list[Observation]
+) -> Proposal:
+    seed = derived_seed(config.seed, SEED_PROPOSAL, repetition, iteration)
+    start = time.perf_counter()
+    if iteration == 0 and config.start_from_hand_set:
+        values, source = {name: config.parameters[name] for name in config.learnable}, HAND_SET_SOURCE
+    elif iteration < config.initial:
+        values, source = random_parameters(proposer.specs, seed), "initial"
+    else:
+        values, source = proposer.propose(history, seed), proposer.name
+    return values, source, time.perf_counter() - start
+
+
+def constant_lie(config: LearnConfig, values: dict[str, float], history: list[Observation]) -> Observation:
+    """What a batch's later members assume of an earlier one (Ginsbourger et al. 2010, CL-mean):
+    the history's mean objectives and success count."""
+    if not history:
+        return Observation(values, 0.0, 0.0, 0, config.evals, False)
+    successes = round(float(np.mean([o.successes / o.evaluations for o in history])) * config.evals)
+    return Observation(
+        values,
+        float(np.mean([o.reward for o in history])),
+        float(np.mean([o.cost for o in history])),
+        successes,
+        config.evals,
+        successes >= config.min_successes,
+    )
+
+
+@dataclass(frozen=True)
+class ProposalJob:
+    """The guided batch of one repetition that starts after `history`: each member proposed from
+    that history plus a constant lie for every earlier member. A pure function of its fields, so
+    a worker runs it as it runs an episode, and the batch is the same whichever of its members
+    are already done (`done`: the repetition's iterations evaluated; those are not returned)."""
+
+    config: LearnConfig
+    proposer: Proposer
+    repetition: int
+    history: tuple[Observation, ...]
+    done: int
+
+    @property
+    def what(self) -> str:
+        return f"the proposals of repetition {self.repetition} from iteration {self.done}"
+
+    def run(self, runner: Any = None, watch: Any = None) -> list[tuple[int, Proposal]]:
+        cfg, start = self.config, len(self.history)
+        history = list(self.history)
+        proposals = []
+        for iteration in range(start, min(start + cfg.batch, cfg.iterations)):
+            proposal = propose(cfg, self.proposer, self.repetition, iteration, history)
+            if iteration >= self.done:
+                proposals.append((iteration, proposal))
+            history = history + [constant_lie(cfg, proposal[0], history)]
+        return proposals
+
+
+class LearningFlow:
+    """The unfinished repetitions' work as jobs for an executor (`executors.Flow`).
+
+    A repetition's initial design depends on no result and is proposed here at once; each later
+    batch is a ProposalJob on the repetition's history, then its members' episodes. When all of a
+    batch's episodes are back, its records join the history and the next batch is proposed. Ready
+    jobs go out earliest batch first, so repetitions advance together, but none waits for another.
+    Records are kept (written) in (batch, repetition, iteration) order whatever order the jobs
+    finish in, so the file is the same for every executor and number of workers, and a killed run
+    has kept a prefix of it."""
+
+    def __init__(self, learner: Learner) -> None:
+        self.learner = learner
+        cfg = self.config = learner.config
+        self.ready_jobs: list[tuple[tuple[int, ...], int, tuple[Any, ...], Any]] = []  # a heap
+        self.handed_out = itertools.count()
+        self.history: dict[int, list[Observation]] = {}
+        self.batch: dict[int, dict[int, dict[str, Any] | None]] = {}  # the batch under way: its records so far
+        self.members: dict[PolicyKey, tuple[Proposal, list[Any], list[float]]] = {}  # episodes, start time
+        self.complete: dict[PolicyKey, dict[str, Any]] = {}  # records not yet kept
+        self.order: list[PolicyKey] = []
+        for repetition in range(cfg.repetitions):
+            records = learner.repetition_records(repetition)
+            self.history[repetition] = [learner.observation(r) for r in records]
+            self.order += [(repetition, i) for i in range(len(records), cfg.iterations)]
+        self.order.sort(key=lambda key: (cfg.batch_index(key[1]), *key))
+        self.kept = 0
+        for repetition in range(cfg.repetitions):
+            self.next_batch(repetition)
+
+    def push(self, priority: tuple[int, ...], tag: tuple[Any, ...], job: Any) -> None:
+        heapq.heappush(self.ready_jobs, (priority, next(self.handed_out), tag, job))
+
+    def next_batch(self, repetition: int) -> None:
+        cfg, done = self.config, len(self.history[repetition])
+        if done >= cfg.iterations:
+            return
+        if done < cfg.independent_until:
+            proposer = self.learner.proposer
+            self.evaluate(repetition, [
+                (i, propose(cfg, proposer, repetition, i, [])) for i in range(done, cfg.independent_until)
+            ])  # fmt: skip
+            return
+        history = tuple(self.history[repetition][: cfg.batch_start(done)])
+        job = ProposalJob(cfg, self.learner.proposer, repetition, history, done)
+        self.push((cfg.batch_index(done), repetition, -1), ("proposals", repetition), job)
+
+    def evaluate(self, repetition: int, proposals: list[tuple[int, Proposal]]) -> None:
+        cfg = self.config
+        self.batch[repetition] = {iteration: None for iteration, _ in proposals}
+        for iteration, proposal in proposals:
+            self.members[repetition, iteration] = (proposal, [None] * cfg.evals, [])
+            parameters = {**cfg.parameters, **proposal[0]}
+            for k, seed in enumerate(cfg.episode_seeds(repetition, iteration)):
+                priority = (cfg.batch_index(iteration), repetition, iteration, k)
+                self.push(priority, ("episode", repetition, iteration, k), EpisodeJob(parameters, seed))
+
+    def ready(self) -> tuple[tuple[Any, ...], Any] | None:
+        if not self.ready_jobs:
+            return None
+        *_, tag, job = heapq.heappop(self.ready_jobs)
+        if tag[0] == "episode" and not (started := self.members[tag[1], tag[2]][2]):
+            started.append(time.perf_counter())
+        return tag, job
+
+    def done(self, tag: tuple[Any, ...], result: Any) -> None:
+        if tag[0] == "proposals":
+            self.learner.optimizer_seconds += [seconds for _, (*_, seconds) in result]
+            self.evaluate(tag[1], result)
+            return
+        _, repetition, iteration, k = tag
+        proposal, episodes, started = self.members[repetition, iteration]
+        episodes[k] = result
+        if any(episode is None for episode in episodes):
+            return
+        del self.members[repetition, iteration]
+        record = self.learner.record(repetition, iteration, proposal, episodes, time.perf_counter() - started[0])
+        self.complete[repetition, iteration] = self.batch[repetition][iteration] = record
+        while self.kept < len(self.order) and self.order[self.kept] in self.complete:
+            self.learner.keep(self.complete.pop(self.order[self.kept]))
+            self.kept += 1
+        batch = self.batch[repetition]
+        if all(r is not None for r in batch.values()):
+            self.history[repetition] += [self.learner.observation(batch[i]) for i in sorted(batch)]
+            self.next_batch(repetition)
+
+    def check_finished(self) -> None:
+        if self.kept != len(self.order):  # an executor that stopped handing back results
+            raise RuntimeError(f"learning ended with {len(self.order) - self.kept} evaluations not done")
+
+
 class Learner:
     def __init__(
         self,
@@ -392,7 +563,7 @@ class Learner:
         scenario: Scenario,
         specs: tuple[ParameterSpec, ...],
         folder: RunFolder,
-        executor: EpisodeExecutor,
+        executor: Executor,
         on_record: Callable[[dict[str, Any]], None] = lambda record: None,
         warn: Callable[[str], None] = lambda message: None,
     ) -> None:
@@ -438,81 +609,9 @@ class Learner:
         return done
 
     def learn_repetitions(self) -> None:
-        """All repetitions at once: each round, every unfinished repetition proposes its next set,
-        and all their episodes go to the executor together, so repetitions x evals jobs fill the
-        workers. A repetition's proposals depend only on its own history, so its results are
-        those of a run of that repetition alone, in any interleaving (a resumed run too)."""
-        cfg = self.config
-        # candidates that do not depend on results are proposed together (and run in parallel)
-        independent_until = cfg.iterations if self.proposer.name == "random" else cfg.initial
-        batch = []
-        for repetition in range(cfg.repetitions):
-            done = len(self.repetition_records(repetition))
-            batch += [
-                (repetition, iteration, self.propose(repetition, iteration, []))
-                for iteration in range(done, independent_until)
-            ]
-        self.evaluate(batch)
-        while True:
-            batch = []
-            for repetition in range(cfg.repetitions):
-                records = self.repetition_records(repetition)
-                if len(records) < cfg.iterations:
-                    batch += [(repetition, i, proposal) for i, proposal in self.propose_batch(repetition, records)]
-            if not batch:
-                return
-            self.evaluate(batch)
-
-    def batch_start(self, iteration: int) -> int:
-        """The first iteration of the guided batch `iteration` belongs to: batches are fixed from
-        the end of the initial design, so they do not depend on the budget (a run extended to
-        more iterations proposes what a run started with them does)."""
-        initial, q = self.config.initial, self.config.batch
-        return iteration if iteration < initial else initial + (iteration - initial) // q * q
-
-    def propose_batch(self, repetition: int, records: list[dict[str, Any]]) -> list[tuple[int, Proposal]]:
-        """The unevaluated iterations of the batch that holds the next one, each proposed from the
-        history before the batch plus a constant lie for every earlier member (Ginsbourger et al.
-        2010, CL-mean: the history's mean objectives and success count), so the batch is a pure
-        function of that history and the seed, whichever of its members are already done."""
-        cfg, done = self.config, len(records)
-        start = self.batch_start(done)
-        history = [self.observation(r) for r in records[:start]]
-        members = range(start, min(start + cfg.batch, cfg.iterations))
-        proposals = []
-        for iteration in members:
-            proposal = self.propose(repetition, iteration, history)
-            if iteration >= done:
-                proposals.append((iteration, proposal))
-            history = history + [self.lie(proposal[0], history)]
-        return proposals
-
-    def lie(self, values: dict[str, float], history: list[Observation]) -> Observation:
-        if not history:
-            return Observation(values, 0.0, 0.0, 0, self.config.evals, False)
-        successes = round(float(np.mean([o.successes / o.evaluations for o in history])) * self.config.evals)
-        return Observation(
-            values,
-            float(np.mean([o.reward for o in history])),
-            float(np.mean([o.cost for o in history])),
-            successes,
-            self.config.evals,
-            successes >= self.config.min_successes,
-        )
-
-    def propose(self, repetition: int, iteration: int, history: list[Observation]) -> Proposal:
-        seed = derived_seed(self.config.seed, SEED_PROPOSAL, repetition, iteration)
-        start = time.perf_counter()
-        if iteration == 0 and self.config.start_from_hand_set:
-            values, source = {spec.name: self.config.parameters[spec.name] for spec in self.specs}, HAND_SET_SOURCE
-        elif iteration < self.config.initial:
-            values, source = random_parameters(self.specs, seed), "initial"
-        else:
-            values, source = self.proposer.propose(history, seed), self.proposer.name
-        seconds = time.perf_counter() - start
-        if source not in ("initial", "random", HAND_SET_SOURCE):
-            self.optimizer_seconds.append(seconds)
-        return values, source, seconds
+        flow = LearningFlow(self)
+        self.executor.run(flow)
+        flow.check_finished()
 
     def observation(self, record: dict[str, Any]) -> Observation:
         learnable = {name: record["parameters"][name] for name in self.config.learnable}
@@ -525,34 +624,26 @@ class Learner:
             record["successful"],
         )
 
-    def evaluate(self, batch: list[tuple[int, int, Proposal]]) -> None:
-        """(repetition, iteration, proposal) triples: their episodes run together, records are
-        appended in batch order as their episodes complete."""
-        if not batch:
-            return
-        jobs = [
-            EpisodeJob({**self.config.parameters, **values}, seed)
-            for repetition, iteration, (values, _, _) in batch
-            for seed in self.config.episode_seeds(repetition, iteration)
-        ]
-        start = time.perf_counter()
-        results = self.executor.map(jobs)
-        for repetition, iteration, (values, source, optimizer_seconds) in batch:
-            episodes = [next(results) for _ in range(self.config.evals)]
-            record = {
-                "repetition": repetition,
-                "iteration": iteration,
-                "proposed_by": source,
-                "parameters": {**self.config.parameters, **values},
-                **summarize_episodes(episodes, self.config.min_successes, self.objectives),
-                "optimizer_seconds": optimizer_seconds,
-                "evaluation_seconds": time.perf_counter() - start,
-                "episodes": episodes,
-            }
-            start = time.perf_counter()
-            RunFolder.append(self.folder.evaluations, record)
-            self.records.append(record)
-            self.on_record(record)
+    def record(
+        self, repetition: int, iteration: int, proposal: Proposal, episodes: list[dict[str, Any]], seconds: float
+    ) -> dict[str, Any]:
+        """An evaluation's record; `seconds`: from its first episode handed out to its last one back."""
+        values, source, optimizer_seconds = proposal
+        return {
+            "repetition": repetition,
+            "iteration": iteration,
+            "proposed_by": source,
+            "parameters": {**self.config.parameters, **values},
+            **summarize_episodes(episodes, self.config.min_successes, self.objectives),
+            "optimizer_seconds": optimizer_seconds,
+            "evaluation_seconds": seconds,
+            "episodes": episodes,
+        }
+
+    def keep(self, record: dict[str, Any]) -> None:
+        RunFolder.append(self.folder.evaluations, record)
+        self.records.append(record)
+        self.on_record(record)
 
     # ------------------------------------------------------------------ successful policies and the race
     def successful_policies(self) -> list[dict[str, Any]]:

@@ -56,6 +56,7 @@ class Observation:
 
 class Proposer(Protocol):
     name: str
+    specs: tuple[ParameterSpec, ...]
 
     def propose(self, history: list[Observation], seed: int) -> dict[str, float]: ...
 

@@ -1,25 +1,28 @@
-"""Episodes on a Ray cluster: a pool of actors, each keeping its own episode runner.
+"""Episodes (and a learning run's proposals) on a Ray cluster: a pool of actors, each keeping its
+own episode runner.
 
-Contract, that of every executor (`executors.EpisodeExecutor`): `map(jobs)` yields the jobs'
-episode results in job order as they complete, the same results as the local executors give for
-the same jobs (an episode is a pure function of scenario, backend, parameters and seed, whichever
-worker runs it). `ray` is imported here only, when this executor is made or checked for.
+Contract, that of every executor (`executors.Executor`): `map(jobs)` yields the jobs' results in
+job order as they complete, `run(flow)` runs a flow's jobs as they become ready; the results are
+those the local executors give for the same jobs (an episode is a pure function of scenario,
+backend, parameters and seed, a proposal of its history and seed, whichever worker runs it).
+`ray` is imported here only, when this executor is made or checked for.
 
 - Workers: one actor per CPU (`num_cpus=1`), `workers` of them (default: the cluster's CPUs).
   Each builds its EpisodeRunner (engine model, compiled controller) once and reuses it, and runs
-  one episode at a time: a free actor takes the next episode, so fast and slow nodes share the work.
+  one job at a time: a free actor takes the next job, so fast and slow nodes share the work.
 - Threads: OMP, OpenBLAS, MKL and numba are pinned to one thread in the actors' runtime_env, set
   before the worker process imports an engine, so N actors on an N-core node do not oversubscribe it.
 - Code: the driver's own packages (btmg_cli, backends, skills, recovery) ship with every actor as
   runtime_env py_modules, so the workers run exactly the driver's code (a checkout with local
-  changes included). The dependencies (engines, numba, numpy) must be installed on every node, in
-  the driver's versions: `pip install 'btmg[ray]'` there. A worker, once started, reports its
-  btmg sources' digest and those versions; one that differs from the driver stops the run.
+  changes included). The dependencies (engines, numba, numpy, scipy, scikit-learn,
+  scikit-optimize) must be installed on every node, in the driver's versions: `pip install
+  'btmg[ray]'` there. A worker, once started, reports its btmg sources' digest and those
+  versions; one that differs from the driver stops the run.
 - Faults: an actor that dies (its process killed, its node lost) is replaced by a new one and its
-  episode goes back to the front of the queue, for the next free actor; finished results are held
+  job goes back to the front of the queue, for the next free actor; finished results are held
   by the driver, so nothing finished is lost or run twice. Ray's own actor restart and task retry
   are off: they would retry an episode that kills its worker forever and hold a lost node's
-  episode until its actor came back. Here an episode whose worker died MAX_LOSSES times, or a pool
+  episode until its actor came back. Here a job whose worker died MAX_LOSSES times, or a pool
   with no worker left that can start (an actor whose constructor fails is not replaced: it would
   fail again), ends the run with ExecutorFailed naming why.
 - A local instance: with no address, a private Ray instance starts on this machine with
@@ -37,22 +40,20 @@ import re
 import socket
 import tempfile
 from collections import Counter, deque
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Hashable, Iterator
 from contextlib import contextmanager
 from importlib import metadata
 from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-from btmg_cli.executors import EpisodeJob, ExecutorFailed, ExecutorUnavailable
+from btmg_cli.executors import PINNED_THREADS, Executor, ExecutorFailed, ExecutorUnavailable, Flow, Job
 from btmg_cli.scenarios import Scenario
 
 INSTALL_HINT = "pip install 'btmg[ray]'"
 # what ships to the workers: the packages of pyproject.toml's [tool.setuptools] packages
 PACKAGES = ("btmg_cli", "backends", "skills", "recovery")
-PINNED_THREADS = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-                                         "NUMBA_NUM_THREADS")}  # fmt: skip
-MAX_LOSSES = 3  # workers one episode may lose before the run stops
+MAX_LOSSES = 3  # workers one job may lose before the run stops
 ADDRESS = re.compile(r"auto|(ray://)?([A-Za-z0-9][A-Za-z0-9.-]*|\[[0-9A-Fa-f:.]+\]):[0-9]{1,5}")
 
 
@@ -149,7 +150,9 @@ def what_runs(backend: str) -> dict[str, str]:
         folder = Path(importlib.import_module(name).__file__).parent
         for path in sorted(p for p in folder.rglob("*.py") if "__pycache__" not in p.parts):
             digest.update(f"{name}/{path.relative_to(folder).as_posix()}\n".encode() + path.read_bytes())
-    versions = {package: metadata.version(package) for package in ("numpy", "numba")}
+    # the numerics of the episodes and of the optimizer's proposals, which run on the workers too
+    packages = ("numpy", "numba", "scipy", "scikit-learn", "scikit-optimize")
+    versions = {package: metadata.version(package) for package in packages}
     return {"btmg code": digest.hexdigest()[:12], f"{backend} engine": backend_info(backend).version} | versions
 
 
@@ -168,8 +171,8 @@ class EpisodeWorker:
 
         return ray.util.get_node_ip_address(), what_runs(self.backend)
 
-    def run(self, job: EpisodeJob) -> dict[str, Any]:
-        return self.runner.run(job.seed, job.parameters).to_json()
+    def run(self, job: Job) -> Any:
+        return job.run(self.runner)
 
 
 def last_line(error: BaseException) -> str:
@@ -188,7 +191,7 @@ def death(error: BaseException) -> str:
     return ", ".join(part for part in (where, how) if part) or type(error).__name__
 
 
-class RayEpisodeExecutor:
+class RayEpisodeExecutor(Executor):
     """Episodes on `workers` Ray actors (default: one per CPU of the cluster)."""
 
     def __init__(
@@ -203,7 +206,7 @@ class RayEpisodeExecutor:
         self.on_worker_lost = on_worker_lost
         self.idle: list[Any] = []  # actors that are ready and have no episode
         self.starting: dict[Any, Any] = {}  # ready() reference -> actor
-        self.running: dict[Any, tuple[int, Any]] = {}  # run() reference -> (job index, actor)
+        self.running: dict[Any, tuple[Hashable, Job, Any]] = {}  # run() reference -> (tag, job, actor)
         self.start_failure: str | None = None  # why the last actor that could not start did not
         self.losses_since_progress = 0
         self.expected = what_runs(backend)
@@ -226,47 +229,49 @@ class RayEpisodeExecutor:
         actor = self.worker_class.remote(self.scenario, self.backend)
         self.starting[actor.ready.remote()] = actor
 
-    def map(self, jobs: Iterable[EpisodeJob]) -> Iterator[dict[str, Any]]:
+    def steps(self, flow: Flow) -> Iterator[None]:
         ray = self.ray
-        jobs = list(jobs)
         self.drain()
-        queue = deque(range(len(jobs)))
-        done: dict[int, dict[str, Any]] = {}
-        losses: Counter[int] = Counter()
-        following = 0
-        while following < len(jobs):
-            if following in done:
-                yield done.pop(following)
-                following += 1
-                continue
-            while queue and self.idle:
-                index, actor = queue.popleft(), self.idle.pop()
-                self.running[actor.run.remote(jobs[index])] = (index, actor)
-            if not self.running and not self.starting:
-                raise ExecutorFailed(f"no Ray worker could start: {self.start_failure or 'none was placed'}")
+        waiting: deque[tuple[Hashable, Job]] = deque()  # taken from the flow, or back after a lost worker
+        losses: Counter[Hashable] = Counter()
+
+        def next_job() -> tuple[Hashable, Job] | None:
+            return waiting.popleft() if waiting else flow.ready()
+
+        while True:
+            while self.idle and (item := next_job()) is not None:
+                tag, job = item
+                actor = self.idle.pop()
+                self.running[actor.run.remote(job)] = (tag, job, actor)
+            if not self.running:
+                if (item := next_job()) is None:
+                    return
+                waiting.appendleft(item)
+                if not self.starting:
+                    raise ExecutorFailed(f"no Ray worker could start: {self.start_failure or 'none was placed'}")
             (reference,), _ = ray.wait([*self.running, *self.starting], num_returns=1)
             if reference in self.starting:
                 self.started(reference)
                 continue
-            index, actor = self.running.pop(reference)
+            tag, job, actor = self.running.pop(reference)
             try:
-                done[index] = ray.get(reference)
+                result = ray.get(reference)
             except ray.exceptions.RayActorError as error:
-                losses[index] += 1
-                job = jobs[index]
-                if losses[index] >= MAX_LOSSES:
+                losses[tag] += 1
+                if losses[tag] >= MAX_LOSSES:
                     raise ExecutorFailed(
-                        f"the episode with seed {job.seed} lost its Ray worker {losses[index]} times;"
-                        f" last: {death(error)}"
+                        f"{job.what} lost its Ray worker {losses[tag]} times; last: {death(error)}"
                     ) from error
-                self.replace(actor, f"a Ray worker died ({death(error)}): its episode (seed {job.seed}) runs again")
-                queue.appendleft(index)
+                self.replace(actor, f"a Ray worker died ({death(error)}): {job.what} runs again")
+                waiting.appendleft((tag, job))
                 continue
-            except BaseException:  # the episode itself raised: a bug, reported as the local executors do
+            except BaseException:  # the job itself raised: a bug, reported as the local executors do
                 self.idle.append(actor)
                 raise
             self.idle.append(actor)
             self.losses_since_progress = 0
+            flow.done(tag, result)
+            yield
 
     def started(self, reference: Any) -> None:
         actor = self.starting.pop(reference)
@@ -292,7 +297,7 @@ class RayEpisodeExecutor:
     def replace(self, actor: Any, message: str) -> None:
         self.losses_since_progress += 1
         if self.losses_since_progress > 2 * self.size + MAX_LOSSES:
-            raise ExecutorFailed(f"Ray workers keep dying with no episode finished; last: {message}")
+            raise ExecutorFailed(f"Ray workers keep dying with no job finished; last: {message}")
         self.ray.kill(actor, no_restart=True)
         if self.on_worker_lost is not None:
             self.on_worker_lost(message + "; a new worker replaces it")
@@ -302,7 +307,7 @@ class RayEpisodeExecutor:
         """Wait out the episodes a map that was not consumed to its end left running."""
         while self.running:
             (reference,), _ = self.ray.wait(list(self.running), num_returns=1)
-            _, actor = self.running.pop(reference)
+            *_, actor = self.running.pop(reference)
             try:
                 self.ray.get(reference)
             except self.ray.exceptions.RayActorError:
@@ -317,7 +322,7 @@ class RayEpisodeExecutor:
         """Kill this executor's actors, and shut down the Ray instance or connection it started."""
         ray = self.ray
         if ray.is_initialized():
-            for actor in [*self.idle, *self.starting.values(), *(actor for _, actor in self.running.values())]:
+            for actor in [*self.idle, *self.starting.values(), *(actor for *_, actor in self.running.values())]:
                 ray.kill(actor, no_restart=True)
         self.idle, self.starting, self.running = [], {}, {}
         if self.owns_connection:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import random
 import shutil
 import signal
 import subprocess
@@ -16,8 +17,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from btmg_cli.catalog import scenario_specs
+from btmg_cli.cli_common import load_scenario
+from btmg_cli.executors import Executor, SerialExecutor
 from btmg_cli.held_out import race
-from btmg_cli.learning import SEED_EPISODE, SEED_HELD_OUT, default_initial, episode_seed, fresh_seeds
+from btmg_cli.learn_command import new_learn_config
+from btmg_cli.learning import (
+    SEED_EPISODE,
+    SEED_HELD_OUT,
+    Learner,
+    RunFolder,
+    default_initial,
+    episode_seed,
+    fresh_seeds,
+)
 from btmg_cli.optimizers import (
     ExpectedHypervolumeImprovement,
     Observation,
@@ -573,3 +586,56 @@ def test_a_batch_of_proposals_fills_the_workers_and_resumes_exactly(reference_ru
     resumed = resume(one)
     assert resumed.returncode == 0, resumed.stderr
     assert results(one) == results(two)
+
+
+class CompletingOutOfOrder(Executor):
+    """Runs the real jobs in this process, but hands their results back in a shuffled order,
+    up to `in_flight` at a time: what a pool of unevenly loaded workers may do."""
+
+    def __init__(self, scenario, backend: str, in_flight: int, seed: int) -> None:
+        from btmg_cli.episode import EpisodeRunner
+
+        self.runner = EpisodeRunner(scenario, backend)
+        self.in_flight, self.rng = in_flight, random.Random(seed)
+        self.handed_back: list = []
+
+    def steps(self, flow):
+        running = []
+        while True:
+            while len(running) < self.in_flight and (item := flow.ready()) is not None:
+                running.append(item)
+            if not running:
+                return
+            tag, job = running.pop(self.rng.randrange(len(running)))
+            self.handed_back.append(tag)
+            flow.done(tag, job.run(self.runner))
+            yield
+
+
+def learned_records(chosen, scenarios: Path, out: Path, executor: Executor) -> list[dict]:
+    """The evaluations of a 2-repetition bo run with batches of 2 (no race), learned on `executor`."""
+    given = dict.fromkeys(("backend", "held_out", "common_seeds", "start_from_hand_set", "optimizer"))
+    given |= {"iterations": 7, "initial": 3, "evals": 2, "repetitions": 2, "batch": 2, "seed": 4}
+    config = new_learn_config(chosen, scenarios, given)
+    folder = RunFolder(out)
+    out.mkdir()
+    folder.write_config(config)
+    Learner(config, chosen, scenario_specs(chosen), folder, executor).learn_repetitions()
+    lines = (out / "evaluations.jsonl").read_text().splitlines()
+    return [{k: v for k, v in json.loads(line).items() if k not in TIMING_KEYS} for line in lines]
+
+
+def test_records_do_not_depend_on_the_order_jobs_finish_in(reference_run, tmp_path):
+    scenarios, _ = reference_run
+    chosen = load_scenario(scenarios, "baseline", [])
+    in_order = learned_records(chosen, scenarios, tmp_path / "serial", SerialExecutor(chosen, "mujoco"))
+    scrambling = CompletingOutOfOrder(chosen, "mujoco", in_flight=6, seed=3)
+    assert learned_records(chosen, scenarios, tmp_path / "scrambled", scrambling) == in_order
+    # the shuffle did reorder: episodes came back out of the order they were handed out in
+    episodes = [tag for tag in scrambling.handed_back if tag[0] == "episode"]
+    assert episodes != sorted(episodes)
+    # records are kept in (batch, repetition, iteration) order: both initial designs, then batches of 2 in turn
+    keys = [(r["repetition"], r["iteration"]) for r in in_order]
+    assert keys == [(0, 0), (0, 1), (0, 2), (1, 0), (1, 1), (1, 2), (0, 3), (0, 4), (1, 3), (1, 4), (0, 5),
+                    (0, 6), (1, 5), (1, 6)]  # fmt: skip
+    assert [r["proposed_by"] for r in in_order if r["repetition"] == 0] == ["hand-set"] + ["initial"] * 2 + ["bo"] * 4
