@@ -68,18 +68,22 @@ def main() -> None:
             two = learn(folder / "two", 2, args)
             print(f"2 workers: {two:.0f} s wall ({episodes / two:.1f} episodes/s)")
             return
-        ones, twos, same = [], [], True
+        runs: dict[int, list[tuple[float, float]]] = {1: [], 2: []}  # workers -> (whole run, learning) walls
+        same = True
         for repeat in range(args.repeats):
-            suffix = f"-{repeat}" if repeat else ""
-            ones.append(learn(folder / f"one{suffix}", 1, args))
-            twos.append(learn(folder / f"two{suffix}", 2, args))
-            same &= records(folder / f"one{suffix}") == records(folder / f"two{suffix}") == records(folder / "one")
+            for workers, name in ((1, "one"), (2, "two")):
+                out = folder / f"{name}{f'-{repeat}' if repeat else ''}"
+                whole = learn(out, workers, args)
+                timings = json.loads((out / "summary.json").read_text())["timings"]
+                runs[workers].append((whole, timings["learning_wall_seconds_this_session"]))
+                same &= records(out) == records(folder / "one")
         bo = [r for r in records(folder / "two", timings=True) if r["proposed_by"] == "bo"]
     optimizer = statistics.mean(r["optimizer_seconds"] for r in bo)
     print(f"optimizer per BO proposal: {optimizer:.3f} s (on the workers, as they free up)")
-    walls = ", ".join(f"{one:.1f}/{two:.1f}" for one, two in zip(ones, twos, strict=True))
-    print(f"whole run (1 worker/2 workers, s): {walls}")
-    print(f"fastest: 1 worker {min(ones):.1f} s, 2 workers {min(twos):.1f} s, speed-up {min(ones) / min(twos):.2f}")
+    for part, index in (("whole run", 0), ("learning alone", 1)):
+        walls = ", ".join(f"{one[index]:.1f}/{two[index]:.1f}" for one, two in zip(runs[1], runs[2], strict=True))
+        one, two = (min(run[index] for run in runs[workers]) for workers in (1, 2))
+        print(f"{part} (1 worker/2 workers, s): {walls}; fastest {one:.1f}/{two:.1f}, speed-up {one / two:.2f}")
     print(f"1 and 2 workers gave identical evaluations: {same}")
 
 

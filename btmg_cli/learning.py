@@ -591,11 +591,13 @@ class Learner:
         for repetition in range(config.repetitions):
             self.repetition_records(repetition)
         self.optimizer_seconds: list[float] = []
+        self.learning_seconds = 0.0  # wall time of this session's learning, before the race
 
     # ------------------------------------------------------------------ learning
     def run(self) -> dict[str, Any]:
         start = time.perf_counter()
         self.learn_repetitions()
+        self.learning_seconds = time.perf_counter() - start
         selection, hand_set = self.race_successful_policies()
         return self.write_results(selection, hand_set, time.perf_counter() - start)
 
@@ -846,6 +848,7 @@ class Learner:
             },
             "timings": {
                 "wall_seconds_this_session": seconds,
+                "learning_wall_seconds_this_session": self.learning_seconds,
                 "mean_optimizer_seconds_per_iteration": float(np.mean(self.optimizer_seconds))
                 if self.optimizer_seconds
                 else 0.0,
