@@ -17,7 +17,8 @@ learner reads result fields by the names the task declares and knows no skill.
 Files in the run folder (JSON, readable by any tool):
 - config.json: what was asked; `--resume` reads it back.
 - evaluations.jsonl: one line per evaluated parameter set with every episode's full result,
-  appended and flushed (fsync) after each evaluation. It is the checkpoint: a killed run
+  appended and flushed (fsync) after each evaluation, in (batch, repetition, iteration) order
+  whatever order the work finishes in (`LearningFlow`). It is the checkpoint: a killed run
   resumes from it and, because every proposal is a pure function of (seed, history), ends
   with exactly the results of an uninterrupted run.
 - heldout.jsonl: the race's episodes, one line per policy and batch; a resumed race reuses them.
