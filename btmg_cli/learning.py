@@ -484,7 +484,8 @@ class LearningFlow:
         self.handed_out = itertools.count()
         self.history: dict[int, list[Observation]] = {}
         self.batch: dict[int, dict[int, dict[str, Any] | None]] = {}  # the batch under way: its records so far
-        self.members: dict[PolicyKey, tuple[Proposal, list[Any], list[float]]] = {}  # episodes, start time
+        self.members: dict[PolicyKey, tuple[Proposal, list[Any]]] = {}  # evaluations under way: their episodes
+        self.started: dict[PolicyKey, float] = {}  # when an evaluation's first episode was handed out
         self.complete: dict[PolicyKey, dict[str, Any]] = {}  # records not yet kept
         self.order: list[PolicyKey] = []
         for repetition in range(cfg.repetitions):
@@ -517,7 +518,7 @@ class LearningFlow:
         cfg = self.config
         self.batch[repetition] = {iteration: None for iteration, _ in proposals}
         for iteration, proposal in proposals:
-            self.members[repetition, iteration] = (proposal, [None] * cfg.evals, [])
+            self.members[repetition, iteration] = (proposal, [None] * cfg.evals)
             parameters = {**cfg.parameters, **proposal[0]}
             for k, seed in enumerate(cfg.episode_seeds(repetition, iteration)):
                 priority = (cfg.batch_index(iteration), repetition, iteration, k)
@@ -527,8 +528,8 @@ class LearningFlow:
         if not self.ready_jobs:
             return None
         *_, tag, job = heapq.heappop(self.ready_jobs)
-        if tag[0] == "episode" and not (started := self.members[tag[1], tag[2]][2]):
-            started.append(time.perf_counter())
+        if tag[0] == "episode":
+            self.started.setdefault((tag[1], tag[2]), time.perf_counter())
         return tag, job
 
     def done(self, tag: tuple[Any, ...], result: Any) -> None:
@@ -537,12 +538,13 @@ class LearningFlow:
             self.evaluate(tag[1], result)
             return
         _, repetition, iteration, k = tag
-        proposal, episodes, started = self.members[repetition, iteration]
+        proposal, episodes = self.members[repetition, iteration]
         episodes[k] = result
         if any(episode is None for episode in episodes):
             return
         del self.members[repetition, iteration]
-        record = self.learner.record(repetition, iteration, proposal, episodes, time.perf_counter() - started[0])
+        seconds = time.perf_counter() - self.started.pop((repetition, iteration))
+        record = self.learner.record(repetition, iteration, proposal, episodes, seconds)
         self.complete[repetition, iteration] = self.batch[repetition][iteration] = record
         while self.kept < len(self.order) and self.order[self.kept] in self.complete:
             self.learner.keep(self.complete.pop(self.order[self.kept]))
