@@ -120,7 +120,7 @@ class LearnConfig:
     success_rule: str  # the rule as the scenario gave it ("3 of 5")
     success_target: float  # success probability the optimizer aims at
     common_seeds: bool
-    batch: int  # guided proposals per round and repetition (constant liar beyond the first)
+    batch: int  # guided proposals proposed together per repetition (constant liar beyond the first)
     start_from_hand_set: bool  # the first point of each repetition's initial design is the scenario's
     seed: int
     parameters: dict[str, float]  # the starting (and fixed, for non-learnable) values
