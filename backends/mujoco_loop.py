@@ -8,8 +8,9 @@ a divergence (before the state refresh, as `advance` raises) and returns the per
 
 MuJoCo's C functions are reached through ctypes pointers into the libmujoco the mujoco package
 ships; `AVAILABLE` is False where that library is not found or is not MuJoCo 4 (whose C
-signatures these are), and the backend keeps its Python loop. ctypes pointers cannot be cached
-by numba, so the loop compiles once per process (~1 s).
+signatures these are), and the backend keeps its Python loop. numba cannot cache the loop (its
+ctypes pointers, and the controller's kernel passed as a dispatcher, whose type names the
+function's address), so it compiles once per process (~1.7 s on the 2-core machine).
 """
 
 from __future__ import annotations

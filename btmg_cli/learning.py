@@ -583,13 +583,11 @@ class Learner:
         task = scenario_task(scenario)
         self.objectives = task.objectives
         self.reference = task.hypervolume_reference(scenario.episode_duration)
-        self.specs = tuple(spec for spec in specs if spec.name in config.learnable)
         self.folder = folder
         self.executor = executor
         self.on_record = on_record
-        self.proposer = PROPOSERS[config.optimizer](
-            self.specs, self.reference, config.success_target
-        )
+        learnable = tuple(spec for spec in specs if spec.name in config.learnable)
+        self.proposer = PROPOSERS[config.optimizer](learnable, self.reference, config.success_target)
         self.records = RunFolder.read(folder.evaluations, evaluation_check(config, self.objectives), warn)
         for repetition in range(config.repetitions):
             self.repetition_records(repetition)
