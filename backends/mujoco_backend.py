@@ -319,6 +319,8 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
         self._finger_arms = sorted(self._finger_dofs)
         self._finger_command = np.zeros(len(self._finger_arms))
         index = np.int64
+        # each arm's compiled controller step and its data (ArmController), set at each call
+        self._steps, self._step_data = np.zeros(len(self.states), dtype=index), np.zeros(len(self.states), dtype=index)
         self._loop_arguments = (  # in run_periods' order, from `applied` on
             self._applied, np.array([dofs.start for dofs in self._arm_dofs], dtype=index),
             np.array([self._finger_dofs[arm] for arm in self._finger_arms], dtype=index).reshape(-1, 2),
@@ -404,18 +406,21 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
         periods. The reference loop runs instead when `after_period` watches the periods, while an
         obstacle's drop is pending (it is placed between periods) or where the compiled loop
         cannot be had."""
-        step = getattr(controllers[0], "compiled_step", None) if controllers else None
-        compiled = mujoco_loop.AVAILABLE and after_period is None and not self._pending_drops and step is not None
-        if not compiled or any(getattr(c, "compiled_step", None) is not step for c in controllers):
+        compiled = mujoco_loop.AVAILABLE and after_period is None and not self._pending_drops
+        compiled = compiled and len(controllers) == len(self.states)
+        if not compiled or not all(hasattr(controller, "compiled_step") for controller in controllers):
             super().run_control_periods(controllers, joint_torques, periods, physics_steps, after_period)
             return
         self._update_finger_commands()
         for gripper, arm in enumerate(self._finger_arms):
             self._finger_command[gripper] = self.finger_commands[arm]
-        controls = tuple(controller.compiled_arguments for controller in controllers)
+        steps, step_data = self._steps, self._step_data
+        for arm, controller in enumerate(controllers):
+            steps[arm], step_data[arm] = controller.compiled_step, controller.compiled_data
         torques = joint_torques.reshape(self._torque_shape)
         model, data = self.model._address, self.data._address
-        arguments = (periods, physics_steps, model, data, step, controls, torques, *self._loop_arguments)
+        arguments = (periods, physics_steps, mujoco_loop.FUNCTIONS, model, data, steps, step_data, torques)
+        arguments += self._loop_arguments
         if mujoco_loop.run_periods(*arguments) < periods:
             self._raise_divergence()
 

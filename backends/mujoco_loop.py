@@ -6,11 +6,11 @@ the same arithmetic (the TCP twist through the same BLAS routine as numpy's `np.
 episode's result is bit-identical either way. It stops after a period in which MuJoCo reported
 a divergence (before the state refresh, as `advance` raises) and returns the periods it ran.
 
-MuJoCo's C functions are reached through ctypes pointers into the libmujoco the mujoco package
-ships; `AVAILABLE` is False where that library is not found or is not MuJoCo 4 (whose C
-signatures these are), and the backend keeps its Python loop. numba cannot cache the loop (its
-ctypes pointers, and the controller's kernel passed as a dispatcher, whose type names the
-function's address), so it compiles once per process (~1.7 s on the 2-core machine).
+MuJoCo's C functions (`FUNCTIONS`, found in the libmujoco the mujoco package ships) and each
+arm's controller step (`ArmController.compiled_step`) are called by addresses the loop receives
+as arguments, never as constants of its code: so numba caches the compiled loop on disk and a
+new process loads it instead of compiling it again. `AVAILABLE` is False where that library is
+not found or is not MuJoCo 4 (whose C signatures these are), and the backend keeps its Python loop.
 """
 
 from __future__ import annotations
@@ -21,7 +21,9 @@ import os
 
 import mujoco
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 from backends.robot_interface import ARM_JOINTS, state_offsets
 
@@ -42,25 +44,39 @@ _Q, _DQ, _J, _M, _BIAS, _POS, _ROT, _TWIST, _ = state_offsets(ARM_JOINTS)  # the
 # the C signatures below are MuJoCo 4's (mj_fullM took (m, dst, M) in 3.x)
 _LIB = _library() if int(mujoco.__version__.split(".")[0]) == 4 else None
 AVAILABLE = _LIB is not None
-_ADDRESS = ctypes.c_uint64  # mjModel*, mjData*, mjtNum*: pointers passed as 64-bit addresses
-
-if _LIB is not None:
-    _step = ctypes.CFUNCTYPE(None, _ADDRESS, _ADDRESS)(("mj_step", _LIB))
-    _step1 = ctypes.CFUNCTYPE(None, _ADDRESS, _ADDRESS)(("mj_step1", _LIB))
-    _step2 = ctypes.CFUNCTYPE(None, _ADDRESS, _ADDRESS)(("mj_step2", _LIB))
-    _full_mass = ctypes.CFUNCTYPE(None, _ADDRESS, _ADDRESS, _ADDRESS)(("mj_fullM", _LIB))
-    _jacobian = ctypes.CFUNCTYPE(None, _ADDRESS, _ADDRESS, _ADDRESS, _ADDRESS, ctypes.c_int)(("mj_jacSite", _LIB))
+_NAMES = ("mj_step", "mj_step1", "mj_step2", "mj_fullM", "mj_jacSite")
+MJ_STEP, MJ_STEP1, MJ_STEP2, MJ_FULLM, MJ_JACSITE = range(len(_NAMES))  # indices into FUNCTIONS
+FUNCTIONS = np.array(
+    [ctypes.cast(getattr(_LIB, name), ctypes.c_void_p).value for name in _NAMES] if _LIB is not None else [],
+    dtype=np.int64,
+)
 
 
-@njit(cache=False)
+@intrinsic
+def call_c(typing_context, address, arguments):
+    """Call the C function at `address` with the tuple `arguments` (each passed as its machine
+    type: an int64 for a pointer, an int32 for a C int); it returns nothing."""
+
+    def generate(context, builder, signature, values):
+        kinds = signature.args[1].types
+        function_type = ir.FunctionType(ir.VoidType(), [context.get_value_type(kind) for kind in kinds])
+        function = builder.inttoptr(values[0], function_type.as_pointer())
+        builder.call(function, [builder.extract_value(values[1], i) for i in range(len(kinds))])
+        return context.get_dummy_value()
+
+    return types.void(address, arguments), generate
+
+
+@njit(cache=True)
 def run_periods(
-    periods, physics_steps, model, data, control_step, controls, torques, applied, arm_dofs, finger_dofs,
+    periods, physics_steps, functions, model, data, steps, step_data, torques, applied, arm_dofs, finger_dofs,
     finger_commands, warnings, watched, states, qpos, qvel, bias, site_xpos, site_xmat, qpos_starts, sites,
     jacobian, full_mass,
 ):  # fmt: skip
     """Run `periods` control periods; returns how many ran (fewer: MuJoCo warned in the last).
 
-    controls[a]: arm a's control_step arguments; torques[a]: its torques, which they write;
+    functions: FUNCTIONS; model, data: the mjModel and mjData addresses; steps[a] and
+    step_data[a]: arm a's `compiled_step` and `compiled_data`; torques[a]: its torques, which the step writes;
     arm_dofs[a] / qpos_starts[a]: its first dof / qpos address; finger_dofs[g] and
     finger_commands[g]: a gripper's two finger dofs and its force for these periods; watched:
     indices into warnings (MuJoCo's per-kind counts) that mean divergence; states[a]: arm a's
@@ -73,24 +89,24 @@ def run_periods(
     rotation_rows = jacobian_rows + 3 * nv * 8
     for period in range(periods):
         for arm in range(n_arms):
-            control_step(*controls[arm])
+            call_c(steps[arm], (step_data[arm],))
         for arm in range(n_arms):
             for i in range(n):
                 applied[arm_dofs[arm] + i] = torques[arm, i]
         for gripper in range(finger_dofs.shape[0]):
             applied[finger_dofs[gripper, 0]] = finger_commands[gripper]
             applied[finger_dofs[gripper, 1]] = finger_commands[gripper]
-        _step2(model, data)
+        call_c(functions[MJ_STEP2], (model, data))
         for _ in range(physics_steps - 1):
-            _step(model, data)
-        _step1(model, data)
+            call_c(functions[MJ_STEP], (model, data))
+        call_c(functions[MJ_STEP1], (model, data))
         for kind in watched:
             if warnings[kind]:
                 return period + 1
-        _full_mass(model, data, full_mass.ctypes.data)
+        call_c(functions[MJ_FULLM], (model, data, full_mass.ctypes.data))
         for arm in range(n_arms):
             state, dof, address, site = states[arm], arm_dofs[arm], qpos_starts[arm], sites[arm]
-            _jacobian(model, data, jacobian_rows, rotation_rows, site)
+            call_c(functions[MJ_JACSITE], (model, data, jacobian_rows, rotation_rows, np.int32(site)))
             for i in range(n):
                 state[_Q + i] = qpos[address + i]
                 state[_DQ + i] = qvel[dof + i]

@@ -32,7 +32,7 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
 
@@ -119,12 +119,13 @@ class ArmController(Protocol):
     """What an engine needs of an arm's controller to run control periods itself.
 
     `step()` computes this period's joint torques from the arm's state. `compiled_step` is the
-    same computation as a compiled (numba) function that compiled code may call as
-    `compiled_step(*compiled_arguments)`; its arguments are arrays and numbers only.
+    address of a C function `void step(int64_t *data)` doing the same computation, and
+    `compiled_data` the address to call it with: compiled code (an engine's loop over control
+    periods) calls it as `step(data)`. Both stay valid while the controller lives.
     """
 
-    compiled_step: Any
-    compiled_arguments: tuple[Any, ...]
+    compiled_step: int
+    compiled_data: int
 
     def step(self) -> np.ndarray: ...
 

@@ -72,10 +72,15 @@ class CartesianImpedanceController:
         if self.torque.shape != (kernel.N,) or not self.torque.flags.c_contiguous:
             raise ValueError(f"torque buffer must be a contiguous array of {kernel.N}")
         self._scratch = np.zeros(kernel.SCRATCH_SHAPE)
-        # bound once: the step is called 500 times a simulated second. An engine that runs the
-        # control periods compiled calls compiled_step(*compiled_arguments) (robot_interface.ArmController)
-        self.compiled_step = kernel.control_step
-        self.compiled_arguments = (state.buffer, self.command, self.internal, self._scratch, self.torque, control_dt)
+        # bound once: the step is called 500 times a simulated second
+        self._arguments = (state.buffer, self.command, self.internal, self._scratch, self.torque, control_dt)
+        # the same step for compiled callers (robot_interface.ArmController): the C function's
+        # address and its data, the addresses of the buffers above (which this object keeps alive)
+        self._period = np.array([control_dt])
+        buffers = (state.buffer, self.command, self.internal, self._scratch, self.torque, self._period)
+        self._step_data = np.array([buffer.ctypes.data for buffer in buffers], dtype=np.int64)
+        self.compiled_step: int = kernel.control_step_c.address
+        self.compiled_data: int = self._step_data.ctypes.data
 
     def reset(self) -> None:
         """Hold the current pose with the default stiffness and posture; call after a backend reset."""
@@ -106,7 +111,7 @@ class CartesianImpedanceController:
 
     def step(self) -> np.ndarray:
         """Compute the joint torques for this control period (returns the controller's own buffer)."""
-        kernel.control_step(*self.compiled_arguments)
+        kernel.control_step(*self._arguments)
         return self.torque
 
     # --- commands, written by motion-generator nodes

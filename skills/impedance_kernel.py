@@ -16,14 +16,16 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import carray, cfunc, njit, types
+from numba.extending import intrinsic
 
 from backends.robot_interface import ARM_JOINTS, state_offsets
 
 N = ARM_JOINTS
 
 # RobotState layout for N joints (robot_interface.state_offsets)
-S_Q, S_DQ, S_J, S_M, S_BIAS, S_POS, S_ROT, S_TWIST, _ = state_offsets(N)
+S_Q, S_DQ, S_J, S_M, S_BIAS, S_POS, S_ROT, S_TWIST, STATE_SIZE = state_offsets(N)
 
 # command layout
 C_GOAL_POS = 0  # 3: linear motion goal, world frame (m)
@@ -268,3 +270,28 @@ def control_step(
 
 
 SCRATCH_SHAPE = (36, 12)
+STEP_DATA_SIZE = 6  # what control_step_c's data holds: the addresses of its six buffers
+
+
+@intrinsic
+def _float64_pointer(typing_context, address):
+    def generate(context, builder, signature, values):
+        return builder.inttoptr(values[0], ir.DoubleType().as_pointer())
+
+    return types.CPointer(types.float64)(address), generate
+
+
+@cfunc(types.void(types.CPointer(types.int64)), cache=True)
+def control_step_c(data):
+    """`control_step` as a C function `void step(int64_t *data)`, for compiled callers (an
+    engine's loop over control periods) that call it by its address. data holds the addresses of
+    state, command, internal, scratch, torque and of a one-element array holding dt, in that order."""
+    addresses = carray(data, STEP_DATA_SIZE)
+    control_step(
+        carray(_float64_pointer(addresses[0]), STATE_SIZE),
+        carray(_float64_pointer(addresses[1]), COMMAND_SIZE),
+        carray(_float64_pointer(addresses[2]), INTERNAL_SIZE),
+        carray(_float64_pointer(addresses[3]), SCRATCH_SHAPE),
+        carray(_float64_pointer(addresses[4]), N),
+        carray(_float64_pointer(addresses[5]), 1)[0],
+    )

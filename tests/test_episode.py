@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -112,3 +115,30 @@ def test_mujoco_runs_the_control_periods_compiled_with_the_reference_loops_resul
     assert len(periods) == round(6.0 / compiled.timing.controller_dt)
     for a, b in zip(compiled.robot.states, reference.robot.states, strict=True):
         assert np.array_equal(a.buffer, b.buffer)
+
+
+COMPILED_IN_A_NEW_PROCESS = """
+import dataclasses, json
+from backends import mujoco_loop
+from btmg_cli.catalog import load_catalogued_scenarios
+from btmg_cli.episode import EpisodeRunner
+from skills import impedance_kernel
+scenario = load_catalogued_scenarios({file!r})["baseline"]
+EpisodeRunner(dataclasses.replace(scenario, episode_duration=0.5), "mujoco").run(0)
+print(json.dumps([sum(mujoco_loop.run_periods.stats.cache_misses.values()),
+                  sum(mujoco_loop.run_periods.stats.cache_hits.values()), impedance_kernel.control_step_c.cache_hits]))
+"""
+
+
+def test_a_new_process_loads_the_compiled_control_loop_instead_of_compiling_it():
+    """MuJoCo's compiled loop and the controller step it calls are cached on disk (~1.5 s of
+    compile at every start otherwise): after one process has run an episode, the next compiles neither."""
+    code = COMPILED_IN_A_NEW_PROCESS.format(file=str(SCENARIOS_FILE))
+    root = Path(__file__).resolve().parent.parent
+    counts = []
+    for _ in range(2):
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=root)
+        assert done.returncode == 0, done.stderr
+        counts.append(json.loads(done.stdout.strip().splitlines()[-1]))
+    misses, hits, kernel_hits = counts[1]
+    assert (misses, hits, kernel_hits) == (0, 1, 1), counts
