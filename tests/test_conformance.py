@@ -16,8 +16,8 @@ from backends.engine_adapter import NOMINAL_SETUP
 from backends.robot_interface import quaternion_to_rotation
 from backends.scene import DROPPED_PEG_POSITION, EpisodeSetup, Obstacle, SceneDescription, dual_arm_scene
 from skills.controller import CartesianImpedanceController, ControllerSettings
+from tests.conftest import physics_dt
 
-PHYSICS_DT = 0.001
 CONTROL_DT = 0.002
 REFERENCE = "mujoco"
 
@@ -31,17 +31,17 @@ def require(name: str) -> None:
 @pytest.fixture(scope="module", params=sorted(BACKENDS))
 def robot(request):
     require(request.param)
-    return make_backend(request.param, SceneDescription(), PHYSICS_DT)
+    return make_backend(request.param, SceneDescription(), physics_dt(request.param))
 
 
 @pytest.fixture(scope="module")
 def reference():
-    return make_backend(REFERENCE, SceneDescription(), PHYSICS_DT)
+    return make_backend(REFERENCE, SceneDescription(), physics_dt(REFERENCE))
 
 
 def control(robot, controller, seconds: float) -> None:
     for _ in range(round(seconds / CONTROL_DT)):
-        robot.advance(controller.step(), 2)
+        robot.advance(controller.step(), round(CONTROL_DT / robot.physics_dt))
 
 
 def fresh_controller(robot, start: int = 0, box_offset=(0.0, 0.0)) -> CartesianImpedanceController:
@@ -127,7 +127,7 @@ def test_a_pushed_block_slides_at_the_effective_friction_coefficient(robot):
     mass, mu = 1.0, 0.3
     block = Obstacle("block", (0.04, 0.04, 0.025), mass, (0.45, 0.25, 0.025), friction=mu)
     scene = dataclasses.replace(SceneDescription(), obstacles=(block,))
-    pusher = make_backend(robot.name, scene, PHYSICS_DT)
+    pusher = make_backend(robot.name, scene, physics_dt(robot.name))
     controller = fresh_controller(pusher, start=0)
     # lower the peg tip to 1 cm above the table, 6 cm in -x of the block, then push along +x
     start = np.array([0.45 - 0.04 - 0.0235 - 0.06, 0.25, 0.01])
@@ -182,7 +182,7 @@ def scene_name(request) -> str:
 def test_after_construction_the_backend_is_reset_to_the_nominal_episode(robot, scene_name):
     """The RobotBackend contract: construction ends as `reset(NOMINAL_SETUP)` does, on every engine."""
     scene = SCENES[scene_name]()
-    built = make_backend(robot.name, scene, PHYSICS_DT)
+    built = make_backend(robot.name, scene, physics_dt(robot.name))
     constructed = snapshot(built)
     built.reset(NOMINAL_SETUP)
     after_reset = snapshot(built)
@@ -195,7 +195,7 @@ def test_after_construction_the_backend_is_reset_to_the_nominal_episode(robot, s
     if scene.helper is not None:
         np.testing.assert_array_equal(built.states[1].q, scene.helper.start_configuration)
     # the same start on every engine: the reference engine's, to its kinematics' precision
-    reference = snapshot(make_backend(REFERENCE, scene, PHYSICS_DT))
+    reference = snapshot(make_backend(REFERENCE, scene, physics_dt(REFERENCE)))
     for key in ("box", "peg", "gripper force", "fingers", *(o.name for o in scene.obstacles)):
         if key in reference:
             np.testing.assert_allclose(constructed[key], reference[key], atol=1e-6, err_msg=key)
@@ -207,7 +207,7 @@ def test_after_construction_the_backend_is_reset_to_the_nominal_episode(robot, s
 def test_each_obstacle_starts_where_the_scene_places_it(robot, scene_with_obstacles):
     """On the hole of the randomized box (`on_hole`) or at its world position, in either scene."""
     scene = SCENES[scene_with_obstacles]()
-    placed = make_backend(robot.name, scene, PHYSICS_DT)
+    placed = make_backend(robot.name, scene, physics_dt(robot.name))
     setup = EpisodeSetup(box_offset=(0.012, -0.018), start_configuration=2)
     placed.reset(setup)
     for obstacle in scene.obstacles:
@@ -228,7 +228,7 @@ def test_each_obstacle_starts_where_the_scene_places_it(robot, scene_with_obstac
     for _ in range(round(0.5 / CONTROL_DT)):
         for controller in controllers:
             controller.step()
-        placed.advance(torques, 2)
+        placed.advance(torques, round(CONTROL_DT / placed.physics_dt))
     for obstacle in scene.obstacles:
         position = placed.object_pose(obstacle.name).position
         np.testing.assert_allclose(position, setup.obstacle_position(scene, obstacle), atol=0.002)
@@ -244,7 +244,7 @@ def test_each_obstacle_starts_where_the_scene_places_it(robot, scene_with_obstac
 )
 def test_a_scene_no_engine_can_build_is_refused_with_the_reason(robot, scene, message):
     with pytest.raises(ValueError, match=message):
-        make_backend(robot.name, scene, PHYSICS_DT)
+        make_backend(robot.name, scene, physics_dt(robot.name))
 
 
 # --------------------------------------------------------------------------- episodes

@@ -13,8 +13,8 @@ from backends import BACKENDS, BackendUnavailable, make_backend
 from backends.robot_interface import RobotBackend, quaternion_to_rotation
 from backends.scene import EpisodeSetup, Obstacle, dual_arm_scene
 from skills.controller import CartesianImpedanceController, ControllerSettings
+from tests.conftest import physics_dt
 
-PHYSICS_DT = 0.001
 CONTROL_DT = 0.002
 LIGHT = Obstacle("light_block", (0.035, 0.035, 0.02), 0.3, (0.65, -0.30, 0.02))
 HEAVY = Obstacle("heavy_block", (0.04, 0.04, 0.025), 5.0, (0.65, 0.30, 0.025))
@@ -42,7 +42,7 @@ class Rig:
         for _ in range(int(round(seconds / CONTROL_DT))):
             for controller in self.controllers:
                 controller.step()
-            self.robot.advance(self.torques, int(round(CONTROL_DT / PHYSICS_DT)))
+            self.robot.advance(self.torques, round(CONTROL_DT / self.robot.physics_dt))
             if each_period is not None:
                 each_period()
 
@@ -60,7 +60,7 @@ def in_hand(robot: RobotBackend, arm: int, point: np.ndarray) -> np.ndarray:
 @pytest.fixture(scope="module", params=sorted(BACKENDS))
 def rig(request) -> Rig:
     try:
-        robot = make_backend(request.param, dual_arm_scene(obstacles=(LIGHT, HEAVY)), PHYSICS_DT)
+        robot = make_backend(request.param, dual_arm_scene(obstacles=(LIGHT, HEAVY)), physics_dt(request.param))
     except BackendUnavailable as error:
         pytest.skip(str(error))
     return Rig(robot)
@@ -201,7 +201,7 @@ def test_dual_arm_runs_are_bit_identical(rig: Rig) -> None:
 def test_a_scripted_drop_sets_the_obstacle_over_the_hole_where_it_falls_and_rests(backend: str) -> None:
     falling = Obstacle("falling_block", (0.035, 0.035, 0.02), 0.3, (0.2, 0.6, 0.02), drop_at=0.1)
     try:
-        rig = Rig(make_backend(backend, dual_arm_scene(obstacles=(falling,)), PHYSICS_DT))
+        rig = Rig(make_backend(backend, dual_arm_scene(obstacles=(falling,)), physics_dt(backend)))
     except BackendUnavailable as error:
         pytest.skip(str(error))
     setup = EpisodeSetup((0.004, -0.003), 0)
