@@ -79,7 +79,6 @@ class CartesianImpedanceController:
         self._period = np.array([control_dt])
         buffers = (state.buffer, self.command, self.internal, self._scratch, self.torque, self._period)
         self._step_data = np.array([buffer.ctypes.data for buffer in buffers], dtype=np.int64)
-        self.compiled_step: int = kernel.control_step_c.address
         self.compiled_data: int = self._step_data.ctypes.data
 
     def reset(self) -> None:
@@ -108,6 +107,10 @@ class CartesianImpedanceController:
         i[kernel.I_STIFFNESS : kernel.I_STIFFNESS + 6] = s.stiffness
         i[kernel.I_TAU_PREV : kernel.I_TAU_PREV + kernel.N] = self.state.bias
         i[kernel.I_SPIRAL_DIR] = 1.0
+
+    @property
+    def compiled_step(self) -> int:
+        return kernel.control_step_c().address
 
     def step(self) -> np.ndarray:
         """Compute the joint torques for this control period (returns the controller's own buffer)."""

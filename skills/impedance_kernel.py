@@ -13,11 +13,13 @@ Buffers (float64, all made once by `CartesianImpedanceController`):
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 from llvmlite import ir
 from numba import carray, cfunc, njit, types
+from numba.core.ccallback import CFunc
 from numba.extending import intrinsic
 
 from backends.robot_interface import ARM_JOINTS, state_offsets
@@ -281,11 +283,16 @@ def _float64_pointer(typing_context, address):
     return types.CPointer(types.float64)(address), generate
 
 
-@cfunc(types.void(types.CPointer(types.int64)), cache=True)
-def control_step_c(data):
-    """`control_step` as a C function `void step(int64_t *data)`, for compiled callers (an
-    engine's loop over control periods) that call it by its address. data holds the addresses of
-    state, command, internal, scratch, torque and of a one-element array holding dt, in that order."""
+@functools.cache
+def control_step_c() -> CFunc:
+    """`control_step` as a C function `void step(int64_t *data)` (its `.address`), for compiled
+    callers (an engine's loop over control periods). data holds the addresses of state, command,
+    internal, scratch, torque and of a one-element array holding dt, in that order. Compiled, or
+    loaded from numba's cache, at the first call: a process that never needs it does not pay."""
+    return cfunc(types.void(types.CPointer(types.int64)), cache=True)(_control_step_c)
+
+
+def _control_step_c(data):
     addresses = carray(data, STEP_DATA_SIZE)
     control_step(
         carray(_float64_pointer(addresses[0]), STATE_SIZE),

@@ -125,8 +125,9 @@ from btmg_cli.episode import EpisodeRunner
 from skills import impedance_kernel
 scenario = load_catalogued_scenarios({file!r})["baseline"]
 EpisodeRunner(dataclasses.replace(scenario, episode_duration=0.5), "mujoco").run(0)
-print(json.dumps([sum(mujoco_loop.run_periods.stats.cache_misses.values()),
-                  sum(mujoco_loop.run_periods.stats.cache_hits.values()), impedance_kernel.control_step_c.cache_hits]))
+loop = mujoco_loop.run_periods.stats
+print(json.dumps([sum(loop.cache_misses.values()), sum(loop.cache_hits.values()),
+                  impedance_kernel.control_step_c().cache_hits]))
 """
 
 
