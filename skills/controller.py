@@ -74,10 +74,10 @@ class CartesianImpedanceController:
         self._scratch = np.zeros(kernel.SCRATCH_SHAPE)
         # bound once: the step is called 500 times a simulated second
         self._arguments = (state.buffer, self.command, self.internal, self._scratch, self.torque, control_dt)
-        # the same step for compiled callers (robot_interface.ArmController): the C function's
-        # address and its data, the addresses of the buffers above (which this object keeps alive)
+        # the same step for compiled callers (robot_interface.ArmController): its data are the
+        # addresses of the buffers above and of dt in an array of its own (all kept alive here)
         self._period = np.array([control_dt])
-        buffers = (state.buffer, self.command, self.internal, self._scratch, self.torque, self._period)
+        buffers = (*self._arguments[:-1], self._period)
         self._step_data = np.array([buffer.ctypes.data for buffer in buffers], dtype=np.int64)
         self.compiled_data: int = self._step_data.ctypes.data
 
