@@ -5,11 +5,8 @@ Engine facts this module handles:
   damping is the controller's job.
 - MuJoCo combines friction by taking the maximum of the two geoms; every geom in the scene gets
   the same coefficient, so the effective coefficient is that value (0.3).
-- Contacts: elliptic cone, implicitfast integration. Multi-point convex collision (MuJoCo 4's
-  default) is kept in the dual-arm scene, where grasps need it (off, 5 of 105 recovery episodes,
-  seeds 0-14 of the seven scenarios, no longer inserted, and most ran slower), and switched off
-  in the single-arm one: there it changed neither which of 20 baseline episodes insert nor their
-  mean contact-force integral (96.6 and 96.4 N s) and saved 9% of an episode's CPU.
+- Contacts: elliptic cone, multi-point convex collision (on by default in MuJoCo 4),
+  implicitfast integration.
 - The table is a plane at z = 0 (its top face; nothing reaches its edges or its underside):
   MuJoCo rejects a plane pair by one distance test, where the box table's huge bounding sphere
   sent every link mesh to the convex narrowphase on every step.
@@ -152,8 +149,6 @@ class MujocoSceneBuilder(SceneBuilder):
             if layout.gripper:  # friction grasps (see the module docstring)
                 spec.option.impratio = IMPRATIO
                 spec.option.noslip_iterations = NOSLIP_ITERATIONS
-            else:  # one point per convex pair where nothing is grasped (module docstring)
-                spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_MULTICCD
         else:
             spec = self._spec
             yaw = layout.base_yaw / 2
