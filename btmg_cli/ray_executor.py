@@ -192,7 +192,7 @@ def death(error: BaseException) -> str:
 
 
 class RayEpisodeExecutor(Executor):
-    """Episodes on `workers` Ray actors (default: one per CPU of the cluster)."""
+    """Jobs (episodes, a learning run's proposals) on `workers` Ray actors (default: one per CPU of the cluster)."""
 
     def __init__(
         self,
@@ -204,7 +204,7 @@ class RayEpisodeExecutor(Executor):
     ) -> None:
         self.scenario, self.backend = scenario, backend
         self.on_worker_lost = on_worker_lost
-        self.idle: list[Any] = []  # actors that are ready and have no episode
+        self.idle: list[Any] = []  # actors that are ready and have no job
         self.starting: dict[Any, Any] = {}  # ready() reference -> actor
         self.running: dict[Any, tuple[Hashable, Job, Any]] = {}  # run() reference -> (tag, job, actor)
         self.start_failure: str | None = None  # why the last actor that could not start did not
@@ -304,7 +304,7 @@ class RayEpisodeExecutor(Executor):
         self.start_worker()
 
     def drain(self) -> None:
-        """Wait out the episodes a map that was not consumed to its end left running."""
+        """Wait out the jobs a map that was not consumed to its end left running."""
         while self.running:
             (reference,), _ = self.ray.wait(list(self.running), num_returns=1)
             *_, actor = self.running.pop(reference)
