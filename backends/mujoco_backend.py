@@ -26,6 +26,10 @@ Engine facts this module handles:
   full insertion, touch 4 large faces instead of 16 narrow ones (the light block: 16 box-box
   pairs and ~33 contacts a step before); only the hole's 4 corners between the circle and the
   square differ, and nothing but the peg reaches into the hole.
+- MuJoCo's contact filter is `mujoco_contact_filter`'s (installed for the process at
+  construction): MuJoCo's own bitmask rule, plus an exact test that drops cylinder-box pairs
+  that cannot touch (the peg and the ring segments it is near but not touching) before the
+  convex narrowphase. It changes no contact: episodes are bit-identical without it.
 - The control period uses mj_step1 / mj_step2: the state the controller reads is exactly the one
   the next integration starts from, at no extra cost over plain mj_step. An episode's periods
   between two ticks run as one compiled loop of the same calls (`mujoco_loop.py`).
@@ -58,7 +62,7 @@ from collections.abc import Callable, Iterator, Sequence
 import mujoco
 import numpy as np
 
-from backends import mujoco_loop
+from backends import mujoco_contact_filter, mujoco_loop
 from backends.engine_adapter import (
     NOMINAL_SETUP,
     ArmLayout,
@@ -263,6 +267,7 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
     name = "mujoco"
 
     def _prepare(self) -> None:
+        mujoco_contact_filter.install()
         self.model = m = self.scene_spec().compile()
         self.data = mujoco.MjData(m)
         self._peg_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "peg")
