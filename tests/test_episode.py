@@ -119,21 +119,25 @@ def test_mujoco_runs_the_control_periods_compiled_with_the_reference_loops_resul
 
 COMPILED_IN_A_NEW_PROCESS = """
 import dataclasses, json
-from backends import mujoco_loop
+import mujoco
+from backends import mujoco_contact_filter, mujoco_loop
 from btmg_cli.catalog import load_catalogued_scenarios
 from btmg_cli.episode import EpisodeRunner
 from skills import impedance_kernel
 scenario = load_catalogued_scenarios({file!r})["baseline"]
 EpisodeRunner(dataclasses.replace(scenario, episode_duration=0.5), "mujoco").run(0)
 loop = mujoco_loop.run_periods.stats
+contact_filter = mujoco_contact_filter.compiled_filter()
 print(json.dumps([sum(loop.cache_misses.values()), sum(loop.cache_hits.values()),
-                  impedance_kernel.control_step_c().cache_hits]))
+                  impedance_kernel.control_step_c().cache_hits, contact_filter.cache_hits,
+                  mujoco.get_mjcb_contactfilter() is contact_filter.ctypes]))
 """
 
 
 def test_a_new_process_loads_the_compiled_control_loop_instead_of_compiling_it():
-    """MuJoCo's compiled loop and the controller step it calls are cached on disk (~1.5 s of
-    compile at every start otherwise): after one process has run an episode, the next compiles neither."""
+    """MuJoCo's compiled loop, the controller step it calls and the contact filter are cached on
+    disk (~2 s of compile at every start otherwise): after one process has run an episode, the
+    next compiles none of them, and its filter is installed."""
     code = COMPILED_IN_A_NEW_PROCESS.format(file=str(SCENARIOS_FILE))
     root = Path(__file__).resolve().parent.parent
     counts = []
@@ -141,5 +145,4 @@ def test_a_new_process_loads_the_compiled_control_loop_instead_of_compiling_it()
         done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=root)
         assert done.returncode == 0, done.stderr
         counts.append(json.loads(done.stdout.strip().splitlines()[-1]))
-    misses, hits, kernel_hits = counts[1]
-    assert (misses, hits, kernel_hits) == (0, 1, 1), counts
+    assert counts[1] == [0, 1, 1, 1, True], counts
