@@ -96,30 +96,27 @@ def _layout(typing_context, index):
     return types.int64(index), generate
 
 
-@intrinsic
-def _field(typing_context, struct, offset, kind):
-    """The value of type `kind` (a numba type given as a constant) at struct + offset bytes."""
-    value_type = kind.instance_type if isinstance(kind, types.NumberClass) else kind.dtype
+def _load_at(value_type: types.Type):
+    """Code that loads a `value_type` from struct + offset bytes (the arguments' first two values)."""
 
     def generate(context, builder, signature, values):
         address = builder.add(builder.ptrtoint(values[0], ir.IntType(64)), values[1])
-        pointer = builder.inttoptr(address, context.get_value_type(value_type).as_pointer())
-        return builder.load(pointer)
+        return builder.load(builder.inttoptr(address, context.get_value_type(value_type).as_pointer()))
 
-    return value_type(struct, offset, kind), generate
+    return generate
+
+
+@intrinsic
+def _field(typing_context, struct, offset, kind):
+    """The `kind` (a numba number type, e.g. types.int32) at struct + offset bytes."""
+    return kind.instance_type(struct, offset, kind), _load_at(kind.instance_type)
 
 
 @intrinsic
 def _array(typing_context, struct, offset, kind):
-    """The array a pointer field at struct + offset bytes points to, as a typed C pointer."""
-    element = kind.instance_type if isinstance(kind, types.NumberClass) else kind.dtype
-
-    def generate(context, builder, signature, values):
-        address = builder.add(builder.ptrtoint(values[0], ir.IntType(64)), values[1])
-        slot = builder.inttoptr(address, context.get_value_type(types.CPointer(element)).as_pointer())
-        return builder.load(slot)
-
-    return types.CPointer(element)(struct, offset, kind), generate
+    """The array of `kind` that the pointer field at struct + offset bytes points to."""
+    pointer = types.CPointer(kind.instance_type)
+    return pointer(struct, offset, kind), _load_at(pointer)
 
 
 def _contact_filter(model, data, geom1, geom2):
