@@ -35,8 +35,6 @@ from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from scipy.stats import t as student_t
-
 from btmg_cli.success_rates import wilson_interval
 
 FIRST_BATCH = 5  # held-out episodes every entrant gets before any is dropped
@@ -79,6 +77,8 @@ def clearly_better(a: Runner, b: Runner, objective: str) -> bool:
     mean, spread = statistics.fmean(differences), statistics.stdev(differences)
     if spread == 0.0:
         return mean > 0.0
+    from scipy.stats import t as student_t  # here: scipy.stats takes ~1 s to import, and most commands never race
+
     return mean - student_t.ppf(0.5 + CONFIDENCE / 2, n - 1) * spread / math.sqrt(n) > 0.0
 
 

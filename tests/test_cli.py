@@ -50,6 +50,20 @@ def test_run_json_reports_each_episode_and_repeats_exactly(tmp_path):
     assert btmg(*args).stdout == first.stdout
 
 
+def test_run_does_not_load_what_only_learning_needs(tmp_path):
+    """`btmg run` starts ~1 s sooner without scipy.stats (the race's t-test, the optimizers): its
+    import is left to the code that uses it."""
+    script = (
+        "import atexit, sys; atexit.register(lambda: print('scipy.stats' in sys.modules)); "
+        "from btmg_cli.main import main; main()"
+    )
+    args = ("run", "baseline", "--scenarios", str(short_scenarios(tmp_path, duration=0.5)))
+    result = subprocess.run([sys.executable, "-c", script, *args], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert "inserted in 0 of 1" in result.stdout
+    assert result.stdout.splitlines()[-1] == "False"
+
+
 def test_run_shows_tree_and_table(tmp_path):
     result = btmg("run", "baseline", "--param", "force=0", "--scenarios", str(short_scenarios(tmp_path)))
     assert result.returncode == 0, result.stderr
