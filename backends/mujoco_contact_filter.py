@@ -165,7 +165,7 @@ def compiled_filter() -> CFunc | None:
     MuJoCo's fields cannot be found."""
     try:
         _find_layout()
-    except LookupError:
+    except (LookupError, AttributeError):  # a field not found, or a MuJoCo that renamed one
         return None
     llvmlite.binding.add_symbol(LAYOUT_SYMBOL, LAYOUT.ctypes.data)
     signature = types.intc(types.voidptr, types.voidptr, types.intc, types.intc)

@@ -132,3 +132,15 @@ def test_it_keeps_a_filter_someone_else_installed(without_filter):
     mujoco.set_mjcb_contactfilter(accept_all)
     assert not mujoco_contact_filter.install()
     assert mujoco.get_mjcb_contactfilter() is accept_all
+
+
+@pytest.mark.parametrize("error", [LookupError, AttributeError])
+def test_where_this_mujocos_fields_are_not_found_mujocos_own_filter_stays(without_filter, monkeypatch, error):
+    def not_found() -> None:
+        raise error("no such field")
+
+    monkeypatch.setattr(mujoco_contact_filter, "_find_layout", not_found)
+    assert mujoco_contact_filter.compiled_filter.__wrapped__() is None
+    monkeypatch.setattr(mujoco_contact_filter, "compiled_filter", mujoco_contact_filter.compiled_filter.__wrapped__)
+    assert not mujoco_contact_filter.install()
+    assert mujoco.get_mjcb_contactfilter() is None
