@@ -26,6 +26,11 @@ Engine facts this module handles (both scenes):
   collides. ODE collides meshes triangle by triangle: the raw flange mesh resting on the box top
   (the end stop of a full insertion) gave ~300 contacts and made those steps ~20x slower; the
   hull has fewer, larger triangles, so fewer contacts.
+- The flange keeps its hull in the single-arm scene, where MuJoCo and PyBullet collide cylinders
+  fitted to it (`robot_model.FLANGE_CYLINDERS`): ODE's cylinder-box contact on the flange's face
+  resting on the cover made it stick (the conformance test's 48.5 mm peg then showed 1.16 mm of
+  its 1.5 mm play in the hole, against 1.33 mm with the hull), and ODE collides the hull fast
+  (baseline seed 1: 115 us a step before the insertion, 100 us after it, on the flange).
 - Friction: DART combines the two surfaces' coefficients by the MINIMUM, with a pyramid (box)
   cone of two tangent directions. Restitution is 0 everywhere. Single-arm scene: every scene
   surface declares its coefficient (0.3 for all of them: peg, box, table, obstacles), so the
@@ -484,7 +489,8 @@ def load_arm(scene: SceneDescription, layout: ArmLayout) -> dart.dynamics.Skelet
     links, joints = (
         ((FLANGE_LINK, PALM_LINK, *FINGER_LINKS), FINGER_JOINTS) if layout.gripper else ((FLANGE_LINK, PEG_LINK), ())
     )
-    skeleton = _load_fixed_root(urdf_for_arm(scene, layout.index, joint_damping=0.0), layout.name)
+    urdf = urdf_for_arm(scene, layout.index, joint_damping=0.0, flange_cylinders=False)  # the hull (module notes)
+    skeleton = _load_fixed_root(urdf, layout.name)
     if skeleton.getNumDofs() != ARM_JOINTS + len(joints):
         raise RuntimeError(
             f"expected {ARM_JOINTS + len(joints)} DOFs of {layout.name}, DART made {skeleton.getNumDofs()}"

@@ -26,6 +26,9 @@ Engine facts this module handles:
   full insertion, touch 4 large faces instead of 16 narrow ones (the light block: 16 box-box
   pairs and ~33 contacts a step before); only the hole's 4 corners between the circle and the
   square differ, and nothing but the peg reaches into the hole.
+- Single-arm scene: the flange collides as `robot_model.FLANGE_CYLINDERS` (its face is the end
+  stop of a full insertion, on the box top), as on PyBullet; link 7's mesh is only drawn
+  (DRAWN_ONLY: MuJoCo's compiler drops a geom whose masks are both 0, and the renderer draws it).
 - MuJoCo's contact filter is `mujoco_contact_filter`'s (installed for the process at
   construction): MuJoCo's own bitmask rule, plus an exact test that drops cylinder-box pairs
   that cannot touch (the peg and the ring segments it is near but not touching) before the
@@ -82,7 +85,7 @@ from backends.robot_interface import (
     SimulationDiverged,
     rotation_to_quaternion,
 )
-from backends.robot_model import FLANGE_LINK, peg_inertia, urdf_with_gripper
+from backends.robot_model import FLANGE_CYLINDERS, FLANGE_LINK, peg_inertia, urdf_with_gripper
 from backends.scene import HOLE_COVER, Obstacle, SceneDescription, hole_cover
 
 WORLD_COLLISION = (1, 2 | 4 | 8)  # contype, conaffinity
@@ -92,6 +95,8 @@ OBSTACLE_COLLISION = (8, 1 | 2 | 4 | 8 | COVER)
 FREE_PEG_COLLISION = (8, 1 | 2 | 4 | 8 | RING)
 WELDED_PEG_COLLISION = (1, 1 | RING)  # the world's type; meets the objects, not its own arm
 RING_COLLISION = (RING, 0)
+# drawn, never colliding: an affinity bit no geom's type has (the compiler drops a geom whose masks are both 0)
+DRAWN_ONLY = (0, 128)
 COVER_COLLISION = (COVER, 0)
 GRIP_SOLREF = (0.005, 1.0)
 IMPRATIO = 100.0
@@ -180,6 +185,18 @@ class MujocoSceneBuilder(SceneBuilder):
         if layout.gripper:
             flange.add_site(name=f"{prefix}tcp", pos=(0.0, 0.0, layout.tcp_offset))
             return
+        for geom in flange.geoms:  # the link's mesh is drawn; its cylinders collide (robot_model)
+            geom.contype, geom.conaffinity = DRAWN_ONLY
+        for index, (radius, bottom, top) in enumerate(FLANGE_CYLINDERS):
+            flange.add_geom(
+                name=f"flange_{index}",
+                type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                size=(radius, (top - bottom) / 2, 0.0),
+                pos=(0.0, 0.0, (bottom + top) / 2),
+                contype=ARM_COLLISION[0][0],
+                conaffinity=ARM_COLLISION[0][1],
+                rgba=(0.0, 0.0, 0.0, 0.0),
+            )
         peg = scene.peg
         # a welded child body: MuJoCo fuses it into the flange link, keeping its inertia
         body = flange.add_body(name="peg", pos=(0.0, 0.0, peg.flange_offset + peg.length / 2))

@@ -29,14 +29,16 @@ Engine facts this module handles:
   the grippers' spinning friction, below), restitution is 0; friction uses the cone model
   (MuJoCo: elliptic), not the default pyramid.
 - URDF cylinders become polygonal convex hulls in PyBullet unless URDF_USE_IMPLICIT_CYLINDER
-  is given: the peg is loaded as a true cylinder, like MuJoCo's.
+  is given: the peg, and the flange's collision cylinders (`robot_model.FLANGE_CYLINDERS`, in
+  place of link 7's mesh), are loaded as true cylinders, like MuJoCo's.
 - Bullet pads convex hulls with a 1 mm collision margin (PyBullet cannot change it for an
-  arm link), so the arm's mesh links are 1 mm larger than in MuJoCo: fully inserted, the
-  flange stops the peg tip at 48.0 mm below the box top instead of 49.0 mm. Boxes and the
-  cylinder keep their exact size (their margin lies inside the shape).
-- Most of the physics time goes into contacts of the flange's mesh hull with the box's
-  primitives once the peg is fully inserted (measured ~0.7 ms per step, ~0.05 ms in free
-  space); solver iterations and SAT collision do not change that.
+  arm link), so the arm's mesh links are 1 mm larger than in MuJoCo. Boxes and cylinders keep
+  their exact size (their margin lies inside the shape): the flange's face, the end stop of a
+  full insertion, stops the peg tip at 49.0 mm below the box top, as on MuJoCo (48.0 mm with
+  the mesh).
+- The flange's mesh resting on the box's primitives once the peg was fully inserted cost most
+  of a step (baseline seed 1: 420 us a step after the insertion, 64 us before it); with its
+  cylinders 224 us. Solver iterations and SAT collision did not change that.
 - Robot self-collision is off (PyBullet's default for URDFs), the arm collides with the world;
   a welded base is never checked against the table it stands on.
 - Collision groups (group in the partner's mask both ways): world (table, the box's floor and

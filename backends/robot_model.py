@@ -19,6 +19,13 @@ TCP_LINK = "tcp"
 PALM_LINK = "palm"
 FINGER_LINKS = ("finger_left", "finger_right")
 FINGER_JOINTS = ("finger_left_joint", "finger_right_joint")
+# The flange's collision shape in the single-arm scene, where its face is the end stop of a full
+# insertion, resting on the box top: cylinders instead of link 7's mesh, which engines collide
+# slowly against boxes. (radius, z bottom, z top), m, in link 7's frame, fitted to the mesh's
+# convex hull: the face, the hull's flat end (a 16-gon of radius 31.1 mm at z = 45.02 mm), the
+# only part of the link that reaches the box; then the link's body above it (the hull's widest
+# radius). MuJoCo and PyBullet collide these; DART keeps the hull (see its adapter).
+FLANGE_CYLINDERS = ((0.0311, 0.0370, 0.04502), (0.0521, -0.0099, 0.0370))
 
 
 def box_inertia(mass: float, half_size: tuple[float, float, float]) -> tuple[float, float, float]:
@@ -48,9 +55,24 @@ def arm_urdf(scene: SceneDescription, joint_damping: float = 0.0) -> str:
     return re.sub(r'damping="[^"]*"', f'damping="{joint_damping:g}"', text)
 
 
-def urdf_with_peg(scene: SceneDescription, joint_damping: float = 0.0) -> str:
-    """The arm's URDF text with the peg and TCP links, absolute mesh paths and the given joint damping."""
+def flange_collisions() -> str:
+    """FLANGE_CYLINDERS as URDF <collision> elements."""
+    return "".join(
+        f'<collision><origin xyz="0 0 {(bottom + top) / 2!r}" rpy="0 0 0"/>'
+        f'<geometry><cylinder radius="{radius!r}" length="{top - bottom!r}"/></geometry></collision>'
+        for radius, bottom, top in FLANGE_CYLINDERS
+    )
+
+
+def urdf_with_peg(scene: SceneDescription, joint_damping: float = 0.0, flange_cylinders: bool = True) -> str:
+    """The arm's URDF text with the peg and TCP links, absolute mesh paths and the given joint
+    damping; the flange collides as FLANGE_CYLINDERS, or (`flange_cylinders=False`) as its mesh."""
     text = arm_urdf(scene, joint_damping)
+    flange = re.compile(rf'(<link name="{FLANGE_LINK}">.*?)<collision>.*?</collision>(.*?</link>)', re.DOTALL)
+    if flange_cylinders:
+        text, replaced = flange.subn(lambda match: match.group(1) + flange_collisions() + match.group(2), text)
+        if replaced != 1:
+            raise ValueError(f"{scene.robot_urdf}: expected one <collision> of {FLANGE_LINK}")
     peg = scene.peg
     radius = peg.diameter / 2
     ixx, iyy, izz = peg_inertia(scene)
@@ -144,8 +166,9 @@ def urdf_with_gripper(scene: SceneDescription, arm: int, joint_damping: float = 
     return text.replace("</robot>", "".join(parts) + "</robot>")
 
 
-def urdf_for_arm(scene: SceneDescription, arm: int, joint_damping: float = 0.0) -> str:
-    """Arm `arm`'s URDF with what its flange carries: the welded peg (a scene without a gripper) or its gripper."""
+def urdf_for_arm(scene: SceneDescription, arm: int, joint_damping: float = 0.0, flange_cylinders: bool = True) -> str:
+    """Arm `arm`'s URDF with what its flange carries: the welded peg (a scene without a gripper;
+    `flange_cylinders` as in `urdf_with_peg`) or its gripper."""
     if scene.gripper is None:
-        return urdf_with_peg(scene, joint_damping)
+        return urdf_with_peg(scene, joint_damping, flange_cylinders)
     return urdf_with_gripper(scene, arm, joint_damping)

@@ -266,6 +266,9 @@ def test_a_baseline_episode_with_default_parameters_inserts(robot, baseline):
     result = EpisodeRunner(baseline, robot.name).run(seed=2)
     assert result.success, result.failure_reason
     assert result.insertion_depth >= baseline.insertion_depth
+    # all the way in at the end: the flange's face on the box top stops the peg where the scene
+    # says, on every engine (MuJoCo's soft contact overshoots ~1 mm at the impact, then rests)
+    assert result.insertion_depth == pytest.approx(baseline.scene_description.insertable_length, abs=3e-4)
 
 
 # --------------------------------------------------------------------------- a scene from the scenario file
