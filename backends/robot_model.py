@@ -1,10 +1,11 @@
 """The arm as a URDF text with the peg (or a gripper) and the TCP added, for engines that load URDF.
 
 Single-arm scene: the peg is a fixed child link of the flange with the scene's mass and the
-inertia of a solid cylinder about its centre, and the TCP a massless fixed link at the centre
-of the peg's tip face. Dual-arm scene: a palm link and two prismatic finger links (the right
-finger declared a mimic of the left, for engines that read mimic tags), and the TCP link at
-the arm's TCP offset. Mesh paths are made absolute so the text can be loaded from anywhere.
+inertia of a solid cylinder about its centre, the TCP a massless fixed link at the centre of
+the peg's tip face, and the flange collides as FLANGE_CYLINDERS. Dual-arm scene: a palm link
+and two prismatic finger links (the right finger declared a mimic of the left, for engines that
+read mimic tags), and the TCP link at the arm's TCP offset. Mesh paths are made absolute so
+the text can be loaded from anywhere.
 """
 
 from __future__ import annotations
@@ -68,8 +69,8 @@ def urdf_with_peg(scene: SceneDescription, joint_damping: float = 0.0, flange_cy
     """The arm's URDF text with the peg and TCP links, absolute mesh paths and the given joint
     damping; the flange collides as FLANGE_CYLINDERS, or (`flange_cylinders=False`) as its mesh."""
     text = arm_urdf(scene, joint_damping)
-    flange = re.compile(rf'(<link name="{FLANGE_LINK}">.*?)<collision>.*?</collision>(.*?</link>)', re.DOTALL)
     if flange_cylinders:
+        flange = re.compile(rf'(<link name="{FLANGE_LINK}">.*?)<collision>.*?</collision>(.*?</link>)', re.DOTALL)
         text, replaced = flange.subn(lambda match: match.group(1) + flange_collisions() + match.group(2), text)
         if replaced != 1:
             raise ValueError(f"{scene.robot_urdf}: expected one <collision> of {FLANGE_LINK}")
