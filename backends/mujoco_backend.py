@@ -27,8 +27,8 @@ Engine facts this module handles:
   pairs and ~33 contacts a step before); only the hole's 4 corners between the circle and the
   square differ, and nothing but the peg reaches into the hole.
 - Single-arm scene: the flange collides as `robot_model.FLANGE_CYLINDERS` (its face is the end
-  stop of a full insertion, on the box top), as on PyBullet; link 7's mesh is only drawn
-  (DRAWN_ONLY: MuJoCo's compiler drops a geom whose masks are both 0, and the renderer draws it).
+  stop of a full insertion, on the box top), as on PyBullet; link 7's mesh is only drawn (its
+  masks 0, kept by `discardvisual` off, which the URDF import turns on).
 - MuJoCo's contact filter is `mujoco_contact_filter`'s (installed for the process at
   construction): MuJoCo's own bitmask rule, plus an exact test that drops cylinder-box pairs
   that cannot touch (the peg and the ring segments it is near but not touching) before the
@@ -95,8 +95,6 @@ OBSTACLE_COLLISION = (8, 1 | 2 | 4 | 8 | COVER)
 FREE_PEG_COLLISION = (8, 1 | 2 | 4 | 8 | RING)
 WELDED_PEG_COLLISION = (1, 1 | RING)  # the world's type; meets the objects, not its own arm
 RING_COLLISION = (RING, 0)
-# drawn, never colliding: an affinity bit no geom's type has (the compiler drops a geom whose masks are both 0)
-DRAWN_ONLY = (0, 128)
 COVER_COLLISION = (COVER, 0)
 GRIP_SOLREF = (0.005, 1.0)
 IMPRATIO = 100.0
@@ -186,7 +184,8 @@ class MujocoSceneBuilder(SceneBuilder):
             flange.add_site(name=f"{prefix}tcp", pos=(0.0, 0.0, layout.tcp_offset))
             return
         for geom in flange.geoms:  # the link's mesh is drawn; its cylinders collide (robot_model)
-            geom.contype, geom.conaffinity = DRAWN_ONLY
+            geom.contype = geom.conaffinity = 0
+        self._spec.compiler.discardvisual = False  # the URDF import's default drops such a geom
         for index, (radius, bottom, top) in enumerate(FLANGE_CYLINDERS):
             flange.add_geom(
                 name=f"flange_{index}",
