@@ -13,7 +13,14 @@ ratio. `--clock cpu` times with the process's CPU time instead of the wall clock
 machine it leaves out the time spent waiting for a core.
 
     python benchmarks/episode_speed.py [--backend all|dart|mujoco|pybullet] [--scenarios baseline ...]
-                                       [--seeds 0 1 2] [--repeats 3] [--clock wall|cpu]
+                                       [--seeds 0 1 2] [--repeats 3] [--clock wall|cpu] [--without-contacts]
+
+`--without-contacts` adds the same replay with every collision pair of the world switched off
+(MuJoCo: every geom's contype and conaffinity 0; PyBullet: every link's collision mask 0; DART:
+every pair of body nodes on the collision filter's blacklist): what the engine's dynamics of the
+scene's bodies, its broadphase and the adapter's per-step work cost with no contact at all, the
+floor no collision geometry or solver setting can go below. The grasped objects fall out of the
+hands there; the arms replay the same torques.
 
 `--from-run FOLDER` measures the episodes a `btmg learn` run really ran instead (its scenario,
 engine, parameters and seeds, `--sample` of them spread evenly over its evaluations.jsonl) and
@@ -24,6 +31,7 @@ alone, the floor no work outside the engine can go below, per worker for `--work
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import statistics
 import time
@@ -55,6 +63,40 @@ def record_periods(runner: EpisodeRunner, seed: int, parameters: dict[str, float
     return periods
 
 
+def switch_off_contacts(robot: RobotBackend) -> Callable[[], None]:
+    """Every collision pair of the world just reset switched off; returns what switches them on again.
+
+    It reaches into each adapter's engine on purpose: it measures the engine, not the interface."""
+    if robot.name == "mujoco":
+        model = robot.model  # type: ignore[attr-defined]
+        saved = model.geom_contype.copy(), model.geom_conaffinity.copy()
+        model.geom_contype[:] = 0
+        model.geom_conaffinity[:] = 0
+
+        def restore() -> None:
+            model.geom_contype[:], model.geom_conaffinity[:] = saved
+
+        return restore
+    if robot.name == "pybullet":
+        import pybullet as p
+
+        client = robot._client  # type: ignore[attr-defined]
+        for i in range(p.getNumBodies(physicsClientId=client)):
+            body = p.getBodyUniqueId(i, physicsClientId=client)
+            for link in range(-1, p.getNumJoints(body, physicsClientId=client)):
+                p.setCollisionFilterGroupMask(body, link, 0, 0, physicsClientId=client)
+    elif robot.name == "dart":
+        world = robot.world  # type: ignore[attr-defined]
+        blacklist = world.getConstraintSolver().getCollisionOption().collisionFilter
+        skeletons = [world.getSkeleton(i) for i in range(world.getNumSkeletons())]
+        bodies = [skeleton.getBodyNode(j) for skeleton in skeletons for j in range(skeleton.getNumBodyNodes())]
+        for first, second in itertools.combinations(bodies, 2):
+            blacklist.addBodyNodePairToBlackList(first, second)
+    else:
+        raise ValueError(f"--without-contacts: no way known to switch off {robot.name}'s collisions")
+    return lambda: None  # PyBullet and DART build a new world at the next reset
+
+
 def measure(
     backend: str,
     scenario_name: str,
@@ -62,8 +104,10 @@ def measure(
     clock: Callable[[], float],
     parameters: dict[str, float] | None = None,
     scenarios: Path = SCENARIOS,
-) -> tuple[float, int, float, float]:
-    """(simulated s, physics steps, closed-loop s, physics-alone s) of one episode."""
+    without_contacts: bool = False,
+) -> tuple[float, int, float, float, float | None]:
+    """(simulated s, physics steps, closed-loop s, physics-alone s, physics alone without contacts s
+    or None) of one episode."""
     scenario = load_catalogued_scenarios(scenarios)[scenario_name]
     runner = EpisodeRunner(scenario, backend)
     periods = record_periods(runner, seed, parameters)  # also the warm-up: compiled code loaded, caches warm
@@ -73,13 +117,21 @@ def measure(
     closed = clock() - start
 
     robot, substeps = runner.robot, runner.timing.physics_steps_per_control
-    robot.reset(draw_setup(scenario, seed))
-    start = clock()
-    for torques, grip in periods:
-        robot.gripper_force[:] = grip
-        robot.replay(torques, substeps)
-    physics = clock() - start
-    return result.simulated_time, len(periods) * substeps, closed, physics
+
+    def replay(contacts: bool) -> float:
+        robot.reset(draw_setup(scenario, seed))
+        restore = (lambda: None) if contacts else switch_off_contacts(robot)
+        start = clock()
+        for torques, grip in periods:
+            robot.gripper_force[:] = grip
+            robot.replay(torques, substeps)
+        elapsed = clock() - start
+        restore()
+        return elapsed
+
+    physics = replay(contacts=True)
+    free = replay(contacts=False) if without_contacts else None
+    return result.simulated_time, len(periods) * substeps, closed, physics, free
 
 
 def measure_run(folder: Path, sample: int, workers: int, clock: Callable[[], float]) -> None:
@@ -91,7 +143,7 @@ def measure_run(folder: Path, sample: int, workers: int, clock: Callable[[], flo
     print(f"{'seed':>10} {'success':>7} {'sim s':>6} {'closed s':>9} {'physics s':>10} {'us/step':>8} {'ratio':>6}")
     closed_total = physics_total = 0.0
     for episode in chosen:
-        sim, steps, closed, physics = measure(
+        sim, steps, closed, physics, _ = measure(
             config["backend"], config["scenario"], episode["seed"], clock, episode["parameters"],
             Path(config["scenarios_file"]),
         )  # fmt: skip
@@ -113,6 +165,9 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--repeats", type=int, default=3, help="runs per seed; the median is reported")
     parser.add_argument("--clock", default="wall", choices=sorted(CLOCKS), help="wall clock or process CPU time")
+    parser.add_argument(
+        "--without-contacts", action="store_true", help="also replay with every collision pair switched off"
+    )
     parser.add_argument("--from-run", type=Path, help="a `btmg learn` output folder: measure its episodes")
     parser.add_argument("--sample", type=int, default=20, help="with --from-run: episodes measured")
     parser.add_argument("--workers", type=int, default=2, help="with --from-run: workers the totals are shared by")
@@ -125,8 +180,11 @@ def main() -> None:
     print(f"scenarios {args.scenarios}, seeds {args.seeds}, {args.repeats} repeats each, {args.clock} clock")
     print("speeds in simulated seconds per second; us/step = physics alone, per step of 'dt ms' (the scenario's")
     print("step on that engine); us/ms = the same per simulated ms; ratio = closed loop / physics alone")
+    if args.without_contacts:
+        print("no contact x, its us/step = physics alone with every collision pair switched off")
     header = f"{'engine':>8} {'scenario':>32} {'seed':>4} {'sim s':>6} {'closed x':>9} {'physics x':>10}"
-    print(f"{header} {'dt ms':>5} {'us/step':>8} {'us/ms':>6} {'ratio':>6}")
+    free_header = f" {'no contact x':>12} {'us/step':>8}" if args.without_contacts else ""
+    print(f"{header} {'dt ms':>5} {'us/step':>8} {'us/ms':>6} {'ratio':>6}{free_header}")
     for backend in backends:
         info = backend_info(backend)
         if not info.available:
@@ -135,7 +193,10 @@ def main() -> None:
         for scenario_name in args.scenarios:
             ratios = []
             for seed in args.seeds:
-                runs = [measure(backend, scenario_name, seed, clock) for _ in range(args.repeats)]
+                runs = [
+                    measure(backend, scenario_name, seed, clock, without_contacts=args.without_contacts)
+                    for _ in range(args.repeats)
+                ]
                 sim, steps = runs[0][0], runs[0][1]
                 closed = statistics.median(r[2] for r in runs)
                 physics = statistics.median(r[3] for r in runs)
@@ -145,7 +206,11 @@ def main() -> None:
                 dt_ms = sim / steps * 1e3
                 per_step = f"{dt_ms:>5.1f} {physics / steps * 1e6:>8.1f} {physics / sim * 1e3:>6.1f}"
                 speeds = f"{sim / closed:>9.1f} {sim / physics:>10.1f} {per_step} {ratio:>6.2f}"
-                print(f"{backend:>8} {scenario_name:>32} {seed:>4} {sim:>6.1f} {speeds}", flush=True)
+                free_columns = ""
+                if args.without_contacts:
+                    free = statistics.median(r[4] for r in runs)
+                    free_columns = f" {sim / free:>12.1f} {free / steps * 1e6:>8.1f}"
+                print(f"{backend:>8} {scenario_name:>32} {seed:>4} {sim:>6.1f} {speeds}{free_columns}", flush=True)
             print(f"{backend:>8} {scenario_name:>32} median ratio {statistics.median(ratios):.2f}", flush=True)
 
 
