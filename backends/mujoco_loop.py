@@ -25,7 +25,7 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
-from backends.robot_interface import ARM_JOINTS, state_offsets
+from backends.robot_interface import ARM_JOINTS, compiled_state_layout
 
 
 def _library() -> ctypes.CDLL | None:
@@ -40,7 +40,10 @@ def _library() -> ctypes.CDLL | None:
     return None
 
 
-_Q, _DQ, _J, _M, _BIAS, _POS, _ROT, _TWIST, _ = state_offsets(ARM_JOINTS)  # the RobotState buffer's parts
+# the RobotState buffer's parts, written out for numba's cache (robot_interface.compiled_state_layout)
+_Q, _DQ, _J, _M, _BIAS, _POS, _ROT, _TWIST, _ = compiled_state_layout(
+    (7, 0, 7, 14, 56, 105, 112, 115, 124, 130), "backends/mujoco_loop.py"
+)
 # the C signatures below are MuJoCo 4's (mj_fullM took (m, dst, M) in 3.x)
 _LIB = _library() if int(mujoco.__version__.split(".")[0]) == 4 else None
 AVAILABLE = _LIB is not None

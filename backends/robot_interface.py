@@ -49,6 +49,22 @@ def state_offsets(n_joints: int) -> tuple[int, ...]:
     return tuple(int(sum(sizes[:i])) for i in range(len(sizes) + 1))
 
 
+def compiled_state_layout(written: tuple[int, ...], where: str) -> tuple[int, ...]:
+    """`state_offsets(ARM_JOINTS)`, for compiled code that `where` caches on disk; ImportError
+    unless `written` is (ARM_JOINTS, *those offsets).
+
+    numba keys a cached function on its own file, not on the modules whose constants it compiled
+    in: a module whose cached code reads the state buffer writes the layout out, so a change of
+    the layout here stops it at import until its own file, and with it the cache, changes too."""
+    actual = (ARM_JOINTS, *state_offsets(ARM_JOINTS))
+    if tuple(written) != actual:
+        raise ImportError(
+            f"{where} is compiled for the RobotState layout {tuple(written)} (joints, offsets), but"
+            f" backends/robot_interface.py now gives {actual}: write the new layout in {where}"
+        )
+    return actual[1:]
+
+
 class RobotState:
     """Arm state at the current simulated time, as views into one contiguous float64 buffer.
 

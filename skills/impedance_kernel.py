@@ -22,12 +22,14 @@ from numba import carray, cfunc, njit, types
 from numba.core.ccallback import CFunc
 from numba.extending import intrinsic
 
-from backends.robot_interface import ARM_JOINTS, state_offsets
+from backends.robot_interface import ARM_JOINTS, compiled_state_layout
 
 N = ARM_JOINTS
 
-# RobotState layout for N joints (robot_interface.state_offsets)
-S_Q, S_DQ, S_J, S_M, S_BIAS, S_POS, S_ROT, S_TWIST, STATE_SIZE = state_offsets(N)
+# RobotState layout for N joints, written out for numba's cache (robot_interface.compiled_state_layout)
+S_Q, S_DQ, S_J, S_M, S_BIAS, S_POS, S_ROT, S_TWIST, STATE_SIZE = compiled_state_layout(
+    (7, 0, 7, 14, 56, 105, 112, 115, 124, 130), "skills/impedance_kernel.py"
+)
 
 # command layout
 C_GOAL_POS = 0  # 3: linear motion goal, world frame (m)

@@ -146,3 +146,31 @@ def test_a_new_process_loads_the_compiled_control_loop_instead_of_compiling_it()
         assert done.returncode == 0, done.stderr
         counts.append(json.loads(done.stdout.strip().splitlines()[-1]))
     assert counts[1] == [0, 1, 1, 1, True], counts
+
+
+LAYOUT_CHANGED_IN_A_NEW_PROCESS = """
+import importlib, sys
+from backends import robot_interface
+sizes = robot_interface.state_offsets
+robot_interface.state_offsets = lambda n: (*sizes(n)[:-1], sizes(n)[-1] + 3)  # a field of 3 more at the end
+try:
+    importlib.import_module({module!r})
+except ImportError as error:
+    print(error)
+    sys.exit(3)
+"""
+
+
+@pytest.mark.parametrize(("module", "file"), [
+    ("skills.impedance_kernel", "skills/impedance_kernel.py"), ("backends.mujoco_loop", "backends/mujoco_loop.py"),
+])  # fmt: skip
+def test_compiled_code_cached_on_disk_refuses_a_changed_state_layout(module, file):
+    """numba's cache of the controller step and of MuJoCo's loop is keyed on their own files, not on
+    robot_interface.py, whose state layout they compile in: with that layout changed and their files
+    not, they stop at import, naming the file to update, instead of loading code with the old one."""
+    root = Path(__file__).resolve().parent.parent
+    code = LAYOUT_CHANGED_IN_A_NEW_PROCESS.format(module=module)
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=root)
+    assert done.returncode == 3, (done.stdout, done.stderr)
+    assert f"write the new layout in {file}" in done.stdout
+    assert "(7, 0, 7, 14, 56, 105, 112, 115, 124, 133)" in done.stdout
