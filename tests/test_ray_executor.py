@@ -6,6 +6,7 @@ itself gives the local episodes and shuts it down; bad values fail in one line w
 from __future__ import annotations
 
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -79,6 +80,9 @@ def ray_cluster() -> Iterator[RayHead]:
     with pytest.MonkeyPatch.context() as patch:
         for name, value in RAY_ENVIRONMENT.items():
             patch.setenv(name, value)  # for the head and for every btmg driver the tests start
+        # Ray's token authentication, on by default for `ray start --head` (2.61): the head refuses to
+        # start without a token, and a driver without it cannot join (the token Ray would make itself)
+        patch.setenv("RAY_AUTH_TOKEN", secrets.token_hex(32))
         head = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         try:
             yield RayHead(head, port, temp)
