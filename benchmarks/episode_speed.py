@@ -18,9 +18,9 @@ machine it leaves out the time spent waiting for a core.
 `--without-contacts` adds the same replay with every collision pair of the world switched off
 (MuJoCo: every geom's contype and conaffinity 0; PyBullet: every link's collision mask 0; DART:
 every pair of body nodes on the collision filter's blacklist): what the engine's dynamics of the
-scene's bodies, its broadphase and the adapter's per-step work cost with no contact at all, the
-floor no collision geometry or solver setting can go below. The grasped objects fall out of the
-hands there; the arms replay the same torques.
+scene's bodies, its broadphase over the same shapes and the adapter's per-step work cost with no
+contact at all, which no contact model or solver setting can go below. The grasped objects fall
+out of the hands there; the arms replay the same torques.
 
 `--from-run FOLDER` measures the episodes a `btmg learn` run really ran instead (its scenario,
 engine, parameters and seeds, `--sample` of them spread evenly over its evaluations.jsonl) and
