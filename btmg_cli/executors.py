@@ -14,8 +14,10 @@ worker builds its episode runner (engine model, compiled controller) once and re
 
 from __future__ import annotations
 
+import atexit
 import multiprocessing
 import os
+import sys
 from collections.abc import Callable, Hashable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from contextlib import AbstractContextManager, nullcontext
@@ -150,6 +152,16 @@ def _start_worker(scenario: Scenario, backend: str) -> None:
     threadpool_limits(1)
 
     _worker_runner = EpisodeRunner(scenario, backend)
+    # registered last, so it runs first at the worker's exit: after multiprocessing has sent
+    # everything back, the process ends without the interpreter's teardown of numba, LLVM and the
+    # engines (0.3-0.8 s measured at every pool's close, which the run waits for)
+    atexit.register(_exit_without_teardown)
+
+
+def _exit_without_teardown() -> None:
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 def _run_job(job: Job) -> Any:
