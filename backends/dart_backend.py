@@ -134,6 +134,7 @@ Dual-arm scene (scene.gripper set):
 
 from __future__ import annotations
 
+import itertools
 import math
 import tempfile
 import xml.etree.ElementTree as ElementTree
@@ -331,6 +332,14 @@ class DartBackend(EngineAdapter):
         self._peg_skeleton.setVelocities(np.zeros(6))
 
     # ------------------------------------------------------------------ stepping
+
+    def switch_off_contacts(self) -> None:
+        world = self.world
+        blacklist = world.getConstraintSolver().getCollisionOption().collisionFilter
+        skeletons = [world.getSkeleton(i) for i in range(world.getNumSkeletons())]
+        bodies = [skeleton.getBodyNode(j) for skeleton in skeletons for j in range(skeleton.getNumBodyNodes())]
+        for first, second in itertools.combinations(bodies, 2):
+            blacklist.addBodyNodePairToBlackList(first, second)
 
     def replay(self, joint_torques: np.ndarray, physics_steps: int) -> None:
         torques = np.reshape(joint_torques, self._torque_shape)

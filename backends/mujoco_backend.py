@@ -286,6 +286,7 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
         mujoco_contact_filter.install()
         self.model = m = self.scene_spec().compile()
         self.data = mujoco.MjData(m)
+        self._collision_masks: tuple[np.ndarray, np.ndarray] | None = None  # while switch_off_contacts holds
         self._peg_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "peg")
         self._peg_tip = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "peg_tip")
         self._box_mocap = m.body_mocapid[m.body("box").id]
@@ -368,6 +369,9 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
 
     def _begin_episode(self, start: EpisodeStart) -> None:
         m, d = self.model, self.data
+        if self._collision_masks is not None:
+            m.geom_contype[:], m.geom_conaffinity[:] = self._collision_masks
+            self._collision_masks = None
         changed = False
         for body, mass, (declared, inertia) in zip(
             self._obstacle_bodies, start.obstacle_masses, self._declared_inertia, strict=True
@@ -460,6 +464,13 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
         if self._pending_drops:
             self._drop_due()
         self._refresh_states()
+
+    def switch_off_contacts(self) -> None:
+        m = self.model
+        if self._collision_masks is None:
+            self._collision_masks = m.geom_contype.copy(), m.geom_conaffinity.copy()
+        m.geom_contype[:] = 0
+        m.geom_conaffinity[:] = 0
 
     def replay(self, joint_torques: np.ndarray, physics_steps: int) -> None:
         m, d = self.model, self.data

@@ -490,6 +490,13 @@ class PybulletBackend(EngineAdapter):
 
     # ------------------------------------------------------------------ stepping
 
+    def switch_off_contacts(self) -> None:
+        c = self._client
+        for i in range(p.getNumBodies(physicsClientId=c)):
+            body = p.getBodyUniqueId(i, physicsClientId=c)
+            for link in range(-1, p.getNumJoints(body, physicsClientId=c)):
+                p.setCollisionFilterGroupMask(body, link, 0, 0, physicsClientId=c)
+
     def replay(self, joint_torques: np.ndarray, physics_steps: int) -> None:
         commands = self._commands
         self._arm_commands[:] = np.reshape(joint_torques, self._torque_shape)

@@ -229,6 +229,11 @@ class RobotBackend(ABC):
     def replay(self, joint_torques: np.ndarray, physics_steps: int) -> None:
         """As `advance`, but without refreshing `state`: physics alone, for speed measurements."""
 
+    @abstractmethod
+    def switch_off_contacts(self) -> None:
+        """Every collision pair of the world switched off until the next reset: what the engine costs
+        with no contact at all, for speed measurements (benchmarks/episode_speed.py)."""
+
     @property
     @abstractmethod
     def time(self) -> float:

@@ -16,8 +16,8 @@ machine it leaves out the time spent waiting for a core.
                                        [--seeds 0 1 2] [--repeats 3] [--clock wall|cpu] [--without-contacts]
 
 `--without-contacts` adds the same replay with every collision pair of the world switched off
-(MuJoCo: every geom's contype and conaffinity 0; PyBullet: every link's collision mask 0; DART:
-every pair of body nodes on the collision filter's blacklist): what the engine's dynamics of the
+(`switch_off_contacts`; MuJoCo: every geom's contype and conaffinity 0; PyBullet: every link's
+collision mask 0; DART: every pair of body nodes on the collision filter's blacklist): what the engine's dynamics of the
 scene's bodies, its broadphase over the same shapes and the adapter's per-step work cost with no
 contact at all, which no contact model or solver setting can go below. The grasped objects fall
 out of the hands there; the arms replay the same torques.
@@ -31,7 +31,6 @@ alone, the floor no work outside the engine can go below, per worker for `--work
 from __future__ import annotations
 
 import argparse
-import itertools
 import json
 import statistics
 import time
@@ -63,40 +62,6 @@ def record_periods(runner: EpisodeRunner, seed: int, parameters: dict[str, float
     return periods
 
 
-def switch_off_contacts(robot: RobotBackend) -> Callable[[], None]:
-    """Every collision pair of the world just reset switched off; returns what switches them on again.
-
-    It reaches into each adapter's engine on purpose: it measures the engine, not the interface."""
-    if robot.name == "mujoco":
-        model = robot.model  # type: ignore[attr-defined]
-        saved = model.geom_contype.copy(), model.geom_conaffinity.copy()
-        model.geom_contype[:] = 0
-        model.geom_conaffinity[:] = 0
-
-        def restore() -> None:
-            model.geom_contype[:], model.geom_conaffinity[:] = saved
-
-        return restore
-    if robot.name == "pybullet":
-        import pybullet as p
-
-        client = robot._client  # type: ignore[attr-defined]
-        for i in range(p.getNumBodies(physicsClientId=client)):
-            body = p.getBodyUniqueId(i, physicsClientId=client)
-            for link in range(-1, p.getNumJoints(body, physicsClientId=client)):
-                p.setCollisionFilterGroupMask(body, link, 0, 0, physicsClientId=client)
-    elif robot.name == "dart":
-        world = robot.world  # type: ignore[attr-defined]
-        blacklist = world.getConstraintSolver().getCollisionOption().collisionFilter
-        skeletons = [world.getSkeleton(i) for i in range(world.getNumSkeletons())]
-        bodies = [skeleton.getBodyNode(j) for skeleton in skeletons for j in range(skeleton.getNumBodyNodes())]
-        for first, second in itertools.combinations(bodies, 2):
-            blacklist.addBodyNodePairToBlackList(first, second)
-    else:
-        raise ValueError(f"--without-contacts: no way known to switch off {robot.name}'s collisions")
-    return lambda: None  # PyBullet and DART build a new world at the next reset
-
-
 def measure(
     backend: str,
     scenario_name: str,
@@ -120,14 +85,13 @@ def measure(
 
     def replay(contacts: bool) -> float:
         robot.reset(draw_setup(scenario, seed))
-        restore = (lambda: None) if contacts else switch_off_contacts(robot)
+        if not contacts:
+            robot.switch_off_contacts()  # until the next reset
         start = clock()
         for torques, grip in periods:
             robot.gripper_force[:] = grip
             robot.replay(torques, substeps)
-        elapsed = clock() - start
-        restore()
-        return elapsed
+        return clock() - start
 
     physics = replay(contacts=True)
     free = replay(contacts=False) if without_contacts else None

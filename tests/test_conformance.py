@@ -321,3 +321,28 @@ def test_a_scene_table_that_extends_baseline_builds_its_peg_and_runs_an_episode(
             built.advance(runner.torques, timing.physics_steps_per_control)
         offsets.append(peg_tip(built)[0] - built.object_pose("box").position[0])
     assert offsets[0] - offsets[1] == pytest.approx(clearance, abs=0.0003)  # 47 mm peg: 2.7 to 3.0 mm
+
+
+def test_switch_off_contacts_holds_until_the_next_reset(robot):
+    """`benchmarks/episode_speed.py --without-contacts` measures an engine with no contact: while it
+    holds, the peg a baseline episode pressed on the box feels nothing, and the next reset brings
+    every contact back (the same episode as before, bit for bit)."""
+    import dataclasses
+
+    from btmg_cli.catalog import load_catalogued_scenarios
+    from btmg_cli.episode import EpisodeRunner, draw_setup
+    from tests.conftest import SCENARIOS_FILE
+
+    scenario = load_catalogued_scenarios(SCENARIOS_FILE)["baseline"]
+    runner = EpisodeRunner(dataclasses.replace(scenario, episode_duration=5.0), robot.name)
+    periods, pressed = [], []
+    before = runner.run(0, after_period=lambda r: (periods.append(runner.torques.copy()),
+                                                     pressed.append(np.any(r.peg_contact_wrench() != 0.0))))
+    assert any(pressed)  # the peg met the box within the 5 s
+    built, substeps = runner.robot, runner.timing.physics_steps_per_control
+    built.reset(draw_setup(scenario, 0))
+    built.switch_off_contacts()
+    for torques in periods:
+        built.replay(torques, substeps)
+        assert not np.any(built.peg_contact_wrench() != 0.0)
+    assert runner.run(0).to_json() == before.to_json()
