@@ -133,24 +133,18 @@ def bo_against_random(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def versions(backends: tuple[str, ...]) -> dict[str, str]:
-    import matplotlib
-    import numpy
-    import sklearn
-    import skopt
+    """From the installed distributions, without importing them (scikit-learn and Ray take seconds)."""
+    from importlib.metadata import PackageNotFoundError, version
 
     from backends import backend_info
 
-    found = {
-        "python": platform.python_version(), "numpy": numpy.__version__, "scikit-optimize": skopt.__version__,
-        "scikit-learn": sklearn.__version__, "matplotlib": matplotlib.__version__,
-    }  # fmt: skip
+    found = {"python": platform.python_version()}
+    found |= {package: version(package) for package in ("numpy", "scikit-optimize", "scikit-learn", "matplotlib")}
     for name in backends:
         found[name] = backend_info(name).version
     try:
-        import ray
-
-        found["ray"] = ray.__version__
-    except ImportError:
+        found["ray"] = version("ray")
+    except PackageNotFoundError:
         pass
     return found
 

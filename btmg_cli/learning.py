@@ -825,8 +825,7 @@ class Learner:
         return f"{c.scenario} on {c.backend}: {c.optimizer}, {c.iterations} x {c.evals} episodes"
 
     def summary(self, pareto: dict[str, Any], seconds: float) -> dict[str, Any]:
-        import sklearn
-        import skopt
+        from importlib.metadata import version  # not the packages: importing scikit-learn costs ~1.5 s
 
         from backends import backend_info
 
@@ -836,8 +835,8 @@ class Learner:
             "versions": {
                 "python": platform.python_version(),
                 "numpy": np.__version__,
-                "scikit-optimize": skopt.__version__,
-                "scikit-learn": sklearn.__version__,
+                "scikit-optimize": version("scikit-optimize"),
+                "scikit-learn": version("scikit-learn"),
                 f"engine ({self.config.backend})": backend_info(self.config.backend).version,
             },
             "seeds": {
