@@ -154,6 +154,7 @@ def main() -> None:
         if not info.available:
             print(f"{backend:>8} unavailable: {info.version}")
             continue
+        print(f"{backend:>8} release {info.version}")
         for scenario_name in args.scenarios:
             ratios = []
             for seed in args.seeds:
