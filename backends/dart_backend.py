@@ -31,8 +31,15 @@ Engine facts this module handles (both scenes):
   resting on the cover made it stick (the conformance test's 48.5 mm peg then showed 1.16 mm of
   its 1.5 mm play in the hole, against 1.33 mm with the hull), and ODE collides the hull fast
   (baseline seed 1: 115 us a step before the insertion, 100 us after it, on the flange).
-- Friction: DART combines the two surfaces' coefficients by the MINIMUM, with a pyramid (box)
-  cone of two tangent directions. Restitution is 0 everywhere. Single-arm scene: every scene
+- Friction: DART combines the two surfaces' coefficients by the MINIMUM. Its default contact
+  solve (ODE's Dantzig LCP, PGS as fallback) bounds each of a contact's two tangent directions
+  separately, a pyramid (box) cone. Restitution is 0 everywhere. Single-arm scene: the contact
+  solve is DART's NsgsFrictionSolver with the Coulomb law instead (a circular cone per contact,
+  as MuJoCo's elliptic one and PyBullet's cone; NSGS_TOLERANCE, NSGS_SWEEPS): the peg dragged
+  across the box top off the world axes felt 0.70-0.77 of the normal force as friction with the
+  LCP, 0.30 with the cone, the pair's coefficient (README, Engines). The dual-arm scene keeps the
+  Dantzig LCP: its grasps are tuned on it (below), and with NSGS static-recovery seed 4 no longer
+  inserted and its episodes took 1.5-4x as long. Single-arm scene: every scene
   surface declares its coefficient (0.3 for all of them: peg, box, table, obstacles), so the
   pair coefficient is that value; arm links keep DART's default 1.0, so a link touching the
   world slides at the world's 0.3 (MuJoCo's maximum rule gives 1.0 there; no choice matches both).
@@ -175,6 +182,11 @@ GRIP_LAYER = 30e-6  # m: the depth a closing finger keeps in what it presses (se
 # m/s: a closing finger whose speed away from the hand axis rises by more than this in one step has hit something
 # (no force of the scene does that: closing pushes it inwards; 0.05 m/s is 50 um of travel in a 1 ms step)
 FINGER_IMPACT_SPEED = 0.05
+# single-arm scene's contact solve (see the module docstring): NSGS stops once no contact's velocity-level
+# violation exceeds NSGS_TOLERANCE (m/s), at most NSGS_SWEEPS sweeps (DART's defaults 1e-5 and 100 cost
+# 1.6x the Dantzig LCP's time an episode for the same statistics: 5.47 N mean force against 5.42 N)
+NSGS_TOLERANCE = 1e-4
+NSGS_SWEEPS = 30
 
 
 class DartBackend(EngineAdapter):
@@ -222,6 +234,8 @@ class DartBackend(EngineAdapter):
         world.setDeactivationOptions(options)
         if scene.gripper is not None:  # for the grasps (see the module docstring)
             world.getConstraintSolver().setSplitImpulseEnabled(True)
+        else:  # a Coulomb cone instead of the pyramid (see the module docstring)
+            world.getConstraintSolver().setBoxedLcpSolver(coulomb_friction_solver())
         self.world = world
         self.arms: list[dart.dynamics.Skeleton] = []
         self._bodies: dict[str, dart.dynamics.BodyNode] = {}
@@ -457,6 +471,18 @@ class DartBackend(EngineAdapter):
                 continue
             if other not in self._gripper_shapes:
                 yield sign * np.asarray(contact.force), np.asarray(contact.point)
+
+
+def coulomb_friction_solver() -> dart.constraint.NsgsFrictionSolver:
+    """DART's non-smooth Gauss-Seidel contact solve with the exact Coulomb law (one per world:
+    it keeps statistics)."""
+    solver = dart.constraint.NsgsFrictionSolver()
+    options = solver.getOptions()
+    options.law = dart.constraint.NsgsFrictionSolver.Law.Coulomb
+    options.tolerance = NSGS_TOLERANCE
+    options.maxSweeps = NSGS_SWEEPS
+    solver.setOptions(options)
+    return solver
 
 
 def shape_key(collision_object: dart.collision.CollisionObject) -> tuple[str, str]:

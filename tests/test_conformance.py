@@ -149,6 +149,31 @@ def test_a_pushed_block_slides_at_the_effective_friction_coefficient(robot):
     assert np.median(coefficients[15:]) == pytest.approx(mu, rel=0.10)  # steady sliding
 
 
+def test_the_peg_sliding_on_the_box_top_off_the_world_axes_feels_the_friction_coefficient(robot):
+    """Pressed on the box top with 10 N and dragged diagonally, as the spiral search slides it:
+    friction / normal force = the pair's coefficient 0.3 in every direction (a friction cone, not
+    a pyramid of two axes, which gave DART's 0.70-0.77 here)."""
+    controller = fresh_controller(robot, start=0)
+    top = robot.object_pose("box").position + np.array([0.0, 0.0, robot.scene.box.height + 0.02])
+    start, end = top + np.array([0.05, 0.03, 0.0]), top + np.array([0.03, 0.05, 0.0])  # solid top, off the hole
+    controller.set_goal(start)
+    control(robot, controller, 2.5)
+    controller.set_stiffness(np.array([500.0, 500.0, 0.0, 50.0, 50.0, 50.0]))
+    controller.set_wrench(np.array([0.0, 0.0, -10.0, 0.0, 0.0, 0.0]))
+    control(robot, controller, 1.0)
+    controller.set_max_velocity(0.02)
+    controller.set_goal(end)
+    ratios = []
+    for _ in range(14):
+        control(robot, controller, 0.1)
+        wrench = robot.peg_contact_wrench()
+        if wrench[2] > 1.0:  # in contact at that instant
+            ratios.append(np.linalg.norm(wrench[:2]) / wrench[2])
+    assert np.linalg.norm(robot.state.tcp_position[:2] - start[:2]) > 0.01, "the peg did not slide"
+    assert len(ratios) >= 10
+    assert np.median(ratios[4:]) == pytest.approx(0.3, rel=0.10)  # steady sliding
+
+
 # --------------------------------------------------------------------------- construction and placement
 
 # one obstacle lying on the hole (placed relative to it), one on the table (world frame)
