@@ -31,18 +31,19 @@ Engine facts this module handles (both scenes):
   resting on the cover made it stick (the conformance test's 48.5 mm peg then showed 1.16 mm of
   its 1.5 mm play in the hole, against 1.33 mm with the hull), and ODE collides the hull fast
   (baseline seed 1: 115 us a step before the insertion, 100 us after it, on the flange).
-- Friction: DART combines the two surfaces' coefficients by the MINIMUM. Its default contact
-  solve (ODE's Dantzig LCP, PGS as fallback) bounds each of a contact's two tangent directions
-  separately, a pyramid (box) cone. Restitution is 0 everywhere. Single-arm scene: the contact
-  solve is DART's NsgsFrictionSolver with the Coulomb law instead (a circular cone per contact,
-  as MuJoCo's elliptic one and PyBullet's cone; NSGS_TOLERANCE, NSGS_SWEEPS): the peg dragged
-  across the box top off the world axes felt 0.70-0.77 of the normal force as friction with the
-  LCP, 0.30 with the cone, the pair's coefficient (README, Engines). The dual-arm scene keeps the
-  Dantzig LCP: its grasps are tuned on it (below), and with NSGS static-recovery seed 4 no longer
-  inserted and its episodes took 1.5-4x as long. Single-arm scene: every scene
-  surface declares its coefficient (0.3 for all of them: peg, box, table, obstacles), so the
-  pair coefficient is that value; arm links keep DART's default 1.0, so a link touching the
-  world slides at the world's 0.3 (MuJoCo's maximum rule gives 1.0 there; no choice matches both).
+- Friction: DART combines the two surfaces' coefficients by the MINIMUM. Restitution is 0
+  everywhere. Single-arm scene: every scene surface declares its coefficient (0.3 for all of
+  them: peg, box, table, obstacles), so the pair coefficient is that value; arm links keep
+  DART's default 1.0, so a link touching the world slides at the world's 0.3 (MuJoCo's maximum
+  rule gives 1.0 there; no choice matches both).
+- Friction cone: DART's default contact solve (ODE's Dantzig LCP, PGS as fallback) bounds each
+  of a contact's two tangent directions separately, a pyramid. The single-arm scene solves its
+  contacts with DART's NsgsFrictionSolver and the Coulomb law instead (a circular cone per
+  contact, as MuJoCo's elliptic one and PyBullet's cone; NSGS_TOLERANCE, NSGS_SWEEPS): the peg
+  dragged across the box top off the world axes felt 0.70-0.77 of the normal force as friction
+  with the LCP, 0.30 with the cone, the pair's coefficient (README, Engines). The dual-arm scene
+  keeps the Dantzig LCP: its grasps are tuned on it (below), and with NSGS static-recovery seed 4
+  no longer inserted and its episodes took 1.5-4x as long.
 - Sleeping of resting bodies ("deactivation", on by default in this DART) is switched off: no
   other engine freezes bodies, and the arm must never sleep under a changing torque.
 - Jacobians come angular rows first from DART; they are reordered to linear rows first.
