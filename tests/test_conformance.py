@@ -352,8 +352,6 @@ def test_switch_off_contacts_holds_until_the_next_reset(robot):
     """`benchmarks/episode_speed.py --without-contacts` measures an engine with no contact: while it
     holds, the peg a baseline episode pressed on the box feels nothing, and the next reset brings
     every contact back (the same episode as before, bit for bit)."""
-    import dataclasses
-
     from btmg_cli.catalog import load_catalogued_scenarios
     from btmg_cli.episode import EpisodeRunner, draw_setup
     from tests.conftest import SCENARIOS_FILE
