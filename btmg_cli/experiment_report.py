@@ -67,16 +67,17 @@ def run_summary(runner: StudyRunner, run: RunSpec) -> dict[str, Any]:
         "folder": str(folder.path.relative_to(runner.out)),
         "repetitions": runner.study.repetitions,
         "repetitions_with_a_successful_policy": len(found),
-        "successful_policies": len(pareto["policies"]),
+        "successful_policies": sum(bool(p.get("successful", True)) for p in pareto["policies"]),
         "hypervolume_per_repetition": [
             pareto["hypervolume_of_successful"][str(r)] for r in range(runner.study.repetitions)
         ],
         "best": None if best is None else {
             "parameters": best["parameters"],
             "proposed_by": best["proposed_by"],
-            "repetition": best["repetition"] + 1,
-            "learning": rate(best["successes"], best["evaluations"]),
+            "repetition": None if best["repetition"] is None else best["repetition"] + 1,
+            "learning": None if best["successes"] is None else rate(best["successes"], best["evaluations"]),
             "held_out": held(best["held_out"]),
+            "kept_hand_set": pareto["best_selection"].get("kept_hand_set"),
         },
         "hand_set_on_the_same_held_out_episodes": held(hand_set),
         "measured": objectives.measured,
@@ -221,9 +222,13 @@ def markdown(report: dict[str, Any], drawn: dict[str, str]) -> str:
             continue
         parameters = ", ".join(f"{k} {v:.4g}" for k, v in best["parameters"].items())
         held = best["held_out"]
-        kept = " (hand-set)" if best["proposed_by"] == "hand-set" else ""
+        kept = ""
+        if best["proposed_by"] == "hand-set":
+            why = best.get("kept_hand_set")
+            kept = " (hand-set: nothing learned beat them" + (f", {why})" if why else ")")
+        repetition = "-" if best["repetition"] is None else best["repetition"]
         lines.append(
-            f"| {r['run']} | {best['repetition']}: {parameters}{kept} | {_rate_text(best['learning'])}"
+            f"| {r['run']} | {repetition}: {parameters}{kept} | {_rate_text(best['learning'])}"
             f" | {_rate_text(held)} | {_measured_text(held)} | {_rate_text(hand)} | {_measured_text(hand)} |"
         )
     if report["runs"]:

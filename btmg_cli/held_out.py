@@ -11,9 +11,16 @@ batch of held-out episodes, then after each batch drops
   differences),
 
 and gives the survivors another batch, until `budget` episodes are spent (a last survivor gets
-the rest). The winner has the highest lower bound *capped at the target*, then the highest mean
-objective: reliability comes first until it is credibly at the target, and beyond it a gentler
-policy is worth more than a still more reliable one, as in the learner's own constraint.
+the rest). The best learner is the survivor with the highest lower bound *capped at the target*,
+then the highest mean objective: reliability comes first until it is credibly at the target, and
+beyond it a gentler policy is worth more than a still more reliable one, as in the learner's own
+constraint.
+
+A `reference` entrant (the hand-set parameters) runs every batch and is never dropped: it is what
+the user started with, so no batch's noise removes the comparison. It can drop the others by the
+same rules. The best learner wins only if it is at least as good as the reference on the same
+episodes: more successes, or as many with a higher mean objective; otherwise the reference wins,
+and `kept_reference` says why. So the race never hands back less than the user started with.
 Every entrant meets the same held-out seeds in the same order (seed index 0, 1, ...), so every
 comparison is on the same episodes. `evaluate` is given (key, first seed index, count) triples and
 returns the episodes: the learner serves them from heldout.jsonl when it already has them, so a
@@ -66,6 +73,7 @@ class RaceResult:
     runners: list[Runner]
     winner: Key | None
     rounds: list[dict[str, Any]]  # per round: episodes per runner, who ran, who was dropped and why
+    kept_reference: str | None = None  # why the reference won, when it did: no runner beat it
 
 
 def clearly_better(a: Runner, b: Runner, objective: str) -> bool:
@@ -105,6 +113,20 @@ def standing(runner: Runner, objective: str, target: float) -> tuple[float, floa
     return -min(runner.interval()[0], target), -runner.mean(objective)
 
 
+def beats(runner: Runner, reference: Runner, objective: str) -> str | None:
+    """None if `runner` is at least as good as `reference` on the episodes both ran (more successes,
+    or as many and a higher mean objective); else why not, in words ("had fewer successes ...")."""
+    n = min(len(runner.episodes), len(reference.episodes))
+    mine, theirs = Runner(runner.key, runner.episodes[:n]), Runner(reference.key, reference.episodes[:n])
+    if mine.successes > theirs.successes:
+        return None
+    if mine.successes == theirs.successes and mine.mean(objective) > theirs.mean(objective):
+        return None
+    if mine.successes < theirs.successes:
+        return f"had fewer successes on the same {n} episodes ({mine.successes}/{n} against {theirs.successes}/{n})"
+    return f"had as many successes on the same {n} episodes ({mine.successes}/{n}) and a lower mean {objective}"
+
+
 def race(
     entrants: Sequence[Key],
     budget: int,
@@ -112,12 +134,14 @@ def race(
     objective: str,
     target: float,
     first_batch: int = FIRST_BATCH,
+    reference: Key | None = None,
 ) -> RaceResult:
-    """`objective` is an episode result field, higher is better (the task's second objective)."""
+    """`objective` is an episode result field, higher is better (the task's second objective);
+    `reference` (one of `entrants`, or None) is never dropped and wins unless a runner beats it."""
     runners = [Runner(key) for key in entrants]
     alive = list(runners)
     spent, rounds = 0, []
-    while alive and spent < budget:
+    while alive and spent < budget and any(r.key != reference for r in alive):
         # a last runner gets the rest of the budget: it tightens the winner's estimate
         per = budget - spent if len(alive) == 1 else min(first_batch, (budget - spent) // len(alive))
         if per == 0:
@@ -137,6 +161,9 @@ def race(
         if all(verdicts.values()):  # a cycle of paired wins: keep the field rather than drop everyone
             verdicts = {key: None if verdict == "dominated" else verdict for key, verdict in verdicts.items()}
         for runner in alive:
+            if runner.key == reference:
+                verdicts[id(runner)] = None
+        for runner in alive:
             if verdicts[id(runner)] is not None:
                 runner.dropped_in_round, runner.dropped_because = len(rounds), verdicts[id(runner)]
         rounds.append(
@@ -148,6 +175,15 @@ def race(
             }
         )
         alive = [r for r in alive if r.dropped_in_round is None]
-    ranked = [r for r in (alive or runners) if r.episodes]
-    winner = min(ranked, key=lambda r: standing(r, objective, target)).key if ranked else None
-    return RaceResult(runners, winner, rounds)
+    if reference is None:
+        ranked = [r for r in (alive or runners) if r.episodes]
+        winner = min(ranked, key=lambda r: standing(r, objective, target)).key if ranked else None
+        return RaceResult(runners, winner, rounds)
+    kept = next(r for r in runners if r.key == reference)
+    learners = [r for r in alive if r.key != reference and r.episodes]
+    if not learners:
+        why = "every other entrant was dropped" if len(runners) > 1 else "no other entrant"
+        return RaceResult(runners, reference, rounds, why)
+    best = min(learners, key=lambda r: standing(r, objective, target))
+    why = beats(best, kept, objective)
+    return RaceResult(runners, reference if why else best.key, rounds, why and f"the best of the others {why}")

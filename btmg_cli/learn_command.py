@@ -315,21 +315,23 @@ def pareto_table(pareto: dict[str, Any], o: Objectives) -> Table:
         shown += 1
         marker = " (best)" if index == pareto["best"] else (" front" if p["on_front"] else "")
         marker += " hand-set" if p["proposed_by"] == "hand-set" else ""
+        learned = p["successes"] is not None  # None: hand-set parameters raced but never learned from
         table.add_row(
             f"{index}{marker}",
-            str(p["repetition"] + 1),
+            str(p["repetition"] + 1) if learned else "-",
             *(f"{p['parameters'][n]:.4g}" for n in names),
-            f"{p[o.reward]:.0f}",
-            f"{p[o.cost]:.0f}",
-            f"{p['successes']}/{p['evaluations']}",
+            f"{p[o.reward]:.0f}" if learned else "-",
+            f"{p[o.cost]:.0f}" if learned else "-",
+            f"{p['successes']}/{p['evaluations']}" if learned else "-",
             "-" if held is None else format_rate(held["successes"], held["evaluations"]),
             "-" if held is None else f"{held[o.cost]:.0f}",
         )
     hv = ", ".join(f"{v:.4g}" for v in pareto["hypervolume_of_successful"].values())
     ref = pareto["reference_point"]
     best = "none: no policy was successful" if pareto["best"] is None else f"#{pareto['best']}"
+    successful = sum(bool(p.get("successful", True)) for p in policies)  # and the hand-set reference
     table.caption = (
-        f"{len(policies)} successful policies ({len(policies) - shown} more in pareto.json); best {best},"
+        f"{successful} successful policies ({len(policies) - shown} more in pareto.json); best {best},"
         f" {pareto['best_selection']['rule']}. Hypervolume of the front per repetition: {hv}"
         f" (reference: reward {ref[o.reward]:g}, cost {ref[o.cost]:g}). reward: {o.reward_label}; cost: {o.cost_label}"
     )
@@ -340,19 +342,22 @@ def against_hand_set(pareto: dict[str, Any], o: Objectives) -> str:
     """The best beside the hand-set parameters on the same held-out episodes: the question a user asks first."""
     if pareto["best"] is None:
         return "no successful policy: the hand-set parameters stay the best known"
-    best = pareto["policies"][pareto["best"]]["held_out"]
-    hand_set = pareto["hand_set"]["held_out"]
-    if best is None or hand_set is None:
+    best = pareto["policies"][pareto["best"]]
+    held, hand_set = best["held_out"], pareto["hand_set"]["held_out"]
+    if best["proposed_by"] == "hand-set":
+        why = pareto["best_selection"].get("kept_hand_set")
+        if held is not None:
+            record = f"{format_rate(held['successes'], held['evaluations'])} of their held-out episodes"
+            record += f", {o.measured_label} {held[o.measured]:.1f}"
+        else:
+            record = f"{best['successes']}/{best['evaluations']} of their learning episodes (no held-out race)"
+        return f"nothing learned beat the hand-set parameters{f' ({why})' if why else ''}; they stay the best:" \
+            f" {o.success_verb} {record}"
+    if held is None or hand_set is None:
         return "no held-out episodes (--held-out 0): the best was not compared with the hand-set parameters"
-    if pareto["policies"][pareto["best"]]["proposed_by"] == "hand-set":
-        return (
-            f"the race kept the hand-set parameters: no learned policy did better on the held-out episodes"
-            f" ({o.success_verb} {format_rate(best['successes'], best['evaluations'])},"
-            f" {o.measured_label} {best[o.measured]:.1f})"
-        )
     return (
-        f"on the same {best['evaluations']} held-out episodes: best #{pareto['best']} {o.success_verb}"
-        f" {format_rate(best['successes'], best['evaluations'])}, {o.measured_label} {best[o.measured]:.1f};"
+        f"on the same {held['evaluations']} held-out episodes: best #{pareto['best']} {o.success_verb}"
+        f" {format_rate(held['successes'], held['evaluations'])}, {o.measured_label} {held[o.measured]:.1f};"
         f" the hand-set parameters {format_rate(hand_set['successes'], hand_set['evaluations'])},"
         f" {hand_set[o.measured]:.1f}"
     )

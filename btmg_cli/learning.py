@@ -62,15 +62,17 @@ SEED_KIND_SHIFT = 30
 # lucky policy kept a perfect record and then failed 7 of 50 fresh episodes)
 EPISODES_PER_ENTRANT = 30
 BEST_RULE = (
-    "raced on held-out episodes among the successful policies (the hand-set parameters among them),"
-    " dropping the unreliable and those another credibly outranked (its lower bound at least their upper"
-    " bound, both counted up to the success target, and a lower cost on the same episodes by a paired t-test"
-    " at 95%): highest 95% Wilson lower bound of the held-out success rate, counted"
-    " only up to the success target, then the lowest held-out cost"
+    "raced on held-out episodes among the successful policies and the hand-set parameters (the reference:"
+    " every batch, never dropped), dropping the unreliable and those another credibly outranked (its lower"
+    " bound at least their upper bound, both counted up to the success target, and a lower cost on the same"
+    " episodes by a paired t-test at 95%): highest 95% Wilson lower bound of the held-out success rate,"
+    " counted only up to the success target, then the lowest held-out cost; a learned policy is the best"
+    " only if it beat the hand-set parameters on the same episodes (more successes, or as many at a lower cost)"
 )
 BEST_RULE_WITHOUT_HELD_OUT = (
     "no held-out episodes (--held-out 0): highest 95% Wilson lower bound of the learning success rate,"
-    " then the lowest cost"
+    " then the lowest cost, if it beat the hand-set parameters on its repetition's learning episodes"
+    " (more successes, or as many at a lower cost)"
 )
 
 
@@ -665,10 +667,12 @@ class Learner:
         """The successful policies the learner proposed (the hand-set start is raced on its own key)."""
         return [r for r in self.successful_policies() if r["proposed_by"] != HAND_SET_SOURCE]
 
-    def hand_set_record(self) -> dict[str, Any] | None:
-        """The first successful evaluation of the hand-set parameters, if any: it stands for them in
-        pareto.json when they win the race."""
-        return next((r for r in self.successful_policies() if r["proposed_by"] == HAND_SET_SOURCE), None)
+    def hand_set_record(self, repetition: int = 0) -> dict[str, Any] | None:
+        """The repetition's evaluation of the hand-set parameters (its initial design's first point),
+        successful or not: it stands for them in pareto.json."""
+        return next(
+            (r for r in self.records if r["proposed_by"] == HAND_SET_SOURCE and r["repetition"] == repetition), None
+        )
 
     def entrants(self) -> list[dict[str, Any]]:
         """Per repetition, the successful policies with the most learning successes (then least cost),
@@ -687,12 +691,13 @@ class Learner:
         return chosen
 
     def race_successful_policies(self) -> tuple[RaceResult | None, list[dict[str, Any]]]:
-        """The held-out race, and the hand-set parameters on the winner's held-out episodes.
+        """The held-out race, and the hand-set parameters' episodes in it.
 
-        The hand-set parameters race too when they passed the learning rule: learning must beat
-        them on held-out episodes to replace them, so a run never hands back a policy the user's
-        own parameters beat. They run on the winner's held-out episodes either way, for the
-        comparison a user asks for first. Episodes already in heldout.jsonl are reused.
+        The hand-set parameters race as the reference, whether or not they passed the learning
+        rule on its few episodes: they run every batch, are never dropped, and a learned policy
+        wins only if it does at least as well on the same episodes (`held_out.race`), so a run
+        never hands back less than the user started with. Episodes already in heldout.jsonl are
+        reused.
         """
         if self.config.held_out == 0:
             return None, []
@@ -719,21 +724,37 @@ class Learner:
                 cache.setdefault(key, []).extend(episodes)
             return {key: cache[key][first : first + count] for key, first, count in requests}
 
-        contenders = [key for key in entrants if key != HAND_SET]
-        contenders += [HAND_SET] if self.hand_set_record() is not None else []
-        result = race(contenders, budget, evaluate, self.objectives.objective, self.config.success_target)
-        if result.winner is None:
-            return result, []
-        winner = next(r for r in result.runners if r.key == result.winner)
-        return result, evaluate([(HAND_SET, 0, len(winner.episodes))])[HAND_SET]
+        result = race(
+            list(entrants), budget, evaluate, self.objectives.objective, self.config.success_target, reference=HAND_SET
+        )
+        hand_set = next(r for r in result.runners if r.key == HAND_SET)
+        return result, hand_set.episodes
 
-    def best_without_held_out(self) -> PolicyKey | None:
+    def best_without_held_out(self) -> tuple[PolicyKey | None, str | None]:
+        """With no race: the learned policy with the highest learning lower bound (then least cost),
+        if it did at least as well as the hand-set parameters on its repetition's learning episodes
+        (more successes, or as many at a lower cost); otherwise the hand-set parameters, and why."""
         cost = self.objectives.cost
         ranked = [
             (-wilson_interval(r["successes"], r["evaluations"])[0], r[cost], r["repetition"], r["iteration"])
             for r in self.learned_successful_policies()
         ]
-        return min(ranked)[2:] if ranked else None
+        best = min(ranked)[2:] if ranked else None
+        hand_set = self.hand_set_record(0 if best is None else best[0])
+        if hand_set is None:
+            return best, None
+        if best is None:
+            return HAND_SET, "no learned policy was successful"
+        learned = next(r for r in self.records if (r["repetition"], r["iteration"]) == best)
+        if learned["successes"] > hand_set["successes"] or (
+            learned["successes"] == hand_set["successes"] and learned[cost] < hand_set[cost]
+        ):
+            return best, None
+        fewer = learned["successes"] < hand_set["successes"]
+        how = "had fewer successes" if fewer else "had as many successes at a higher cost"
+        mine, theirs = (f"{r['successes']}/{r['evaluations']}" for r in (learned, hand_set))
+        counts = f"{mine} against {theirs}"
+        return HAND_SET, f"the best learned policy {how} on its repetition's learning episodes ({counts})"
 
     # ------------------------------------------------------------------ results
     def write_results(
@@ -745,11 +766,27 @@ class Learner:
         front = self.front_keys()
         runners = {} if selection is None else {runner.key: runner for runner in selection.runners}
         hand_set_record = self.hand_set_record()
-        if HAND_SET in runners and hand_set_record is not None:  # the hand-set parameters raced as this record
-            runners[(hand_set_record["repetition"], hand_set_record["iteration"])] = runners.pop(HAND_SET)
+        if selection is None:
+            best_key, kept_because = self.best_without_held_out()
+        else:
+            best_key, kept_because = selection.winner, selection.kept_reference
+        # the successful policies, and the hand-set parameters as the reference entry (with their
+        # learning record when they have one, passed the learning rule or not)
+        listed = [r for r in self.successful_policies()]
+        if hand_set_record is not None and not hand_set_record["successful"]:
+            listed.append(hand_set_record)
+        elif hand_set_record is None and (HAND_SET in runners or best_key == HAND_SET):
+            listed.append(None)
+        hand_set_key = HAND_SET if hand_set_record is None else (hand_set_record["repetition"], 0)
+        if HAND_SET in runners:  # the hand-set parameters raced on their own key
+            runners[hand_set_key] = runners.pop(HAND_SET)
+        if best_key == HAND_SET:
+            best_key = hand_set_key
+        learning_fields = ("repetition", "iteration", o.reward, o.objective, o.cost, o.measured, "successes",
+                           "evaluations", "success_rate", "successful")  # fmt: skip
         policies = []
-        for r in self.successful_policies():
-            key = (r["repetition"], r["iteration"])
+        for r in listed:
+            key = hand_set_key if r is None else (r["repetition"], r["iteration"])
             runner = runners.get(key)
             held_out = None
             if runner is not None:
@@ -757,32 +794,18 @@ class Learner:
                     "dropped_in_round": runner.dropped_in_round,
                     "dropped_because": runner.dropped_because,
                 }
-            policies.append(
-                {
-                    name: r[name]
-                    for name in (
-                        "repetition",
-                        "iteration",
-                        "proposed_by",
-                        "parameters",
-                        o.reward,
-                        o.objective,
-                        o.cost,
-                        o.measured,
-                        "successes",
-                        "evaluations",
-                        "success_rate",
-                    )
-                }
-                | {"on_front": key in front, "held_out": held_out}
-            )
-        policies.sort(key=lambda p: (p[o.cost], -p[o.reward], p["repetition"], p["iteration"]))
-        best_key = self.best_without_held_out() if selection is None else selection.winner
-        if best_key == HAND_SET and hand_set_record is not None:
-            best_key = (hand_set_record["repetition"], hand_set_record["iteration"])
-        best = next(
-            (i for i, p in enumerate(policies) if (p["repetition"], p["iteration"]) == best_key), None
-        )
+            if r is None:  # --no-start-from-hand-set: raced, never learned from
+                entry = dict.fromkeys(learning_fields) | {"proposed_by": HAND_SET_SOURCE,
+                                                          "parameters": self.config.parameters}  # fmt: skip
+            else:
+                entry = {name: r[name] for name in (*learning_fields, "proposed_by", "parameters")}
+            policies.append(entry | {"on_front": key in front, "held_out": held_out, "key": key})
+        policies.sort(key=lambda p: (p[o.cost] is None, p[o.cost] or 0.0, -(p[o.reward] or 0.0), p["key"]))
+        best = next((i for i, p in enumerate(policies) if p.pop("key") == best_key), None)
+        for p in policies:
+            p.pop("key", None)
+        best_runner = None if best is None else runners.get(best_key)
+        compared = hand_set[: len(best_runner.episodes)] if best_runner is not None else hand_set
         hypervolumes = {}
         for repetition in range(self.config.repetitions):
             mine = [p for p in policies if p["repetition"] == repetition and p["on_front"]]
@@ -806,10 +829,11 @@ class Learner:
                 "held_out_budget": self.config.held_out * self.config.repetitions,
                 "entrants": len(runners),
                 "rounds": [] if selection is None else selection.rounds,
+                "kept_hand_set": kept_because if best is not None and best_key == hand_set_key else None,
             },
             "hand_set": {
                 "parameters": self.config.parameters,
-                "held_out": held_out_summary(hand_set, o) if hand_set else None,
+                "held_out": held_out_summary(compared, o) if compared else None,
                 "note": "the scenario's parameters on the best's held-out episodes (the same seeds)",
             },
             "policies": policies,
@@ -855,7 +879,7 @@ class Learner:
                 "mean_evaluation_seconds_per_iteration": float(np.mean(evaluation)) if evaluation else 0.0,
             },
             "hypervolume_of_successful": pareto["hypervolume_of_successful"],
-            "successful_policies": len(pareto["policies"]),
+            "successful_policies": sum(bool(p.get("successful", True)) for p in pareto["policies"]),
             "evaluated_policies": len(self.records),
             "best": pareto["best"],
         }

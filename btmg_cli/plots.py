@@ -79,8 +79,8 @@ def plot_pareto(
             [r[cost] for r in hand_set], [r[reward] for r in hand_set], marker="D", s=50,
             facecolors="none", edgecolors="black", zorder=4, label="hand-set parameters (learning estimate)",
         )  # fmt: skip
-    if pareto["best"] is not None:
-        best = policies[pareto["best"]]
+    best = None if pareto["best"] is None else policies[pareto["best"]]
+    if best is not None and best[cost] is not None:  # None: hand-set parameters raced but never learned from
         axes.scatter(
             [best[cost]], [best[reward]], marker="*", s=320, facecolors="gold",
             edgecolors="black", zorder=4, label="picked best",

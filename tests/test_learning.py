@@ -238,6 +238,43 @@ def test_race_drops_what_cannot_reach_the_target_once_another_can():
     assert fair.dropped_because == "unreliable" and result.winner == "good"
 
 
+
+def test_the_reference_is_never_dropped_and_wins_unless_a_learner_beats_it_on_the_same_episodes():
+    """The hand-set parameters race as the reference: a first batch of bad luck (0 of 5, which
+    drops any other runner at once) does not drop them, and a learner that inserts less often on
+    the same episodes never wins, however good its first batch was (issue 28)."""
+
+    def evaluate(requests):  # "hand" fails its first five boxes, then inserts 19 of 20; "learned" 3 of 4
+        return {
+            key: [{"success": (j >= 5 and j % 20 != 7) if key == "hand" else j % 4 != 3, "force_objective": -1.0}
+                  for j in range(first, first + count)]
+            for key, first, count in requests
+        }  # fmt: skip
+
+    result = race(["learned", "hand"], 100, evaluate, "force_objective", 0.9, reference="hand")
+    hand = next(r for r in result.runners if r.key == "hand")
+    assert hand.dropped_in_round is None and len(hand.episodes) == max(len(r.episodes) for r in result.runners)
+    assert result.winner == "hand" and result.kept_reference
+    # without the reference rule the same first batch drops the hand-set parameters at once
+    plain = race(["learned", "hand"], 100, evaluate, "force_objective", 0.9)
+    assert next(r for r in plain.runners if r.key == "hand").dropped_in_round == 0 and plain.winner == "learned"
+
+
+def test_a_learner_beats_the_reference_with_more_successes_or_as_many_at_less_force():
+    evaluate, _ = coin_policies({"hand": 1.0, "same": 1.0, "rough": 1.0})
+    forces = {"hand": 2.0, "same": 1.0, "rough": 3.0}
+
+    def forced(requests):
+        return {key: [e | {"force_objective": -forces[key]} for e in eps] for key, eps in evaluate(requests).items()}
+
+    gentler = race(["same", "hand"], 40, forced, "force_objective", 0.9, reference="hand")
+    assert gentler.winner == "same" and gentler.kept_reference is None
+    harder = race(["rough", "hand"], 40, forced, "force_objective", 0.9, reference="hand")
+    assert harder.winner == "hand" and "as many successes" in harder.kept_reference
+    reliable, _ = coin_policies({"hand": 0.5, "rough": 1.0})
+    assert race(["rough", "hand"], 40, reliable, "force_objective", 0.9, reference="hand").winner == "rough"
+
+
 def short_scenarios(tmp_path: Path) -> Path:
     text = SCENARIOS_FILE.read_text()
     text = text.replace("episode_duration = 18.0", "episode_duration = 4.0")
@@ -286,12 +323,15 @@ def test_a_learning_run_writes_its_files(reference_run):
     held_out = [json.loads(line) for line in (out / "heldout.jsonl").read_text().splitlines()]
     held_out_seeds = {e["seed"] for line in held_out for e in line["episodes"]}
     assert held_out_seeds and not held_out_seeds & set(per_record[0])
-    # pareto.json lists every successful policy, the front is theirs, and the best is one of them
+    # pareto.json lists every successful policy (and the hand-set parameters, the race's reference,
+    # successful or not), the front is theirs, and the best is one of them
     successful = [r for r in records if r["successful"]]
-    assert len(pareto["policies"]) == len(successful) > 0
+    listed = successful if records[0]["successful"] else [*successful, records[0]]
+    assert len(pareto["policies"]) == len(listed) > 0
     costs = [p["force_cost"] for p in pareto["policies"]]
     assert costs == sorted(costs)
     front = [p for p in pareto["policies"] if p["on_front"]]
+    assert all(p["successful"] for p in front)
     mask = pareto_mask([r["insertion_reward"] for r in successful], [r["force_cost"] for r in successful])
     assert len(front) == sum(mask)
     reference = (pareto["reference_point"]["insertion_reward"], pareto["reference_point"]["force_cost"])
@@ -316,6 +356,45 @@ def test_a_learning_run_writes_its_files(reference_run):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["versions"]["scikit-optimize"] == "0.10.2"
     assert summary["timings"]["mean_optimizer_seconds_per_iteration"] > 0
+
+
+
+def test_hand_set_parameters_that_fail_the_learning_rule_still_race_as_the_reference(tmp_path):
+    """Pushing with no force never inserts, so the hand-set start fails its learning episodes; it
+    races anyway, every batch, and a learned best beat it on the same held-out episodes."""
+    scenarios = short_scenarios(tmp_path)
+    done = learn(scenarios, tmp_path / "run", "--param", "force=0")
+    assert done.returncode == 0, done.stderr
+    records, pareto = results(tmp_path / "run")
+    assert records[0]["proposed_by"] == "hand-set" and not records[0]["successful"]
+    hand_set = next(p for p in pareto["policies"] if p["proposed_by"] == "hand-set")
+    assert not hand_set["successful"] and not hand_set["on_front"]
+    assert hand_set["held_out"] is not None and hand_set["held_out"]["dropped_in_round"] is None
+    best = pareto["policies"][pareto["best"]]
+    if best is not hand_set:
+        n = best["held_out"]["evaluations"]
+        assert pareto["hand_set"]["held_out"]["evaluations"] == n
+        assert best["held_out"]["successes"] >= pareto["hand_set"]["held_out"]["successes"]
+
+
+def test_without_a_race_the_hand_set_parameters_are_the_best_when_nothing_learned_beat_them(tmp_path):
+    """--held-out 0 with only the hand-set parameters evaluated: they are the best (not null), the
+    run says nothing learned beat them, and `run --params` replays them."""
+    scenarios = short_scenarios(tmp_path)
+    out = tmp_path / "run"
+    done = learn(scenarios, out, "--iterations", "1", "--initial", "1", "--held-out", "0")
+    assert done.returncode == 0, done.stderr
+    records, pareto = results(out)
+    assert records[0]["successful"], "the short baseline's hand-set parameters insert on its two boxes"
+    assert pareto["policies"][pareto["best"]]["proposed_by"] == "hand-set"
+    assert pareto["best_selection"]["kept_hand_set"] == "no learned policy was successful"
+    assert "nothing learned beat the hand-set parameters (no learned policy was successful)" in done.stdout
+    replay = subprocess.run(
+        [sys.executable, "-m", "btmg_cli.main", "run", "baseline", "--scenarios", str(scenarios), "--params",
+         str(out / "pareto.json"), "--json"], cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert replay.returncode == 0, replay.stderr
+    assert json.loads(replay.stdout)["episodes"][0]["parameters"] == records[0]["parameters"]
 
 
 def test_sigkill_then_resume_ends_with_the_uninterrupted_results(reference_run, tmp_path):
