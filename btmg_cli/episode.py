@@ -208,7 +208,7 @@ class EpisodeRunner:
         tick log subscribes to its status changes (`BehaviorTree.subscribe`). They only watch: the
         episode's result is the same with or without them."""
         scenario, robot, timing, task = self.scenario, self.robot, self.timing, self.task
-        params = dict(scenario.parameters if parameters is None else parameters)
+        params = {**scenario.parameters, **(parameters or {})}  # a run folder older than a parameter: its default
         setup = task.draw_setup(seed)
         robot.reset(setup)
         for arm_controller in self.controllers:

@@ -141,13 +141,20 @@ class CartesianImpedanceController:
     def set_wrench(self, wrench: np.ndarray) -> None:
         self.command[kernel.C_WRENCH : kernel.C_WRENCH + 6] = wrench
 
-    def set_spiral(self, path_velocity: float, path_distance: float, radius: float) -> None:
-        """Start a fresh spiral (radius 0) about the current setpoint."""
+    def set_spiral(
+        self, path_velocity: float, path_distance: float, radius: float, tilt: float = 0.0, hole_found_drop: float = 0.0
+    ) -> None:
+        """Start a fresh spiral (radius 0) about the current setpoint. `tilt` (rad) leans the TCP's
+        leading edge down into the direction of travel; with `hole_found_drop` > 0 (m) the spiral
+        holds where the TCP is, upright, once the TCP is that far below the goal (the impedance
+        kernel's `_advance_spiral`)."""
         self._clear_spiral()
         c = self.command
         c[kernel.C_SPIRAL_VEL] = path_velocity
         c[kernel.C_SPIRAL_PITCH] = path_distance
         c[kernel.C_SPIRAL_RADIUS] = radius
+        c[kernel.C_SPIRAL_TILT] = tilt
+        c[kernel.C_HOLE_FOUND_DROP] = hole_found_drop
         c[kernel.C_SPIRAL_ON] = 1.0
 
     def stop_spiral(self) -> None:
@@ -165,6 +172,7 @@ class CartesianImpedanceController:
         i[kernel.I_SPIRAL_ANGLE] = 0.0
         i[kernel.I_SPIRAL_R] = 0.0
         i[kernel.I_SPIRAL_DIR] = 1.0
+        i[kernel.I_HOLE_FOUND] = 0.0
 
     # --- what the nodes read back
     @property
@@ -178,6 +186,11 @@ class CartesianImpedanceController:
     @property
     def setpoint(self) -> np.ndarray:
         return self.internal[kernel.I_SETPOINT : kernel.I_SETPOINT + 3].copy()
+
+    @property
+    def hole_found(self) -> bool:
+        """The spiral holds where the TCP dropped (`set_spiral`'s `hole_found_drop`)."""
+        return bool(self.internal[kernel.I_HOLE_FOUND] > 0.5)
 
     @property
     def remaining_distance(self) -> float:

@@ -54,7 +54,9 @@ C_TAU_RATE = 44  # joint torque rate limit, N m/s
 C_TAU_MAX = 45  # 7: joint torque limits, N m
 C_MIN_DAMPING_T = 52  # N s/m, damping floor of a translational axis
 C_MIN_DAMPING_R = 53  # N m s/rad
-COMMAND_SIZE = 54
+C_SPIRAL_TILT = 54  # rad: the TCP leans its leading edge down, into the spiral's direction of travel
+C_HOLE_FOUND_DROP = 55  # m below the goal's height at which the spiral holds where the TCP is (0: never)
+COMMAND_SIZE = 56
 
 # internal layout
 I_SETPOINT = 0  # 3: current point of the linear motion
@@ -68,7 +70,8 @@ I_SPIRAL_DIR = 25  # +1 growing, -1 shrinking
 I_OFFSET = 26  # 3: spiral offset applied this period
 I_REMAINING = 29  # distance from setpoint to goal, m
 I_IMPEDANCE_WRENCH = 30  # 6: K e - D v + F asked of the arm at the TCP this period, world frame (before torque limits)
-INTERNAL_SIZE = 36
+I_HOLE_FOUND = 36  # 1.0 while the spiral holds where the TCP dropped (C_HOLE_FOUND_DROP)
+INTERNAL_SIZE = 37
 
 
 @njit(cache=True)
@@ -105,6 +108,42 @@ def _cholesky_solve(a: np.ndarray, b: np.ndarray, work: np.ndarray) -> None:
             for k in range(i + 1, n):
                 s -= work[k, i] * b[k, c]
             b[i, c] = s / work[i, i]
+
+
+@njit(cache=True)
+def _advance_spiral(command: np.ndarray, internal: np.ndarray, pos: np.ndarray, remaining: float, dt: float) -> None:
+    """One period of the spiral overlay, or of its hold where the hole was found.
+
+    Hole found: once the linear motion has arrived, a TCP more than C_HOLE_FOUND_DROP below the
+    goal's height has dropped into the hole; the offset then puts the setpoint on the TCP and the
+    spiral stops there. Should the TCP rise above half that depth again (it rode out over the
+    rim), the spiral goes on from where it stopped.
+    """
+    drop = command[C_HOLE_FOUND_DROP]
+    if drop > 0.0:
+        depth = command[C_GOAL_POS + 2] - pos[2]
+        if internal[I_HOLE_FOUND] > 0.5:
+            if depth > 0.5 * drop:
+                return
+            internal[I_HOLE_FOUND] = 0.0
+        elif remaining == 0.0 and depth > drop:
+            internal[I_HOLE_FOUND] = 1.0
+            internal[I_OFFSET] = pos[0] - internal[I_SETPOINT]
+            internal[I_OFFSET + 1] = pos[1] - internal[I_SETPOINT + 1]
+            return
+    r = internal[I_SPIRAL_R]
+    dtheta = command[C_SPIRAL_VEL] * dt / (r + 0.001)
+    internal[I_SPIRAL_ANGLE] += dtheta
+    r += internal[I_SPIRAL_DIR] * dtheta * command[C_SPIRAL_PITCH] / (2.0 * math.pi)
+    if r >= command[C_SPIRAL_RADIUS]:
+        r = command[C_SPIRAL_RADIUS]
+        internal[I_SPIRAL_DIR] = -1.0
+    elif r <= 0.0:
+        r = 0.0
+        internal[I_SPIRAL_DIR] = 1.0
+    internal[I_SPIRAL_R] = r
+    internal[I_OFFSET] = r * math.cos(internal[I_SPIRAL_ANGLE])
+    internal[I_OFFSET + 1] = r * math.sin(internal[I_SPIRAL_ANGLE])
 
 
 @njit(cache=True)
@@ -155,23 +194,12 @@ def control_step(
 
     # --- spiral overlay: the radius grows by the pitch per turn up to the maximum, then shrinks
     if command[C_SPIRAL_ON] > 0.5:
-        r = internal[I_SPIRAL_R]
-        dtheta = command[C_SPIRAL_VEL] * dt / (r + 0.001)
-        internal[I_SPIRAL_ANGLE] += dtheta
-        r += internal[I_SPIRAL_DIR] * dtheta * command[C_SPIRAL_PITCH] / (2.0 * math.pi)
-        if r >= command[C_SPIRAL_RADIUS]:
-            r = command[C_SPIRAL_RADIUS]
-            internal[I_SPIRAL_DIR] = -1.0
-        elif r <= 0.0:
-            r = 0.0
-            internal[I_SPIRAL_DIR] = 1.0
-        internal[I_SPIRAL_R] = r
-        internal[I_OFFSET] = r * math.cos(internal[I_SPIRAL_ANGLE])
-        internal[I_OFFSET + 1] = r * math.sin(internal[I_SPIRAL_ANGLE])
+        _advance_spiral(command, internal, pos, remaining, dt)
     else:
         internal[I_SPIRAL_ANGLE] = 0.0
         internal[I_SPIRAL_R] = 0.0
         internal[I_SPIRAL_DIR] = 1.0
+        internal[I_HOLE_FOUND] = 0.0
         internal[I_OFFSET] = 0.0
         internal[I_OFFSET + 1] = 0.0
     internal[I_OFFSET + 2] = 0.0
@@ -204,6 +232,13 @@ def control_step(
     error[3] = 0.5 * ex
     error[4] = 0.5 * ey
     error[5] = 0.5 * ez
+    tilt = command[C_SPIRAL_TILT]
+    if tilt != 0.0 and command[C_SPIRAL_ON] > 0.5 and internal[I_HOLE_FOUND] < 0.5:
+        # the leading edge down: a turn about the radial axis (cos, sin of the spiral's angle)
+        # against the direction of travel (-sin, cos); the hole found, the TCP stands upright
+        angle = internal[I_SPIRAL_ANGLE]
+        error[3] -= tilt * math.cos(angle)
+        error[4] -= tilt * math.sin(angle)
 
     # --- task-space inertia: lambda = (J M^-1 J^T)^-1
     minv_jt = scratch[1 : 1 + N, :6]  # M^-1 J^T, N x 6

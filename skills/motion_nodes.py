@@ -29,6 +29,7 @@ from backends.scene import SceneDescription
 from skills.behavior_tree import (
     Action,
     Condition,
+    Decision,
     Decorator,
     Flag,
     InputPort,
@@ -425,6 +426,11 @@ class OverlayMotion(_ArmAction):
 
     Per control step: dtheta = v dt / (r + 1 mm), dr = dtheta d / (2 pi); the radius grows by
     `path_distance` per turn up to `radius`, then shrinks back to 0 and grows again.
+    `tilt` leans the TCP's leading edge down into the direction of travel, so the lowest point of
+    a flat tip drops into a hole it passes over instead of sliding across it. With
+    `hole_found_drop` the spiral stops where the TCP dropped that far below the motion's goal
+    (the hole's entry) and the TCP stands upright there; it goes on if the TCP rises out again.
+    Both 0 (the defaults) give the paper's spiral.
     """
 
     @classmethod
@@ -434,21 +440,34 @@ class OverlayMotion(_ArmAction):
             InputPort("path_velocity", Real("m/s", 0.0), description="speed along the spiral"),
             InputPort("path_distance", Real("m", 0.0), description="radius growth per turn"),
             InputPort("radius", Real("m", 0.0), description="largest radius"),
+            InputPort("tilt", Real("rad", 0.0), 0.0, "lean of the leading edge down into the direction of travel"),
+            InputPort("hole_found_drop", Real("m", 0.0), 0.0, "drop below the goal that stops the spiral; 0: never"),
         )
 
     def setup(self, **kwargs: Any) -> None:
         super().setup(**kwargs)
         ports = self.ports
-        self.spiral = (ports["path_velocity"], ports["path_distance"], ports["radius"])
+        self.spiral = (ports["path_velocity"], ports["path_distance"], ports["radius"], ports["tilt"],
+                       ports["hole_found_drop"])  # fmt: skip
+        self.found: list[Decision] = []
+        self.holding = False
 
     def on_start(self) -> None:
         self.controller.set_spiral(*self.spiral)
+        self.holding = False
 
     def on_tick(self) -> Status:
+        if self.controller.hole_found != self.holding:
+            self.holding = not self.holding
+            said = "hole found: the tip dropped, the spiral holds there" if self.holding else "the tip rose again: on"
+            self.found.append(Decision(self._require_context().now(), f"{self.name}: {said}"))
         return Status.RUNNING
 
     def on_halt(self) -> None:
         self.controller.stop_spiral()
+
+    def decisions(self) -> list[Decision]:
+        return list(self.found)
 
 
 class WaitUntil(Decorator):

@@ -41,6 +41,9 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("path_velocity", "m/s", 0.0, 0.3, 0.1, "speed along the spiral"),
     ParameterSpec("path_distance", "m", 0.0, 0.03, 0.003, "spiral radius growth per turn"),
     ParameterSpec("radius", "m", 0.0, 0.07, 0.03, "maximum spiral radius"),
+    # beyond the paper's four, not learned unless a scenario's `learn` names them; 0 is the paper's spiral
+    ParameterSpec("search_tilt", "rad", 0.0, 0.1, 0.0, "lean of the peg's leading edge down into the spiral", False),
+    ParameterSpec("hole_found_drop", "m", 0.0, 0.005, 0.0, "tip drop below the box top that ends the search", False),
 )
 
 APPROACH_HEIGHT = 0.03  # m above the box's top face
@@ -57,7 +60,9 @@ TARGETS: tuple[NamedTarget, ...] = (
 )
 
 
-def build(parameters: Mapping[str, float], insertion_depth: float) -> Node:
+def build(given: Mapping[str, float], insertion_depth: float) -> Node:
+    """The subtree with `given` parameters, each one not given at its declared default."""
+    parameters = {spec.name: spec.default for spec in PARAMETERS} | dict(given)
     force = parameters["force"]
     return Sequence(
         "PegInsertion",
@@ -74,6 +79,8 @@ def build(parameters: Mapping[str, float], insertion_depth: float) -> Node:
                         path_velocity=parameters["path_velocity"],
                         path_distance=parameters["path_distance"],
                         radius=parameters["radius"],
+                        tilt=parameters["search_tilt"],
+                        hole_found_drop=parameters["hole_found_drop"],
                     ),
                     WaitUntil("UntilInserted", PegInserted("PegInserted", depth=insertion_depth)),
                 ],

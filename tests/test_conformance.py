@@ -369,3 +369,19 @@ def test_switch_off_contacts_holds_until_the_next_reset(robot):
         built.replay(torques, substeps)
         assert not np.any(built.peg_contact_wrench() != 0.0)
     assert runner.run(0).to_json() == before.to_json()
+
+
+def test_the_tilted_search_inserts_the_tight_peg_where_the_upright_spiral_misses(robot):
+    """tight-clearance, seed 105 (the box 10 mm off): the hand-set upright spiral never passes the
+    tip within the 0.75 mm radial clearance of the hole's axis; leaning the leading edge down
+    0.05 rad, the edge drops into the hole as it crosses it and the peg goes in, on every engine."""
+    from btmg_cli.catalog import load_catalogued_scenarios
+    from btmg_cli.episode import EpisodeRunner
+    from tests.conftest import SCENARIOS_FILE
+
+    scenario = load_catalogued_scenarios(SCENARIOS_FILE)["tight-clearance"]
+    runner = EpisodeRunner(scenario, robot.name)
+    upright = runner.run(seed=105)
+    assert not upright.success and upright.max_insertion_depth < 0.001, upright.failure_reason
+    tilted = runner.run(seed=105, parameters=dict(scenario.parameters, search_tilt=0.05))
+    assert tilted.success, tilted.failure_reason

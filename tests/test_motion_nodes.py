@@ -348,6 +348,79 @@ def test_halting_overlay_motion_stops_the_spiral(rig: Rig) -> None:
     assert np.linalg.norm(rig.tcp - goal) < 0.002
 
 
+
+def lowest_rim_direction(rotation: np.ndarray) -> np.ndarray:
+    """Horizontal direction from the tip's centre to the lowest point of its rim."""
+    axis = rotation[:, 2]  # out of the tip
+    down = -(np.array([0.0, 0.0, 1.0]) - axis[2] * axis)  # in the tip's plane, steepest descent
+    return down[:2] / np.linalg.norm(down[:2])
+
+
+@pytest.mark.parametrize("tilt", [0.0, 0.05])
+def test_a_tilted_spiral_leans_its_leading_edge_down_into_the_direction_of_travel(rig: Rig, tilt: float) -> None:
+    node = OverlayMotion("Spiral", path_velocity=0.1, path_distance=0.005, radius=0.03, tilt=tilt)
+    leans, leads = [], []
+
+    def sample() -> None:
+        state = rig.robot.state
+        leans.append(math.acos(min(1.0, -state.tcp_rotation[2, 2])))  # from pointing straight down
+        velocity = state.tcp_twist[:2]
+        if rig.robot.time > 2.0 and np.linalg.norm(velocity) > 0.02:
+            leads.append(float(lowest_rim_direction(state.tcp_rotation) @ velocity / np.linalg.norm(velocity)))
+
+    run_ticks(rig, rig.tree(node), 40, on_period=sample)  # 4 s, in the air above the start
+    lean = np.array(leans)[-500:]
+    if tilt == 0.0:
+        assert lean.max() < 0.01
+    else:
+        assert lean.mean() == pytest.approx(tilt, rel=0.3)
+        assert np.mean(leads) > 0.8  # the lowest point of the rim goes first
+
+
+def test_the_spiral_holds_where_the_tip_dropped_and_goes_on_when_it_rises(rig: Rig) -> None:
+    """In the air, with the vertical stiffness off: pushed down 12 mm below its goal the TCP stops
+    spiralling and stands upright there; pushed back up it spirals on from where it stopped."""
+    controller = rig.controller
+    controller.set_stiffness(np.array(INSERTION_STIFFNESS))
+    rig.settle(1.0)
+    node = OverlayMotion("Spiral", path_velocity=0.1, path_distance=0.005, radius=0.03, tilt=0.05,
+                         hole_found_drop=0.01)  # fmt: skip
+    tree = rig.tree(node)
+    goal_height = controller.goal[2]
+    run_ticks(rig, tree, 15)
+    assert not controller.hole_found and controller.internal[kernel.I_SPIRAL_R] > 0.005
+    controller.set_wrench(np.array([0.0, 0.0, -6.0, 0.0, 0.0, 0.0]))
+    statuses = []
+    for _ in range(40):
+        statuses.append(tree.tick())
+        rig.run_periods(PERIODS_PER_TICK)
+        if controller.hole_found:
+            break
+    assert controller.hole_found and goal_height - rig.tcp[2] > 0.01
+    held_radius = controller.internal[kernel.I_SPIRAL_R]
+    setpoint = controller.setpoint + controller.internal[kernel.I_OFFSET : kernel.I_OFFSET + 3]
+    assert horizontal_distance(setpoint, rig.tcp) < 0.005  # the spiral's point moved onto the TCP
+    controller.set_wrench(np.zeros(6))
+    run_ticks(rig, tree, 5)
+    assert controller.internal[kernel.I_SPIRAL_R] == held_radius  # it stopped there
+    held = controller.setpoint + controller.internal[kernel.I_OFFSET : kernel.I_OFFSET + 3]
+    np.testing.assert_array_equal(held[:2], setpoint[:2])
+    assert math.acos(min(1.0, -rig.robot.state.tcp_rotation[2, 2])) < 0.01  # upright
+    assert [str(d).split(": ", 1)[1] for d in node.decisions()] == [
+        "Spiral: hole found: the tip dropped, the spiral holds there"
+    ]
+    controller.set_wrench(np.array([0.0, 0.0, 6.0, 0.0, 0.0, 0.0]))
+    for _ in range(40):
+        tree.tick()
+        rig.run_periods(PERIODS_PER_TICK)
+        if not controller.hole_found:
+            break
+    assert not controller.hole_found and goal_height - rig.tcp[2] < 0.005
+    run_ticks(rig, tree, 5)
+    assert controller.internal[kernel.I_SPIRAL_R] > held_radius  # on from where it stopped
+    assert len(node.decisions()) == 2
+
+
 # --------------------------------------------------------------------------- conditions
 
 

@@ -71,7 +71,8 @@ def test_every_scenario_tree_builds_prints_and_validates_with_no_engine_imported
     report = json.loads(result.stdout)
     assert report["loaded"] == []
     trees = report["trees"]
-    assert len(trees) == 2 * 8  # the five of the paper and three compound failures, each with and without recovery
+    # the five of the paper, three compound failures and two harder baselines, each with and without recovery
+    assert len(trees) == 2 * 10
     for name, tree in trees.items():
         assert tree["printed"] and tree["lines"] == tree["nodes"] and tree["written"], name
         assert tree["problems"] == [], name

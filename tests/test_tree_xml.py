@@ -310,7 +310,8 @@ def test_the_parameters_a_tree_file_fixes_as_values_are_named_for_learning_and_p
     everything = list(scenario.parameters)
     # place_x and place_y reach the tree through its target "place spot", which the scenario still defines
     assert parameters_the_file_fixes(from_file, everything) == [
-        "force", "path_velocity", "path_distance", "radius", "lift_height", "grip_force"
+        "force", "path_velocity", "path_distance", "radius", "search_tilt", "hole_found_drop", "lift_height",
+        "grip_force",
     ]  # fmt: skip
     referenced = text.replace('wrench="0.0;0.0;-8.0;0.0;0.0;0.0"', 'wrench="0;0;-{force};0;0;0"')
     assert "force" not in parameters_the_file_fixes(dataclasses.replace(from_file, tree_xml=referenced), everything)
