@@ -61,6 +61,9 @@ SEED_KIND_SHIFT = 30
 # (README, Learning parameters: with 5 entrants and the hand-set parameters, 16 episodes each, a
 # lucky policy kept a perfect record and then failed 7 of 50 fresh episodes)
 EPISODES_PER_ENTRANT = 30
+# how far apart (Euclidean, in the unit cube of the learnable parameters' ranges) two entrants of a
+# race are at least; uniform random policies lie ~sqrt(d/6) apart (1 for 6 parameters)
+DISTINCT_ENTRANTS = 0.3
 BEST_RULE = (
     "raced on held-out episodes among the successful policies and the hand-set parameters (the reference:"
     " every batch, never dropped), dropping the unreliable and those another credibly outranked (its lower"
@@ -588,8 +591,8 @@ class Learner:
         self.folder = folder
         self.executor = executor
         self.on_record = on_record
-        learnable = tuple(spec for spec in specs if spec.name in config.learnable)
-        self.proposer = PROPOSERS[config.optimizer](learnable, self.reference, config.success_target)
+        self.learnable_specs = tuple(spec for spec in specs if spec.name in config.learnable)
+        self.proposer = PROPOSERS[config.optimizer](self.learnable_specs, self.reference, config.success_target)
         self.records = RunFolder.read(folder.evaluations, evaluation_check(config, self.objectives), warn)
         for repetition in range(config.repetitions):
             self.repetition_records(repetition)
@@ -676,18 +679,36 @@ class Learner:
 
     def entrants(self) -> list[dict[str, Any]]:
         """Per repetition, the successful policies with the most learning successes (then least cost),
-        one per EPISODES_PER_ENTRANT episodes of the repetition's held-out budget.
+        one per EPISODES_PER_ENTRANT episodes of the repetition's held-out budget, each at least
+        DISTINCT_ENTRANTS from those before it in the unit cube of the learnable parameters.
 
         Few entrants with many episodes each: near-perfect policies are told apart only by tens of
         episodes (an 86% policy keeps a perfect record over 16 with probability 0.09, over 30 with
         0.01; a 98% one 0.72 and 0.55), and the race rarely drops a reliable-looking runner early.
+        Distinct ones: when the common learning episodes are easy, many policies are perfect on them,
+        and the cheapest are often near-copies of one policy that only fits those episodes; a race
+        among copies learns nothing, a race among different policies finds the one that generalizes.
         """
         per_repetition = max(1, self.config.held_out // EPISODES_PER_ENTRANT)
+        low = np.array([spec.low for spec in self.learnable_specs])
+        span = np.array([spec.high - spec.low for spec in self.learnable_specs])
+        span[span == 0.0] = 1.0
+
+        def position(record: dict[str, Any]) -> np.ndarray:
+            return (np.array([record["parameters"][spec.name] for spec in self.learnable_specs]) - low) / span
+
         chosen = []
         for repetition in range(self.config.repetitions):
             mine = [r for r in self.learned_successful_policies() if r["repetition"] == repetition]
             mine.sort(key=lambda r: (-r["successes"], r[self.objectives.cost], r["iteration"]))
-            chosen += mine[:per_repetition]
+            picked: list[dict[str, Any]] = []
+            for record in mine:
+                where = position(record)
+                if all(np.linalg.norm(where - position(other)) >= DISTINCT_ENTRANTS for other in picked):
+                    picked.append(record)
+                if len(picked) == per_repetition:
+                    break
+            chosen += picked
         return chosen
 
     def race_successful_policies(self) -> tuple[RaceResult | None, list[dict[str, Any]]]:
