@@ -1,20 +1,23 @@
-"""Do learned policies beat the hand-set defaults on episodes they never saw? And bo random search?
+"""Do learned policies beat the hand-set parameters on episodes they never saw, and how close does
+bo come to a random search with five times its budget?
 
-For each optimizer and learning seed, `btmg learn` runs with the scenario's default protocol
-(resumed if its folder exists, so an interrupted benchmark continues). Each run's picked best
-and the scenario's hand-set defaults then run on the same fresh episodes: seeds of their own
-kind, checked to be none of any run's learning or held-out seeds. Printed side by side, per
-run: the best's learning estimate, its held-out race result, its fresh inserts with a 95%
-Wilson interval and its mean measured contact-force integral; then the defaults on the same
-episodes; then, per optimizer, the median and spread over seeds of fresh success and of
-hypervolume, and a two-sided Mann-Whitney U test of bo against random.
+Per scenario, for each optimizer and learning seed, `btmg learn` runs with the scenario's default
+protocol (resumed if its folder exists, so an interrupted benchmark continues). `random-5x` is
+random search with five times the iterations (the same episodes per policy and the same held-out
+race): the ceiling the optimizer should approach. Each run's picked best and the scenario's
+hand-set parameters then run on the same fresh episodes, seeds of their own kind, checked to be
+none of any run's learning or held-out seeds. Printed per scenario: the hand-set parameters, then
+each run's best with its learning estimate, held-out race result, fresh inserts with a 95% Wilson
+interval and mean measured contact-force integral; then, per optimizer, the median and spread
+over seeds of fresh success and hypervolume, and a two-sided Mann-Whitney U test of bo against
+random where both ran on two seeds or more.
 
-    python benchmarks/generalization.py [--scenario baseline] [--backend mujoco] [--seeds 0 1 2 3 4]
-        [--optimizers bo random] [--fresh 50] [--jobs 2] [--out runs/generalization] [--fresh-seeds]
-        [-- extra btmg learn options]
+    python benchmarks/generalization.py [--scenarios baseline tight-clearance uncertain-box
+        static-recovery-behavior-change] [--seeds 0 1 2] [--optimizers bo random-5x] [--fresh 50]
+        [--jobs 2] [--backend mujoco] [--out runs/generalization] [--fresh-seeds] [-- extra learn options]
 
-Writes `results.json` and `runs.csv` in --out. Runs with --jobs learning runs at once, one
-worker each (a run's results do not depend on how many workers it had).
+Writes `results.json` and `runs.csv` in --out. Runs --jobs learning runs at once, one worker each
+(a run's results do not depend on how many workers it had).
 """
 
 from __future__ import annotations
@@ -38,14 +41,17 @@ from btmg_cli.learning import fresh_seeds  # noqa: E402
 from btmg_cli.success_rates import format_rate, wilson_interval  # noqa: E402
 
 SCENARIOS = ROOT / "scenarios.toml"
+DEFAULT_SCENARIOS = ("baseline", "tight-clearance", "uncertain-box", "static-recovery-behavior-change")
+BUDGET_FACTORS = {"bo": 1, "parego": 1, "random": 1, "random-5x": 5}  # optimizer -> iterations x the scenario's
 
 
-def learn(args: argparse.Namespace, optimizer: str, seed: int) -> Path:
-    out = args.out / f"{optimizer}-seed{seed}"
+def learn(args: argparse.Namespace, scenario: str, optimizer: str, seed: int, iterations: int) -> Path:
+    out = args.out / scenario / f"{optimizer}-seed{seed}"
     if (out / "pareto.json").exists():
         return out
-    command = [sys.executable, "-m", "btmg_cli.main", "learn", args.scenario, "--backend", args.backend]
-    command += ["--optimizer", optimizer, "--seed", str(seed), "--out", str(out), *args.learn_options]
+    command = [sys.executable, "-m", "btmg_cli.main", "learn", scenario, "--backend", args.backend, "--seed", str(seed)]
+    command += ["--optimizer", optimizer.removesuffix("-5x"), "--out", str(out), *args.learn_options]
+    command += ["--iterations", str(iterations * BUDGET_FACTORS[optimizer])]
     command += ["--fresh-seeds"] if args.fresh_seeds else []
     command += ["--resume"] if (out / "config.json").exists() else []
     subprocess.run(command, cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
@@ -80,31 +86,26 @@ def spread(values: list[float]) -> str:
     return f"{statistics.median(values):.4g} (IQR {q[0]:.4g}-{q[2]:.4g})"
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--scenario", default="baseline")
-    parser.add_argument("--backend", default="mujoco")
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
-    parser.add_argument("--optimizers", nargs="+", default=["bo", "random"])
-    parser.add_argument("--fresh", type=int, default=50, help="fresh episodes per policy")
-    parser.add_argument("--jobs", type=int, default=2, help="learning runs at once")
-    parser.add_argument("--fresh-seeds", action="store_true", help="learn on fresh boxes per evaluation")
-    parser.add_argument("--out", type=Path, default=Path("runs/generalization"))
-    parser.add_argument("learn_options", nargs="*", help="after --: more btmg learn options")
-    args = parser.parse_args()
-    args.out.mkdir(parents=True, exist_ok=True)
-    scenario = load_catalogued_scenarios(SCENARIOS)[args.scenario]
+def describe(best: dict[str, Any] | None) -> str:
+    if best is None:
+        return "no successful policy"
+    if best["proposed_by"] == "hand-set":
+        return "the hand-set parameters (nothing learned beat them)"
+    return ", ".join(f"{name} {value:.3g}" for name, value in best["parameters"].items())
 
+
+def benchmark(args: argparse.Namespace, name: str, pool: ThreadPoolExecutor) -> dict[str, Any]:
+    scenario = load_catalogued_scenarios(SCENARIOS)[name]
     runs = [(optimizer, seed) for optimizer in args.optimizers for seed in args.seeds]
-    with ThreadPoolExecutor(args.jobs) as pool:
-        folders = dict(zip(runs, pool.map(lambda run: learn(args, *run), runs), strict=True))
+    iterations = scenario.learning.iterations
+    folders = dict(zip(runs, pool.map(lambda run: learn(args, name, *run, iterations), runs), strict=True))
 
     seeds = fresh_seeds(0, args.fresh)
     for out in folders.values():
         overlap = seeds_used(out) & set(seeds)
         assert not overlap, f"{out}: fresh seeds {sorted(overlap)} were used in learning"
-    policies = {"defaults": dict(scenario.parameters)}
-    picked: dict[tuple[str, int], dict[str, Any] | None] = {}
+    policies = {"hand-set": dict(scenario.parameters)}
+    picked: dict[tuple[str, int], dict[str, Any]] = {}
     for run, out in folders.items():
         pareto = json.loads((out / "pareto.json").read_text())
         best = None if pareto["best"] is None else pareto["policies"][pareto["best"]]
@@ -114,28 +115,29 @@ def main() -> None:
     executor = make_executor(scenario, args.backend, args.jobs)
     try:
         results = executor.map([EpisodeJob(p, s) for p in policies.values() for s in seeds])
-        fresh = {name: fresh_summary([next(results) for _ in seeds]) for name in policies}
+        fresh = {policy: fresh_summary([next(results) for _ in seeds]) for policy in policies}
     finally:
         executor.close()
 
-    defaults = fresh["defaults"]
-    print(f"{args.scenario} on {args.backend}: {len(seeds)} fresh episodes per policy, the same for all")
-    header = f"{'run':>14} {'learning':>9} {'held-out':>18} {'fresh':>18} {'F N s':>7} {'hypervolume':>11}"
-    print(header)
+    hand_set = fresh["hand-set"]
+    print(f"\n{name} on {args.backend}: {len(seeds)} fresh episodes per policy, the same for all")
+    print(f"{'run':>18} {'learning':>9} {'held-out':>18} {'fresh':>18} {'F N s':>7} {'hypervolume':>11}  picked")
+    print(f"{'hand-set':>18} {'':>9} {'':>18} {format_rate(hand_set['successes'], hand_set['episodes']):>18}"
+          f" {hand_set['contact_force_integral']:>7.1f}")  # fmt: skip
     rows = []
     for (optimizer, seed), entry in picked.items():
-        name = f"{optimizer}-seed{seed}"
+        run_name = f"{optimizer}-seed{seed}"
         best = entry["best"]
-        row = {"run": name, "optimizer": optimizer, "seed": seed, "hypervolume": entry["hypervolume"]}
+        row = {"scenario": name, "run": run_name, "optimizer": optimizer, "seed": seed,
+               "hypervolume": entry["hypervolume"], "picked": describe(best)}  # fmt: skip
         if best is None:
             row |= {"fresh_successes": 0, "fresh_episodes": len(seeds), "fresh_low": 0.0, "fresh_high": 1.0}
-            print(f"{name:>14} {'-':>9} {'-':>18} {'no successful policy':>18}")
+            print(f"{run_name:>18} {'-':>9} {'-':>18} {'no successful policy':>18}")
         else:
-            held = best["held_out"]
-            f = fresh[name]
+            held, f = best["held_out"], fresh[run_name]
+            learning = "-" if best["successes"] is None else f"{best['successes']}/{best['evaluations']}"
             row |= {
-                "learning_successes": best["successes"],
-                "learning_episodes": best["evaluations"],
+                "learning": learning,
                 "held_out_successes": None if held is None else held["successes"],
                 "held_out_episodes": None if held is None else held["evaluations"],
                 "fresh_successes": f["successes"],
@@ -147,43 +149,54 @@ def main() -> None:
             }
             held_text = "-" if held is None else format_rate(held["successes"], held["evaluations"])
             print(
-                f"{name:>14} {best['successes']:>4}/{best['evaluations']:<4} {held_text:>18}"
-                f" {format_rate(f['successes'], f['episodes']):>18} {f['contact_force_integral']:>7.1f}"
-                f" {entry['hypervolume']:>11.4g}"
+                f"{run_name:>18} {learning:>9} {held_text:>18} {format_rate(f['successes'], f['episodes']):>18}"
+                f" {f['contact_force_integral']:>7.1f} {entry['hypervolume']:>11.4g}  {describe(best)}"
             )
         rows.append(row)
-    print(
-        f"{'defaults':>14} {'':>9} {'':>18} {format_rate(defaults['successes'], defaults['episodes']):>18}"
-        f" {defaults['contact_force_integral']:>7.1f}"
-    )
 
-    by_optimizer = {o: [r for r in rows if r["optimizer"] == o] for o in args.optimizers}
     comparison: dict[str, Any] = {}
-    for optimizer, mine in by_optimizer.items():
+    for optimizer in args.optimizers:
+        mine = [r for r in rows if r["optimizer"] == optimizer]
         rates = [r["fresh_successes"] / r["fresh_episodes"] for r in mine]
         volumes = [r["hypervolume"] for r in mine]
         comparison[optimizer] = {"fresh_success": rates, "hypervolume": volumes}
-        print(f"{optimizer:>8}: fresh success {spread(rates)}, hypervolume {spread(volumes)} over {len(mine)} seeds")
-    if {"bo", "random"} <= set(by_optimizer) and len(args.seeds) > 1:
-        from scipy.stats import mannwhitneyu
+        print(f"{optimizer:>18}: fresh success {spread(rates)}, hypervolume {spread(volumes)} over {len(mine)} seeds")
+    for rival in ("random", "random-5x"):
+        if {"bo", rival} <= set(args.optimizers) and len(args.seeds) > 1:
+            from scipy.stats import mannwhitneyu
 
-        for metric in ("fresh_success", "hypervolume"):
-            test = mannwhitneyu(comparison["bo"][metric], comparison["random"][metric], alternative="two-sided")
-            comparison[f"mann_whitney_{metric}"] = {"U": float(test.statistic), "p": float(test.pvalue)}
-            print(f"bo against random, {metric}: Mann-Whitney U = {test.statistic:.1f}, p = {test.pvalue:.3g}")
+            for metric in ("fresh_success", "hypervolume"):
+                test = mannwhitneyu(comparison["bo"][metric], comparison[rival][metric], alternative="two-sided")
+                comparison[f"bo_against_{rival}_{metric}"] = {"U": float(test.statistic), "p": float(test.pvalue)}
+                print(f"bo against {rival}, {metric}: Mann-Whitney U = {test.statistic:.1f}, p = {test.pvalue:.3g}")
+    return {"scenario": name, "fresh_seeds": seeds, "hand_set": hand_set, "fresh": fresh, "runs": rows,
+            "comparison": comparison}  # fmt: skip
 
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--scenarios", nargs="+", default=list(DEFAULT_SCENARIOS))
+    parser.add_argument("--backend", default="mujoco")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--optimizers", nargs="+", default=["bo", "random-5x"], choices=sorted(BUDGET_FACTORS))
+    parser.add_argument("--fresh", type=int, default=50, help="fresh episodes per policy")
+    parser.add_argument("--jobs", type=int, default=2, help="learning runs at once")
+    parser.add_argument("--fresh-seeds", action="store_true", help="learn on fresh boxes per evaluation")
+    parser.add_argument("--out", type=Path, default=Path("runs/generalization"))
+    parser.add_argument("learn_options", nargs="*", help="after --: more btmg learn options")
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    with ThreadPoolExecutor(args.jobs) as pool:
+        scenarios = [benchmark(args, name, pool) for name in args.scenarios]
+    rows = [row for entry in scenarios for row in entry["runs"]]
     (args.out / "results.json").write_text(
-        json.dumps(
-            {"scenario": args.scenario, "backend": args.backend, "fresh_seeds": seeds, "defaults": defaults,
-             "fresh": fresh, "runs": rows, "comparison": comparison},
-            indent=2, allow_nan=False,
-        ) + "\n"
-    )  # fmt: skip
+        json.dumps({"backend": args.backend, "scenarios": scenarios}, indent=2, allow_nan=False) + "\n"
+    )
     with (args.out / "runs.csv").open("w", newline="") as stream:
         writer = csv.DictWriter(stream, fieldnames=sorted({key for row in rows for key in row}))
         writer.writeheader()
         writer.writerows(rows)
-    print(f"wrote {args.out / 'results.json'} and runs.csv")
+    print(f"\nwrote {args.out / 'results.json'} and runs.csv")
 
 
 if __name__ == "__main__":
