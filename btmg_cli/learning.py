@@ -793,7 +793,7 @@ class Learner:
             best_key, kept_because = selection.winner, selection.kept_reference
         # the successful policies, and the hand-set parameters as the reference entry (with their
         # learning record when they have one, passed the learning rule or not)
-        listed = [r for r in self.successful_policies()]
+        listed: list[dict[str, Any] | None] = list(self.successful_policies())
         if hand_set_record is not None and not hand_set_record["successful"]:
             listed.append(hand_set_record)
         elif hand_set_record is None and (HAND_SET in runners or best_key == HAND_SET):
@@ -822,9 +822,8 @@ class Learner:
                 entry = {name: r[name] for name in (*learning_fields, "proposed_by", "parameters")}
             policies.append(entry | {"on_front": key in front, "held_out": held_out, "key": key})
         policies.sort(key=lambda p: (p[o.cost] is None, p[o.cost] or 0.0, -(p[o.reward] or 0.0), p["key"]))
-        best = next((i for i, p in enumerate(policies) if p.pop("key") == best_key), None)
-        for p in policies:
-            p.pop("key", None)
+        keys = [p.pop("key") for p in policies]
+        best = keys.index(best_key) if best_key in keys else None
         best_runner = None if best is None else runners.get(best_key)
         compared = hand_set[: len(best_runner.episodes)] if best_runner is not None else hand_set
         hypervolumes = {}
