@@ -119,6 +119,12 @@ def test_a_study_writes_its_runs_transfer_matrix_figures_and_report(tmp_path):
     # each run is a btmg learn run folder, with the settings the file gave
     config = json.loads((tmp_path / "whole" / "runs" / "baseline-mujoco-bo" / "config.json").read_text())
     assert (config["iterations"], config["evals"], config["seed"]) == (3, 2, 1)
+    # the report says what the run says of its best: the hand-set parameters when nothing learned beat them
+    pareto = json.loads((tmp_path / "whole" / "runs" / "baseline-mujoco-bo" / "pareto.json").read_text())
+    kept = pareto["policies"][pareto["best"]]["proposed_by"] == "hand-set"
+    assert run["best"]["kept_hand_set"] == pareto["best_selection"]["kept_hand_set"]
+    markdown = (tmp_path / "whole" / "report.md").read_text()
+    assert ("(hand-set: nothing learned beat them" in markdown) == kept
 
 
 @pytest.mark.slow
