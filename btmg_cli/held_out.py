@@ -135,9 +135,11 @@ def race(
     target: float,
     first_batch: int = FIRST_BATCH,
     reference: Key | None = None,
+    others: str = "entrant",
 ) -> RaceResult:
     """`objective` is an episode result field, higher is better (the task's second objective);
-    `reference` (one of `entrants`, or None) is never dropped and wins unless a runner beats it."""
+    `reference` (one of `entrants`, or None) is never dropped and wins unless a runner beats it;
+    `others` names the other entrants in `kept_reference` ("learned policy")."""
     runners = [Runner(key) for key in entrants]
     alive = list(runners)
     spent, rounds = 0, []
@@ -182,8 +184,8 @@ def race(
     kept = next(r for r in runners if r.key == reference)
     learners = [r for r in alive if r.key != reference and r.episodes]
     if not learners:
-        why = "every other entrant was dropped" if len(runners) > 1 else "no other entrant"
+        why = f"every {others} in the race was dropped" if len(runners) > 1 else f"no {others} entered the race"
         return RaceResult(runners, reference, rounds, why)
     best = min(learners, key=lambda r: standing(r, objective, target))
     why = beats(best, kept, objective)
-    return RaceResult(runners, reference if why else best.key, rounds, why and f"the best of the others {why}")
+    return RaceResult(runners, reference if why else best.key, rounds, why and f"the best {others} {why}")

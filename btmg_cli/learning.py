@@ -745,9 +745,8 @@ class Learner:
                 cache.setdefault(key, []).extend(episodes)
             return {key: cache[key][first : first + count] for key, first, count in requests}
 
-        result = race(
-            list(entrants), budget, evaluate, self.objectives.objective, self.config.success_target, reference=HAND_SET
-        )
+        target, objective = self.config.success_target, self.objectives.objective
+        result = race(list(entrants), budget, evaluate, objective, target, reference=HAND_SET, others="learned policy")
         hand_set = next(r for r in result.runners if r.key == HAND_SET)
         return result, hand_set.episodes
 
