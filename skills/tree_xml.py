@@ -45,6 +45,13 @@ __all__ = ["ExportError", "TreeDocument", "TreeFileError", "read_tree", "scene_p
 
 FORMAT = "4"
 MAX_FILE_BYTES = 1 << 20  # a tree file larger than this is not a tree
+# bounds on what a file builds, checked before anything is built (docs/limits.md): a tree nests its
+# nodes at most MAX_TREE_DEPTH deep and the file's trees hold at most MAX_TREE_NODES nodes together,
+# both with every <SubTree> inlined (a file whose trees each include the next one twice doubles per tree)
+MAX_TREE_DEPTH = 100
+MAX_TREE_NODES = 10_000
+MAX_PROBLEMS = 20  # problems listed; beyond, how many more
+MAX_PROBLEM_LENGTH = 500  # characters of one problem's line
 _METADATA = ("_uid", "_fullpath")  # what FileLogger2 adds; read and ignored
 _REFERENCE = re.compile(r"(-?)\{([A-Za-z_][A-Za-z0-9_]*)\}")
 _NAMESPACE = re.compile(r"^(xmlns(:.*)?|xsi:.*)$")  # root attributes for an XSD check, harmless
@@ -188,6 +195,9 @@ def _parse_xml(data: bytes, source: str) -> _Element:
     top: list[_Element] = []
 
     def start(tag: str, attributes: dict[str, str]) -> None:
+        if len(stack) >= MAX_TREE_DEPTH + 2:  # <root>, <BehaviorTree>, then the nodes
+            raise _Refused(f"{source}:{parser.CurrentLineNumber}: elements nested more than {MAX_TREE_DEPTH + 2}"
+                           f" deep; expected a tree at most {MAX_TREE_DEPTH} nodes deep")  # fmt: skip
         element = _Element(tag, dict(attributes), parser.CurrentLineNumber)
         (stack[-1].children if stack else top).append(element)
         stack.append(element)
@@ -213,6 +223,21 @@ def _parse_xml(data: bytes, source: str) -> _Element:
     return top[0]
 
 
+def _own_shape(tree: _Element) -> tuple[int, int, list[tuple[str, int]]]:
+    """A <BehaviorTree>'s nodes and depth without its SubTrees, and the (ID, depth) of each SubTree."""
+    nodes, depth, subtrees = 0, 0, []
+    stack = [(child, 1) for child in tree.children]
+    while stack:
+        element, level = stack.pop()
+        if element.tag == "SubTree":
+            subtrees.append((element.attributes.get("ID", ""), level))
+        else:
+            nodes += 1
+            depth = max(depth, level)
+        stack.extend((child, level + 1) for child in element.children)
+    return nodes, depth, subtrees
+
+
 @dataclass
 class TreeDocument:
     """A tree file read: the main tree's ID, its root (None if parameter references were left
@@ -231,13 +256,24 @@ class _Reader:
     def __init__(self, source: str, parameters: Mapping[str, float] | None) -> None:
         self.source = source
         self.parameters = parameters
-        self.problems: list[str] = []
+        self.problems: list[str] = []  # the first MAX_PROBLEMS
+        self.found = 0  # problems found, listed or not
         self.lines: dict[int, int] = {}
         self.unresolved = False
         self.trees: dict[str, _Element] = {}
 
     def problem(self, line: int, text: str) -> None:
-        self.problems.append(f"{self.source}:{line}: {text}")
+        self.found += 1
+        if len(self.problems) < MAX_PROBLEMS:
+            message = f"{self.source}:{line}: {text}"
+            if len(message) > MAX_PROBLEM_LENGTH:
+                message = message[: MAX_PROBLEM_LENGTH - 3] + "..."
+            self.problems.append(message)
+
+    def listed(self) -> list[str]:
+        """The problems to show: the first MAX_PROBLEMS, then how many more there are."""
+        more = self.found - len(self.problems)
+        return self.problems + ([f"{self.source}: {more} more problems not listed"] if more else [])
 
     def document(self, root: _Element) -> tuple[str, Node | None]:
         if root.tag != "root":
@@ -264,12 +300,55 @@ class _Reader:
                 what = "<include> is not supported" if element.tag == "include" else f"element <{element.tag}>"
                 self.problem(element.line, f"{what}; expected <BehaviorTree> or <TreeNodesModel>")
         main = self.main_tree(root)
+        if not self.within_bounds(root):
+            return main or "", None
         built: Node | None = None
         for tree_id in self.trees:
             node = self.behavior_tree(tree_id, ())
             if tree_id == main:
                 built = node
         return main or "", built
+
+    def within_bounds(self, root: _Element) -> bool:
+        """Whether the trees, every <SubTree> inlined, are at most MAX_TREE_DEPTH deep and hold at most
+        MAX_TREE_NODES nodes together (what building them all makes); a problem if not. Counted
+        from each tree's own elements once, without expanding anything."""
+        shapes = {tree_id: _own_shape(element) for tree_id, element in self.trees.items()}
+        expanded: dict[str, tuple[int, int]] = {}  # tree ID -> (nodes, depth), inlined, saturating
+        for start in self.trees:
+            if start in expanded:
+                continue
+            path, stack = [start], [iter(shapes[start][2])]
+            while stack:
+                sub = next(stack[-1], None)
+                if sub is None:
+                    stack.pop()
+                    tree_id = path.pop()
+                    nodes, depth, subs = shapes[tree_id]
+                    for sub_id, at in subs:
+                        sub_nodes, sub_depth = expanded.get(sub_id, (0, 0))  # (0, 0): a cycle, reported when built
+                        nodes = min(nodes + sub_nodes, MAX_TREE_NODES + 1)
+                        depth = max(depth, at - 1 + sub_depth)
+                    expanded[tree_id] = (nodes, min(depth, MAX_TREE_DEPTH + 1))
+                elif sub[0] in shapes and sub[0] not in expanded and sub[0] not in path:
+                    path.append(sub[0])
+                    stack.append(iter(shapes[sub[0]][2]))
+        deepest = max(self.trees, key=lambda tree_id: expanded[tree_id][1], default=None)
+        if deepest is not None and expanded[deepest][1] > MAX_TREE_DEPTH:
+            self.problem(self.trees[deepest].line, f"<BehaviorTree ID={deepest!r}> nests its nodes more than"
+                         f" {MAX_TREE_DEPTH} deep with its SubTrees inlined; expected at most"
+                         f" {MAX_TREE_DEPTH}")  # fmt: skip
+            return False
+        total = sum(nodes for nodes, _ in expanded.values())
+        if total > MAX_TREE_NODES:
+            largest = max(self.trees, key=lambda tree_id: expanded[tree_id][0])
+            held = expanded[largest][0]
+            shown = f"more than {MAX_TREE_NODES}" if held > MAX_TREE_NODES else str(held)
+            self.problem(root.line, f"the file's trees hold more than {MAX_TREE_NODES} nodes with their SubTrees"
+                         f" inlined (<BehaviorTree ID={largest!r}> alone {shown}); expected at most"
+                         f" {MAX_TREE_NODES}")  # fmt: skip
+            return False
+        return True
 
     def main_tree(self, root: _Element) -> str | None:
         main = root.attributes.get("main_tree_to_execute")
@@ -333,7 +412,7 @@ class _Reader:
         name = attributes.pop("name", type_id)
         label = f"node {name!r} [{type_id}]"
         entry = NODE_TYPES.get(type_id)
-        count = len(self.problems)
+        count = self.found
         values = None
         if entry is None:
             if type_id:
@@ -344,7 +423,7 @@ class _Reader:
                 self.problem(element.line, f"{label}: {type_id} is a {entry.kind}, not a {element.tag}")
             self.check_children(element, label, entry, len(element.children))
             values = self.port_values(element, label, entry, attributes)
-        own_problems = len(self.problems) > count
+        own_problems = self.found > count
         children = [self.node(child, including) for child in element.children]  # their problems after this one's
         if entry is None or own_problems or values is None or any(child is None for child in children):
             return None
@@ -475,6 +554,6 @@ def read_tree(data: bytes | str, source: str, parameters: Mapping[str, float] | 
         raise TreeFileError([f"{source}: {len(raw)} bytes; expected a tree file of at most {MAX_FILE_BYTES} bytes"])
     reader = _Reader(source, parameters)
     main, root = reader.document(_parse_xml(raw, source))
-    if reader.problems:
-        raise TreeFileError(reader.problems)
+    if reader.found:
+        raise TreeFileError(reader.listed())
     return TreeDocument(main, None if reader.unresolved else root, reader.lines)

@@ -10,6 +10,7 @@ import re
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -316,3 +317,67 @@ def test_the_parameters_a_tree_file_fixes_as_values_are_named_for_learning_and_p
     referenced = text.replace('wrench="0.0;0.0;-8.0;0.0;0.0;0.0"', 'wrench="0;0;-{force};0;0;0"')
     assert "force" not in parameters_the_file_fixes(dataclasses.replace(from_file, tree_xml=referenced), everything)
     assert parameters_the_file_fixes(scenario, everything) == []  # its own tree follows every parameter
+
+
+# --------------------------------------------------------------------------- bounds on what a file builds
+
+
+def nested_decorators(levels: int) -> str:
+    body = "<Inverter>" * levels + "<HoleClear/>" + "</Inverter>" * levels
+    return f'<root BTCPP_format="4"><BehaviorTree ID="M">{body}</BehaviorTree></root>'
+
+
+def subtree_chain(length: int, includes: int = 1) -> str:
+    """Tree i includes tree i+1 `includes` times: with 2, the file's last tree appears 2**length times."""
+    trees = []
+    for i in range(length):
+        subtrees = f'<SubTree ID="T{i + 1}"/>' * includes
+        trees.append(f'<BehaviorTree ID="T{i}"><Sequence>{subtrees}</Sequence></BehaviorTree>')
+    last = f'<BehaviorTree ID="T{length}"><HoleClear/></BehaviorTree>'
+    return f'<root BTCPP_format="4" main_tree_to_execute="T0">{"".join(trees)}{last}</root>'
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (nested_decorators(500), "t.xml:1: elements nested more than 102 deep; expected a tree at most 100 nodes deep"),
+        (subtree_chain(330), "t.xml:1: <BehaviorTree ID='T0'> nests its nodes more than 100 deep with its SubTrees"),
+        (subtree_chain(16, includes=2), "t.xml:1: the file's trees hold more than 10000 nodes with their SubTrees"),
+        (subtree_chain(30, includes=2), "inlined (<BehaviorTree ID='T0'> alone more than 10000); expected at most"),
+    ],
+)
+def test_deep_trees_and_subtree_fan_out_are_refused_before_anything_is_built(text, message):
+    """A file of a few KB could nest past Python's stack or inline 2**30 leaves (the tree-file form
+    of "billion laughs"): both are counted from the elements, once each, before building."""
+    started = time.perf_counter()
+    with pytest.raises(TreeFileError) as raised:
+        read_tree(text, "t.xml")
+    assert time.perf_counter() - started < 2.0
+    assert len(raised.value.problems) == 1 and message in raised.value.problems[0]
+
+
+def test_trees_within_the_bounds_are_read():
+    assert sum(1 for _ in walk(read_tree(nested_decorators(99), "t.xml").root)) == 100
+    assert sum(1 for _ in walk(read_tree(subtree_chain(11, includes=2), "t.xml").root)) == 2**11 + 2**11 - 1
+
+
+def test_a_scenario_naming_a_fan_out_tree_fails_in_one_line_at_once(tmp_path):
+    (tmp_path / "fan.xml").write_text(subtree_chain(30, includes=2))
+    scenarios = tmp_path / "scenarios.toml"
+    scenarios.write_text(SCENARIOS_FILE.read_text() + '\n[fan]\nextends = "baseline"\ntree = "fan.xml"\n')
+    started = time.perf_counter()
+    result = btmg("run", "baseline", "--scenarios", str(scenarios))
+    assert time.perf_counter() - started < 60
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert len(result.stderr.splitlines()) == 1 and "fan.tree:" in result.stderr and "10000 nodes" in result.stderr
+
+
+def test_a_file_with_thousands_of_problems_lists_the_first_and_says_how_many_more(tmp_path):
+    leaves = "".join(f'<HoleClear name="C{i}" bad="1" worse="2"/>' for i in range(5_000))  # 10,000 problems
+    path = tmp_path / "many.xml"
+    path.write_text(f'<root BTCPP_format="4"><BehaviorTree ID="M"><Sequence>{leaves}</Sequence></BehaviorTree></root>')
+    result = btmg("tree", "check", str(path))
+    lines = result.stderr.splitlines()
+    assert result.returncode == 2 and len(lines) == 21 and "Traceback" not in result.stderr
+    assert lines[-1] == f"error: {path}: 9980 more problems not listed"
+    assert all(len(line) < 600 for line in lines)
