@@ -13,6 +13,7 @@ from backends.scene import SCENES
 from btmg_cli.scenarios import AUTO, Scenario, ScenarioError, load_scenarios, resolve_recoveries
 from recovery import RECOVERIES, recovery_applicability, recovery_parameters
 from recovery.production import production_targets
+from skills.conditions import provided_conditions
 from skills.motion_nodes import provided_by
 from skills.parameters import ParameterSpec
 from skills.registry import SKILLS, skill_parameters
@@ -41,7 +42,8 @@ def tree_file_problems(scenario: Scenario, parameters: Mapping[str, float]) -> l
     except TreeFileError as error:
         return error.problems
     targets = production_targets(SKILLS[scenario.skill].targets, parameters, scenario.recoveries)
-    return scene_problems(document, scenario.tree_file, provided_by(scenario.scene_description, targets))
+    provided = provided_by(scenario.scene_description, targets) | provided_conditions()
+    return scene_problems(document, scenario.tree_file, provided)
 
 
 def scenario_specs(scenario: Scenario) -> tuple[ParameterSpec, ...]:

@@ -28,6 +28,7 @@ from btmg_cli.scenarios import Scenario
 from recovery import RECOVERIES
 from recovery.production import build_production, production_targets
 from skills.behavior_tree import BehaviorTree, Node, Status, decisions, validate, walk
+from skills.conditions import provided_conditions
 from skills.controller import CartesianImpedanceController, ControllerSettings
 from skills.motion_nodes import Targets, provided_by
 from skills.recovery_history import RecoveryHistory
@@ -186,7 +187,7 @@ class EpisodeRunner:
     def build_tree(self, parameters: dict[str, float]) -> BehaviorTree:
         """The scenario's tree, validated against this scene and bound to this robot and its controllers."""
         root, targets = scenario_tree(self.scenario, parameters, self.with_recovery)
-        validate(root, provided_by(self.scene, targets))
+        validate(root, provided_by(self.scene, targets) | provided_conditions())
         tree = BehaviorTree(root, now=lambda: self.robot.time)
         tree.setup(
             robot=self.robot, controllers=self.controllers, targets=targets, recovery_history=self.recovery_history

@@ -27,8 +27,9 @@ from btmg_cli.catalog import tree_file_problems
 from btmg_cli.cli_common import BUNDLED_SCENARIOS, ScenariosOption, console, errors, fail, load_scenario
 from btmg_cli.episode import scenario_tree
 from skills.behavior_tree import walk
+from skills.conditions import provided_conditions
 from skills.tree_dot import tree_to_dot
-from skills.tree_xml import MAX_FILE_BYTES, ExportError, TreeFileError, read_tree, tree_to_xml
+from skills.tree_xml import MAX_FILE_BYTES, ExportError, TreeFileError, read_tree, scene_problems, tree_to_xml
 
 FORMATS = ("btcpp-xml", "dot", "svg")
 
@@ -124,7 +125,8 @@ def check_tree(
         if param:
             fail("--param: reads a scenario's parameters; expected --scenario too")
         try:
-            found, document = [], read_tree(text, str(file))
+            document = read_tree(text, str(file))
+            found = scene_problems(document, str(file), provided_conditions())  # the conditions it ensures
         except TreeFileError as error:
             found, document = error.problems, None
     else:

@@ -58,6 +58,7 @@ from skills.behavior_tree import (
 )
 from skills.recovery_history import Record, RecoveryHistory
 
+CONDITION = "condition"  # the domain of the condition port: a tree names conditions the registry provides
 FORCE_COST = 0.1  # cost per N s of commanded force: 10 N s weighs like one second (as recoveries declare theirs)
 
 
@@ -87,7 +88,9 @@ class Backchain(Composite):
     @classmethod
     def provided_ports(cls) -> tuple[PortInfo, ...]:
         return (
-            InputPort("condition", Text(), description="the named condition it ensures (skills/conditions.py)"),
+            InputPort(
+                "condition", Text(CONDITION), description="the named condition it ensures (skills/conditions.py)"
+            ),
             InputPort("candidates", Names(), (), "the recovery each child after the condition runs, in child order"),
             InputPort("costs", Reals("s + N s / 10", 0.0), (), "each candidate's declared cost"),
             InputPort("excluded", Names(), (), "recoveries left out: they undo a condition of higher priority"),

@@ -393,7 +393,10 @@ class Vector(PortType):
 
 @dataclass(frozen=True)
 class Text(PortType):
-    """A non-empty string (a name the node refers to, e.g. a declared condition)."""
+    """A non-empty string (a name the node refers to, e.g. a declared condition: with a ``domain``,
+    one the world must provide)."""
+
+    domain: str | None = None
 
     @property
     def expected(self) -> str:

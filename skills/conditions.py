@@ -20,6 +20,7 @@ from typing import Any
 
 from backends.robot_interface import RobotBackend
 from backends.scene import ARM_REACH, Obstacle
+from skills.backchain import CONDITION
 from skills.behavior_tree import Condition
 from skills.motion_nodes import (
     HoleClear,
@@ -141,3 +142,8 @@ CONDITIONS: dict[str, ConditionSpec] = {
                       "PegInserted"),
     )
 }  # fmt: skip
+
+
+def provided_conditions() -> dict[str, frozenset[str]]:
+    """What a tree's Backchain may ensure (for `behavior_tree.problems`): the conditions registered here."""
+    return {CONDITION: frozenset(CONDITIONS)}

@@ -381,3 +381,22 @@ def test_a_file_with_thousands_of_problems_lists_the_first_and_says_how_many_mor
     assert result.returncode == 2 and len(lines) == 21 and "Traceback" not in result.stderr
     assert lines[-1] == f"error: {path}: 9980 more problems not listed"
     assert all(len(line) < 600 for line in lines)
+
+
+def test_a_backchain_must_ensure_a_registered_condition(tmp_path):
+    """`condition` names what the Backchain ensures and what the recovery history is kept under: a
+    typo there would run a tree that never ensures anything."""
+    exported = tmp_path / "dropped.xml"
+    assert btmg("tree", "export", "dropped-peg-heavy-block", "--out", str(exported)).returncode == 0
+    text = exported.read_text()
+    assert 'condition="hole_clear"' in text
+    bad = tmp_path / "bad.xml"
+    bad.write_text(text.replace('condition="hole_clear"', 'condition="hole_klear"', 1))
+    checked = btmg("tree", "check", str(bad))
+    assert checked.returncode == 2 and len(checked.stderr.splitlines()) == 1
+    assert "[Backchain]: port 'condition' names condition 'hole_klear', which this world does not provide" in (
+        checked.stderr
+    )
+    scenario = dataclasses.replace(SCENARIOS["dropped-peg-heavy-block"], tree_file=str(bad), tree_xml=bad.read_text())
+    assert any("'hole_klear'" in problem for problem in tree_file_problems(scenario, scenario.parameters))
+    assert btmg("tree", "check", str(exported)).returncode == 0
