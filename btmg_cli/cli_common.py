@@ -14,6 +14,7 @@ from backends import BACKENDS, backend_info
 from btmg_cli import executors
 from btmg_cli.catalog import load_catalogued_scenarios, scenario_specs
 from btmg_cli.executors import EXECUTORS, Executor, ExecutorUnavailable
+from btmg_cli.limits import MAX_SEED, MAX_WORKERS
 from btmg_cli.scenarios import Scenario, ScenarioError, get_scenario, parse_param_overrides
 
 # the top-level scenarios.toml, shipped inside the package (btmg_cli/scenarios.toml links to it)
@@ -26,10 +27,22 @@ errors = Console(stderr=True, width=1000)
 ScenariosOption = Annotated[
     Path, typer.Option("--scenarios", help="Scenario file (TOML).", show_default="the bundled scenarios.toml")
 ]
+def at_most(limit: int) -> Callable[[int | None], int | None]:
+    """A typer callback bounding an option: its value, or one line naming the option, the value and `limit`."""
+
+    def check(value: int | None) -> int | None:
+        if value is not None and value > limit:
+            raise typer.BadParameter(f"{value:,} is above the limit of {limit:,}")
+        return value
+
+    return check
+
+
 WorkersOption = Annotated[
     int | None,
     typer.Option(
         min=1,
+        callback=at_most(MAX_WORKERS),
         help="Episodes run in parallel: processes with --executor local, Ray actors (one CPU each) with ray"
         " (default: 1 locally, every CPU of the Ray cluster).",
         show_default=False,
@@ -59,6 +72,14 @@ def fail(message: str) -> NoReturn:
     raise typer.Exit(code=2)
 
 
+def check_episode_seeds(seed: int, episodes: int) -> list[int]:
+    """The seeds of `episodes` episodes from `seed` on, the last at most MAX_SEED; before any work."""
+    if seed + episodes - 1 > MAX_SEED:
+        fail(f"--seed {seed}, --episodes {episodes}: the last episode's seed {seed + episodes - 1} is above the"
+             f" limit of {MAX_SEED}")  # fmt: skip
+    return list(range(seed, seed + episodes))
+
+
 def check_output_folder(path: Path, option: str) -> None:
     """Before any work: `path` is, or can be made, a folder this process can write into."""
     if path.exists() and not path.is_dir():
@@ -80,7 +101,7 @@ def check_output_file(path: Path, option: str, suffix: str | None = None) -> Non
         fail(f"{option} {path}: is a folder; expected a file name")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        with path.open("a"):
+        with path.open("a"):  # the probe: it can be written (created empty, or left as it is)
             pass
     except OSError as error:
         fail(f"{option} {path}: cannot write there ({error.strerror or error}); expected a writable file")

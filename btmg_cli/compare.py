@@ -8,6 +8,7 @@ and speed is the task's `comparison_metrics`.
 from __future__ import annotations
 
 import csv
+import io
 import itertools
 import json
 import statistics
@@ -21,6 +22,7 @@ from backends import BackendUnavailable, backend_info
 from btmg_cli.catalog import scenario_task
 from btmg_cli.episode import EpisodeResult
 from btmg_cli.executors import EpisodeJob, ExecutorFailed, SerialExecutor, Watch, executor_session, make_executor
+from btmg_cli.output_files import write_json, write_text, writing
 from btmg_cli.scenarios import Scenario
 from skills.task import Metric
 
@@ -190,22 +192,21 @@ def compare(
 
 
 def write(comparison: Comparison, folder: Path) -> list[Path]:
-    """episodes.csv and episodes.jsonl (every episode of every engine) and summary.json."""
-    folder.mkdir(parents=True, exist_ok=True)
+    """episodes.csv and episodes.jsonl (every episode of every engine) and summary.json, each replaced in one step."""
+    with writing(folder):
+        folder.mkdir(parents=True, exist_ok=True)
     rows = [r.to_json() for results in comparison.episodes.values() for r in results]
     jsonl = folder / "episodes.jsonl"
-    with jsonl.open("w") as stream:
-        for row in rows:
-            stream.write(json.dumps(row) + "\n")
+    write_text(jsonl, "".join(json.dumps(row, allow_nan=False) + "\n" for row in rows))
     table = folder / "episodes.csv"
-    with table.open("w", newline="") as stream:
-        flat = [flatten(row) for row in rows]
-        columns = list(flat[0]) if flat else []
-        writer = csv.DictWriter(stream, fieldnames=columns)
-        writer.writeheader()
-        writer.writerows(flat)
+    stream = io.StringIO(newline="")
+    flat = [flatten(row) for row in rows]
+    writer = csv.DictWriter(stream, fieldnames=list(flat[0]) if flat else [])
+    writer.writeheader()
+    writer.writerows(flat)
+    write_text(table, stream.getvalue())
     summary = folder / "summary.json"
-    summary.write_text(json.dumps(comparison.to_json(), indent=2) + "\n")
+    write_json(summary, comparison.to_json())
     return [table, jsonl, summary]
 
 

@@ -15,6 +15,7 @@ from btmg_cli.cli_common import (
     AddressOption,
     ExecutorOption,
     WorkersOption,
+    at_most,
     check_executor,
     check_output_folder,
     console,
@@ -25,6 +26,7 @@ from btmg_cli.executors import ExecutorFailed, ExecutorUnavailable, executor_ses
 from btmg_cli.experiment import ExperimentError, RunSpec, StudyRunner, load_study
 from btmg_cli.learn_command import warning
 from btmg_cli.learning import CheckpointError, RunFolder
+from btmg_cli.limits import MAX_COUNT, MAX_REPETITIONS
 from btmg_cli.scenarios import Scenario
 
 
@@ -35,18 +37,33 @@ def experiment_command(
     workers: WorkersOption = None,
     executor: ExecutorOption = "local",
     address: AddressOption = None,
-    repetitions: Annotated[int | None, typer.Option(min=1, help="Repetitions per run (default: the file's).")] = None,
+    repetitions: Annotated[
+        int | None,
+        typer.Option(min=1, callback=at_most(MAX_REPETITIONS), help="Repetitions per run (default: the file's)."),
+    ] = None,
     backends: Annotated[
         str | None, typer.Option(help="Comma-separated engines, instead of the file's (e.g. mujoco).")
     ] = None,
     scenario: Annotated[
         list[str] | None, typer.Option(help="Only this scenario of the file. Repeatable.")
     ] = None,
-    iterations: Annotated[int | None, typer.Option(min=1, help="Parameter sets per repetition.")] = None,
-    evals: Annotated[int | None, typer.Option(min=1, help="Episodes per parameter set.")] = None,
-    held_out: Annotated[int | None, typer.Option(min=0, help="Held-out episodes per repetition.")] = None,
+    iterations: Annotated[
+        int | None,
+        typer.Option(min=1, callback=at_most(MAX_COUNT), help="Parameter sets per repetition."),
+    ] = None,
+    evals: Annotated[
+        int | None,
+        typer.Option(min=1, callback=at_most(MAX_COUNT), help="Episodes per parameter set."),
+    ] = None,
+    held_out: Annotated[
+        int | None, typer.Option(min=0, callback=at_most(MAX_COUNT), help="Held-out episodes per repetition.")
+    ] = None,
     transfer_episodes: Annotated[
-        int | None, typer.Option(min=0, help="Fresh episodes per policy and engine of the transfer matrix.")
+        int | None,
+        typer.Option(
+            min=0, callback=at_most(MAX_COUNT),
+            help="Fresh episodes per policy and engine of the transfer matrix.",
+        ),
     ] = None,
 ) -> None:
     """Run a study: every learning run an experiment file names, the transfer matrix and the report."""
@@ -110,11 +127,13 @@ def experiment_command(
 
         try:
             runner = StudyRunner(study, out, episodes_on, on_record, on_run, warn=warning)
-            runner.start(resume)
             config = runner.config(runs[0])
             for run in runs:  # the budget of each run is its config's, known before any runs
                 c = runner.config(run)
                 sets_per_run[run.name] = c.repetitions * c.iterations
+            runner.start(resume)
+            if resume:
+                runner.verify()  # everything the study reuses, before it writes anything
             progress.update(task, total=sum(sets_per_run.values()), description=describe("starting"))
             console.print(
                 f"study [bold]{file}[/]: {len(runs)} learning runs ({', '.join(study.scenarios)} on"
@@ -150,10 +169,25 @@ def session_end(out: Path, started: dict[str, Any]) -> None:
     RunFolder.append(out / "sessions.jsonl", {"session": started["session"], "seconds": seconds})
 
 
+def session_check(record: Any, where: str) -> None:
+    """A line of sessions.jsonl: a session's index, and when it started or how long it took."""
+    if not isinstance(record, dict) or isinstance(record.get("session"), bool) or not isinstance(
+        record.get("session"), int
+    ) or record["session"] < 0:
+        raise CheckpointError(f"{where}: session: expected an index >= 0 (a line btmg experiment wrote)")
+    seconds = record.get("seconds")
+    if "seconds" in record and (
+        isinstance(seconds, bool) or not isinstance(seconds, int | float) or not 0 <= seconds < float("inf")
+    ):
+        raise CheckpointError(f"{where}: seconds: expected a finite number >= 0")
+    if "started" in record and not isinstance(record["started"], str):
+        raise CheckpointError(f"{where}: started: expected a date and time (a string)")
+
+
 def read_sessions(out: Path) -> list[dict[str, Any]]:
     """One entry per session: when it started and, if it finished, how long it took."""
     sessions: dict[int, dict[str, Any]] = {}
-    for line in RunFolder.read(out / "sessions.jsonl"):
+    for line in RunFolder.read(out / "sessions.jsonl", session_check):
         sessions.setdefault(line["session"], {"seconds": None}).update(line)
     return [sessions[k] for k in sorted(sessions)]
 

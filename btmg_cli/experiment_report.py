@@ -29,6 +29,7 @@ from typing import Any
 from btmg_cli.catalog import scenario_task
 from btmg_cli.experiment import RunSpec, StudyRunner
 from btmg_cli.learning import RunFolder, write_json
+from btmg_cli.output_files import inside, write_text, writing
 from btmg_cli.success_rates import format_rate, wilson_interval
 
 
@@ -47,7 +48,7 @@ def _measured_text(entry: dict[str, Any] | None) -> str:
 
 def run_summary(runner: StudyRunner, run: RunSpec) -> dict[str, Any]:
     folder = runner.run_folder(run)
-    pareto = json.loads((folder.path / "pareto.json").read_text())
+    pareto = runner.read_pareto(run)
     records = RunFolder.read(folder.evaluations)
     objectives = scenario_task(runner.scenario(run.scenario)).objectives
     found = {r["repetition"] for r in records if r["successful"]}
@@ -153,13 +154,14 @@ def versions(backends: tuple[str, ...]) -> dict[str, str]:
 def figures(runner: StudyRunner) -> dict[str, str]:
     from btmg_cli.plots import plot_pareto
 
-    (runner.out / "figures").mkdir(exist_ok=True)
+    with writing(runner.out / "figures"):
+        (runner.out / "figures").mkdir(exist_ok=True)
     drawn = {}
     for run in runner.study.runs():
         folder = runner.run_folder(run)
-        pareto = json.loads((folder.path / "pareto.json").read_text())
+        pareto = runner.read_pareto(run)
         objectives = scenario_task(runner.scenario(run.scenario)).objectives
-        stem = runner.out / "figures" / f"pareto-{run.name}"
+        stem = inside(runner.out / "figures", f"pareto-{run.name}")
         config = folder.read_config()
         budget = f"{config.repetitions} x {config.iterations} x {config.evals}"
         title = f"{run.scenario} on {run.backend}: {run.optimizer}, {budget}"
@@ -275,5 +277,5 @@ def write_report(runner: StudyRunner, sessions: list[dict[str, Any]]) -> dict[st
     report = build_report(runner, sessions)
     drawn = figures(runner)
     write_json(runner.out / "report.json", report)
-    (runner.out / "report.md").write_text(markdown(report, drawn))
+    write_text(runner.out / "report.md", markdown(report, drawn))
     return report

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 from typing import Annotated, Any
@@ -12,6 +11,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from backends import DEFAULT_BACKEND
+from btmg_cli.bounded_input import InputError, decode, parse_json, read_bytes
 from btmg_cli.catalog import learnable_names, scenario_specs, scenario_task
 from btmg_cli.cli_common import (
     BUNDLED_SCENARIOS,
@@ -19,6 +19,7 @@ from btmg_cli.cli_common import (
     ExecutorOption,
     ScenariosOption,
     WorkersOption,
+    at_most,
     check_backend,
     check_executor,
     check_output_folder,
@@ -35,9 +36,12 @@ from btmg_cli.learning import (
     LearnConfig,
     Learner,
     RunFolder,
+    check_run_size,
     default_initial,
-    evaluation_check,
+    read_checkpoint,
 )
+from btmg_cli.limits import MAX_COUNT, MAX_REPETITIONS, MAX_SEED, LimitError
+from btmg_cli.output_files import OutputError, inside
 from btmg_cli.scenarios import OPTIMIZERS, Scenario, ScenarioError
 from btmg_cli.success_rates import format_rate
 from skills.parameters import ParameterSpec
@@ -63,18 +67,26 @@ def learn_command(
         int | None,
         typer.Option(
             min=1,
+            callback=at_most(MAX_COUNT),
             help="Parameter sets per repetition (default: scenario's learning.iterations). With --resume: a"
             " larger budget extends the run.",
         ),
     ] = None,
     evals: Annotated[
-        int | None, typer.Option(min=1, help="Episodes per parameter set (default: scenario's evaluations).")
+        int | None,
+        typer.Option(
+            min=1, callback=at_most(MAX_COUNT),
+            help="Episodes per parameter set (default: scenario's evaluations).",
+        ),
     ] = None,
-    repetitions: Annotated[int | None, typer.Option(min=1, help="Independent repetitions.")] = None,
+    repetitions: Annotated[
+        int | None, typer.Option(min=1, callback=at_most(MAX_REPETITIONS), help="Independent repetitions.")
+    ] = None,
     initial: Annotated[
         int | None,
         typer.Option(
             min=1,
+            callback=at_most(MAX_COUNT),
             help="Initial design before the optimizer takes over: the hand-set parameters, then random sets"
             " (default: scenario's initial_points, at most a quarter of --iterations).",
         ),
@@ -83,6 +95,7 @@ def learn_command(
         int | None,
         typer.Option(
             min=0,
+            callback=at_most(MAX_COUNT),
             help="Held-out episodes per repetition for the race that picks the best among the successful"
             " policies, 0: none (default: scenario's held_out_episodes).",
         ),
@@ -109,6 +122,7 @@ def learn_command(
         int | None,
         typer.Option(
             min=1,
+            callback=at_most(MAX_COUNT),
             help="Guided parameter sets proposed at once per repetition (constant liar), so batch x evals"
             " episodes fill the workers [default: 1, the paper's one at a time].",
             show_default=False,
@@ -117,7 +131,10 @@ def learn_command(
     workers: WorkersOption = None,
     executor: ExecutorOption = "local",
     address: AddressOption = None,
-    seed: Annotated[int | None, typer.Option(min=0, help="Seed of the whole run [default: 0].")] = None,
+    seed: Annotated[
+        int | None,
+        typer.Option(min=0, callback=at_most(MAX_SEED), help="Seed of the whole run [default: 0]."),
+    ] = None,
     optimizer: Annotated[
         str | None, typer.Option(help="bo (expected hypervolume improvement), parego (ParEGO) or random.")
     ] = None,
@@ -150,17 +167,22 @@ def learn_command(
             fail(f"--resume: {folder.config} is a run of scenario {config.scenario}, not {scenario}")
         if param:
             fail("--resume: --param cannot change a run's parameters; start a new run with another --out")
-        config = resumed_config(config, given, folder)
+        stored, config = config, resumed_config(config, given, folder)
         chosen = load_scenario(Path(config.scenarios_file), config.scenario, [])
         if set(config.parameters) != set(chosen.parameters):
             expected = ", ".join(chosen.parameters)
             fail(f"{folder.config}: parameters: expected those of scenario {chosen.name}: {expected}")
         chosen = chosen.with_parameters(config.parameters)
-        try:
-            objectives = scenario_task(chosen).objectives
-            done = len(RunFolder.read(folder.evaluations, evaluation_check(config, objectives), warning))
+        try:  # everything the resume reuses is verified before anything is written
+            done = len(read_checkpoint(config, chosen, scenario_specs(chosen), folder, warning))
         except CheckpointError as error:
             fail(str(error))
+        if config != stored:
+            folder.write_config(config)
+            console.print("extending the run: " + ", ".join(
+                f"{name} {getattr(stored, name)} -> {getattr(config, name)}" for name in EXTENDABLE
+                if getattr(config, name) != getattr(stored, name)
+            ))  # fmt: skip
         console.print(f"resuming [bold]{out}[/]: {done} evaluations done")
     else:
         chosen = load_scenario(scenarios, scenario, param or [])
@@ -172,7 +194,10 @@ def learn_command(
                     "{name}): learning them changes nothing its nodes do")  # fmt: skip
         if out is None:
             stamp = time.strftime("%Y%m%d-%H%M%S")
-            out = Path("runs") / f"{chosen.name}-{config.optimizer}-seed{config.seed}-{stamp}"
+            try:  # the scenario's name is checked where it is read; the folder is proven inside runs/ too
+                out = inside(Path("runs"), f"{chosen.name}-{config.optimizer}-seed{config.seed}-{stamp}")
+            except OutputError as error:
+                fail(str(error))
         folder = RunFolder(out)
         if folder.evaluations.exists():
             fail(f"--out {out}: holds an earlier run; pass --resume to continue it or choose another folder")
@@ -192,21 +217,26 @@ def learn_command(
             TimeElapsedColumn(),
             console=console,
         ) as progress:
+            one_line = config.repetitions > PROGRESS_LINES  # beyond, one line for all the repetitions
             tasks = [
                 progress.add_task(f"repetition {r + 1}", total=config.iterations)
-                for r in range(config.repetitions)
+                for r in range(1 if one_line else config.repetitions)
             ]
+            if one_line:
+                progress.update(tasks[0], total=config.iterations * config.repetitions)
             seen: dict[int, dict[str, Any]] = {}
 
             def on_record(record: dict[str, Any]) -> None:
-                r = record["repetition"]
-                state = seen.setdefault(r, {"successful": 0, "most": 0})
+                r = 0 if one_line else record["repetition"]
+                state = seen.setdefault(r, {"successful": 0, "most": 0, "done": 0})
                 state["successful"] += record["successful"]
                 state["most"] = max(state["most"], record["successes"])
+                state["done"] += 1
+                what = f"{config.repetitions} repetitions" if one_line else f"repetition {r + 1}"
                 progress.update(
                     tasks[r],
-                    completed=record["iteration"] + 1,
-                    description=f"repetition {r + 1}: {state['successful']} successful, most successes"
+                    completed=state["done"],
+                    description=f"{what}: {state['successful']} successful, most successes"
                     f" {state['most']}/{config.evals}",
                 )
 
@@ -262,11 +292,12 @@ def new_learn_config(chosen: Scenario, scenarios: Path, given: dict[str, Any]) -
 
 
 EXTENDABLE = ("iterations", "repetitions")
+PROGRESS_LINES = 10  # repetitions shown one line each
 
 
 def resumed_config(config: LearnConfig, given: dict[str, Any], folder: RunFolder) -> LearnConfig:
-    """The stored settings, with a larger --iterations or --repetitions taken as an extension;
-    any other setting given differently is refused, naming it."""
+    """The stored settings, with a larger --iterations or --repetitions taken as an extension (written
+    by the caller once the checkpoint verified); any other setting given differently is refused, naming it."""
     stored = config.to_json()
     changed = [
         f"--{name.replace('_', '-')} {value!r} (the run has {stored[name]!r})"
@@ -281,10 +312,10 @@ def resumed_config(config: LearnConfig, given: dict[str, Any], folder: RunFolder
     extended = {name: given[name] for name in EXTENDABLE if given[name] is not None and given[name] > stored[name]}
     if not extended:
         return config
-    config = LearnConfig.from_json(stored | extended)
-    folder.write_config(config)
-    console.print("extending the run: " + ", ".join(f"{k} {stored[k]} -> {v}" for k, v in extended.items()))
-    return config
+    try:
+        return LearnConfig.from_json(stored | extended, "--iterations, --repetitions")
+    except CheckpointError as error:
+        fail(str(error))
 
 
 def warning(message: str) -> None:
@@ -298,6 +329,11 @@ def check_config(config: LearnConfig) -> None:
         fail(f"--initial {config.initial}: expected at most the {config.iterations} iterations")
     if not config.learnable:
         fail(f"scenario {config.scenario}: declares no learnable parameters")
+    try:
+        where = "--repetitions, --iterations, --evals, --held-out (or the scenario's learning table)"
+        check_run_size(config.repetitions, config.iterations, config.evals, config.held_out, where)
+    except LimitError as error:
+        fail(str(error))
 
 
 def pareto_table(pareto: dict[str, Any], o: Objectives) -> Table:
@@ -363,14 +399,21 @@ def against_hand_set(pareto: dict[str, Any], o: Objectives) -> str:
     )
 
 
+def read_pareto(path: Path) -> Any:
+    """A pareto.json's content, read within the bounds of every input file; ScenarioError naming --params."""
+    try:
+        raw = read_bytes(path, "a learned pareto.json")
+    except InputError as error:
+        raise ScenarioError(f"--params {error}") from None
+    try:
+        return parse_json(decode(raw, str(path)), str(path))
+    except InputError as error:
+        raise ScenarioError(f"--params {path}: not a JSON file ({str(error).removeprefix(f'{path}: ')})") from None
+
+
 def read_learned_parameters(path: Path, pick: str, specs: tuple[ParameterSpec, ...]) -> dict[str, float]:
     """The parameters of one candidate of a pareto.json; ScenarioError (one line) on bad input."""
-    try:
-        pareto = json.loads(Path(path).read_text())
-    except FileNotFoundError as error:
-        raise ScenarioError(f"--params {path}: file not found") from error
-    except (OSError, ValueError) as error:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
-        raise ScenarioError(f"--params {path}: not a JSON file ({error})") from error
+    pareto = read_pareto(path)
     candidates = pareto.get("policies") if isinstance(pareto, dict) else None
     if not isinstance(candidates, list) or not candidates:
         raise ScenarioError(f"{path}: policies: expected a non-empty list of learned parameter sets")
@@ -392,8 +435,8 @@ def read_learned_parameters(path: Path, pick: str, specs: tuple[ParameterSpec, .
         if not 0 <= index < len(candidates):
             raise ScenarioError(f"--pick {pick}: expected best or an index in [0, {len(candidates) - 1}]")
     values = candidates[index].get("parameters") if isinstance(candidates[index], dict) else None
-    if not isinstance(values, dict):
-        raise ScenarioError(f"{path}: policies[{index}].parameters: expected a table of parameter values")
+    if not isinstance(values, dict) or not values:  # an empty table would silently run the hand-set values
+        raise ScenarioError(f"{path}: policies[{index}].parameters: expected a non-empty table of parameter values")
     by_name = {spec.name: spec for spec in specs}
     learned = {}
     for name, value in values.items():

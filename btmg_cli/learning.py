@@ -32,7 +32,6 @@ import heapq
 import itertools
 import json
 import math
-import os
 import platform
 import time
 from collections.abc import Callable
@@ -42,9 +41,21 @@ from typing import Any
 
 import numpy as np
 
+from backends import BACKENDS
+from btmg_cli import output_files
+from btmg_cli.bounded_input import InputError, parse_json, read_bytes, read_json
 from btmg_cli.catalog import scenario_task
 from btmg_cli.executors import EpisodeJob, Executor
 from btmg_cli.held_out import RaceResult, race
+from btmg_cli.limits import (
+    MAX_COUNT,
+    MAX_EPISODES_PER_RUN,
+    MAX_REPETITIONS,
+    MAX_SEED,
+    LimitError,
+    check_count,
+    run_episodes,
+)
 from btmg_cli.optimizers import PROPOSERS, Observation, Proposer, random_parameters
 from btmg_cli.pareto import hypervolume, pareto_mask
 from btmg_cli.scenarios import Scenario
@@ -107,6 +118,13 @@ def default_initial(iterations: int, scenario_initial: int) -> int:
     return max(1, min(scenario_initial, iterations // 4))
 
 
+def check_run_size(repetitions: int, iterations: int, evals: int, held_out: int, where: str) -> None:
+    """LimitError unless the run's episodes are at most MAX_EPISODES_PER_RUN (checked before any work)."""
+    episodes = run_episodes(repetitions, iterations, evals, held_out)
+    what = f"episodes: {repetitions} repetitions x ({iterations} iterations x {evals} evals + {held_out} held-out)"
+    check_count(episodes, where, MAX_EPISODES_PER_RUN, what)
+
+
 LEGACY_PHYSICS_RATE = 1000.0  # Hz: what every engine stepped at before config.json recorded it
 
 
@@ -150,11 +168,23 @@ class LearnConfig:
                 raise CheckpointError(f"{source}: {name}: unknown key; expected only {', '.join(names)}")
         _expect(source, data, ("scenario", "scenarios_file", "backend", "optimizer", "success_rule"), str)
         _expect(source, data, ("common_seeds", "start_from_hand_set"), bool)
-        for name, low in (("iterations", 1), ("initial", 1), ("evals", 1), ("repetitions", 1), ("held_out", 0),
-                          ("min_successes", 1), ("seed", 0), ("batch", 1)):  # fmt: skip
+        ranges = {"iterations": (1, MAX_COUNT), "initial": (1, MAX_COUNT), "evals": (1, MAX_COUNT),
+                  "repetitions": (1, MAX_REPETITIONS), "held_out": (0, MAX_COUNT), "min_successes": (1, MAX_COUNT),
+                  "seed": (0, MAX_SEED), "batch": (1, MAX_COUNT)}  # fmt: skip
+        for name, (low, high) in ranges.items():
             value = data[name]
-            if isinstance(value, bool) or not isinstance(value, int) or value < low:
-                raise CheckpointError(f"{source}: {name}: expected an integer >= {low}, got {value!r}")
+            if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+                raise CheckpointError(f"{source}: {name}: expected an integer in [{low}, {high}], got {value!r}")
+        problem = output_files.name_problem(data["scenario"])
+        if problem is not None:
+            raise CheckpointError(f"{source}: scenario: {problem}, got {data['scenario']!r}")
+        if data["backend"] not in BACKENDS:
+            expected = ", ".join(BACKENDS)
+            raise CheckpointError(f"{source}: backend: expected one of {expected}, got {data['backend']!r}")
+        try:
+            check_run_size(data["repetitions"], data["iterations"], data["evals"], data["held_out"], source)
+        except LimitError as error:
+            raise CheckpointError(str(error)) from None
         if data["optimizer"] not in PROPOSERS:
             expected = ", ".join(PROPOSERS)
             raise CheckpointError(f"{source}: optimizer: expected one of {expected}, got {data['optimizer']!r}")
@@ -178,6 +208,8 @@ class LearnConfig:
             or any(not isinstance(name, str) or name not in parameters for name in learnable)
         ):
             raise CheckpointError(f"{source}: learnable: expected a non-empty list of names from parameters")
+        if len(set(learnable)) != len(learnable):
+            raise CheckpointError(f"{source}: learnable: expected distinct names, got {', '.join(learnable)}")
         return cls(**data)
 
     def episode_seeds(self, repetition: int, iteration: int) -> list[int]:
@@ -233,6 +265,14 @@ class LearnConfig:
         )
 
 
+SUMMARY_KEYS = ("successes", "evaluations", "success_rate", "successful")
+
+
+def summary_keys(objectives: Objectives) -> tuple[str, ...]:
+    """What `summarize_episodes` gives: the names every record holds beside its episodes."""
+    return (objectives.reward, objectives.objective, objectives.cost, objectives.measured, *SUMMARY_KEYS)
+
+
 def summarize_episodes(episodes: list[dict[str, Any]], min_successes: int, objectives: Objectives) -> dict[str, Any]:
     """A policy's means over its episodes, under the task's names (reward, objective, cost, measured)."""
     successes = sum(bool(e["success"]) for e in episodes)
@@ -257,9 +297,7 @@ def held_out_summary(episodes: list[dict[str, Any]], objectives: Objectives) -> 
 
 def write_json(path: Path, data: Any) -> None:
     """Strict JSON, replaced in one step: a kill leaves the old file or the new one, never half of one."""
-    temporary = path.with_name(path.name + ".tmp")
-    temporary.write_text(json.dumps(data, indent=2, allow_nan=False) + "\n")
-    os.replace(temporary, path)
+    output_files.write_json(path, data)
 
 
 class RunFolder:
@@ -272,22 +310,21 @@ class RunFolder:
         self.config = path / "config.json"
 
     def write_config(self, config: LearnConfig) -> None:
-        self.path.mkdir(parents=True, exist_ok=True)
+        with output_files.writing(self.path):
+            self.path.mkdir(parents=True, exist_ok=True)
         write_json(self.config, config.to_json())
 
     def read_config(self) -> LearnConfig:
         try:
-            data = json.loads(self.config.read_bytes().decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError) as error:
-            raise CheckpointError(f"{self.config}: not a JSON file ({error})") from None
+            data = read_json(self.config, "the settings btmg learn wrote (config.json)")
+        except InputError as error:
+            raise CheckpointError(str(error)) from None
         return LearnConfig.from_json(data, str(self.config))
 
     @staticmethod
     def append(path: Path, record: dict[str, Any]) -> None:
-        with path.open("a") as stream:
-            stream.write(json.dumps(record, allow_nan=False) + "\n")
-            stream.flush()
-            os.fsync(stream.fileno())
+        """One line, flushed to disk; a line cut by an earlier kill is removed first (`read` dropped it)."""
+        output_files.append_line(path, json.dumps(record, allow_nan=False))
 
     @staticmethod
     def read(
@@ -297,34 +334,32 @@ class RunFolder:
     ) -> list[dict[str, Any]]:
         """Every record, each passed to `check` (which raises CheckpointError naming the line).
 
-        Only a last line without its newline, the signature of a kill, is dropped (and removed
-        from the file, with a warning); anything else that is not a record is an error, so a
-        resume never silently recomputes or mislabels work.
+        Only a last line without its newline, the signature of a kill, is dropped (with a warning;
+        the next append removes it from the file); anything else that is not a record is an error,
+        so a resume never silently recomputes or mislabels work. Reading changes nothing on disk.
         """
         if not path.exists():
             return []
-        raw = path.read_bytes()
         try:
-            text = raw.decode("utf-8")
-        except UnicodeDecodeError as error:
-            line = raw[: error.start].count(b"\n") + 1
-            raise CheckpointError(f"{path}: line {line}: not UTF-8 text; expected one JSON record per line") from None
-        lines = text.splitlines(keepends=True)
-        records, kept = [], 0
+            raw = read_bytes(path, "a checkpoint btmg wrote (one JSON record per line)", limit=None)
+        except InputError as error:
+            raise CheckpointError(str(error)) from None
+        *lines, cut = raw.split(b"\n")
+        records = []
         for number, line in enumerate(lines, 1):
-            if number == len(lines) and not line.endswith("\n"):
-                warn(f"{path}: line {number} was cut short (an interrupted write); dropped, it will be redone")
-                break
+            where = f"{path}: line {number}"
             try:
-                record = json.loads(line)
-            except json.JSONDecodeError as error:
-                raise CheckpointError(f"{path}: line {number}: not a JSON record ({error.msg})") from None
-            check(record, f"{path}: line {number}")
+                text = line.decode("utf-8")
+            except UnicodeDecodeError:
+                raise CheckpointError(f"{where}: not UTF-8 text; expected one JSON record per line") from None
+            try:
+                record = parse_json(text, where, elements=None, what="a JSON record")
+            except InputError as error:
+                raise CheckpointError(str(error)) from None
+            check(record, where)
             records.append(record)
-            kept += len(line.encode("utf-8"))
-        if kept != len(raw):
-            with path.open("r+b") as stream:
-                stream.truncate(kept)
+        if cut:
+            warn(f"{path}: line {len(lines) + 1} was cut short (an interrupted write); dropped, it will be redone")
         return records
 
 
@@ -336,57 +371,124 @@ def _index(value: Any, limit: int) -> bool:
     return isinstance(value, int) and not isinstance(value, bool) and 0 <= value < limit
 
 
+PolicyKey = tuple[int, int]  # (repetition, iteration)
+Proposal = tuple[dict[str, float], str, float]  # learnable values, who proposed them, optimizer seconds
+HAND_SET: PolicyKey = (-1, -1)  # the scenario's parameters, in heldout.jsonl
+HAND_SET_SOURCE = "hand-set"  # proposed_by of the initial design's first point
+
+
+def _short(value: Any) -> str:
+    """A found value in a message: its repr, cut to stay readable on one line."""
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
 def _check_episodes(
-    episodes: Any, where: str, config: LearnConfig, objectives: Objectives, count: int | None
+    episodes: Any,
+    where: str,
+    config: LearnConfig,
+    objectives: Objectives,
+    seeds: Callable[[int], int],
+    parameters: dict[str, Any] | None,
+    count: int | None,
 ) -> None:
+    """Episode results of this run: its scenario and backend, `seeds(k)` the seed of the k-th, run
+    with `parameters` (None: not known here), finite objectives and a boolean success."""
     if not isinstance(episodes, list) or (count is not None and len(episodes) != count) or not episodes:
         expected = "a non-empty list" if count is None else f"a list of {count}"
         raise CheckpointError(f"{where}: episodes: expected {expected} episode results")
-    for episode in episodes:
+    fields = (objectives.reward, objectives.objective, objectives.measured)
+    for k, episode in enumerate(episodes):
         if (
             not isinstance(episode, dict)
             or not isinstance(episode.get("seed"), int)
             or not isinstance(episode.get("success"), bool)
-            or not all(_number(episode.get(key)) for key in (objectives.reward, objectives.objective))
+            or not all(_number(episode.get(key)) for key in fields)
         ):
             raise CheckpointError(
-                f"{where}: episodes: expected episode results (an integer seed, a boolean success, finite objectives)"
+                f"{where}: episodes[{k}]: expected an episode result (an integer seed, a boolean success, finite"
+                f" {', '.join(fields)})"
             )
         if episode.get("scenario") != config.scenario or episode.get("backend") != config.backend:
             raise CheckpointError(
-                f"{where}: episodes of {episode.get('scenario')!r} on {episode.get('backend')!r}; config.json"
-                f" says {config.scenario!r} on {config.backend!r}"
+                f"{where}: episodes[{k}]: an episode of {_short(episode.get('scenario'))} on"
+                f" {_short(episode.get('backend'))}; config.json says {config.scenario!r} on {config.backend!r}"
             )
+        expected_seed = seeds(k)
+        if episode["seed"] != expected_seed:
+            raise CheckpointError(
+                f"{where}: episodes[{k}].seed: expected {expected_seed} (derived from config.json's seed"
+                f" {config.seed}), got {_short(episode['seed'])}"
+            )
+        if parameters is not None and episode.get("parameters") != parameters:
+            raise CheckpointError(f"{where}: episodes[{k}].parameters: expected the record's parameters, got"
+                                  f" {_short(episode.get('parameters'))}")  # fmt: skip
 
 
-def evaluation_check(config: LearnConfig, objectives: Objectives) -> Callable[[Any, str], None]:
-    """What a line of evaluations.jsonl must hold, for this run's settings; duplicates too."""
+RECORD_KEYS = ("repetition", "iteration", "proposed_by", "parameters", "optimizer_seconds", "evaluation_seconds",
+               "episodes")  # fmt: skip
+
+
+def evaluation_check(
+    config: LearnConfig, objectives: Objectives, specs: tuple[ParameterSpec, ...] = ()
+) -> Callable[[Any, str], None]:
+    """What a line of evaluations.jsonl must hold, for this run's settings: a record that verifies
+    against config.json (its episodes' seeds derived from the run's seed, its summary that of its
+    episodes, its fixed parameters the config's and its learned ones inside `specs`' bounds, the
+    hand-set parameters at iteration 0 exactly when the run started from them); duplicates refused."""
     seen: set[tuple[int, int]] = set()
-    numbers = (objectives.reward, objectives.objective, objectives.cost)
+    bounds = {spec.name: spec for spec in specs if spec.name in config.learnable}
+    common: dict[int, list[int]] = {}
+
+    def seeds_of(repetition: int, iteration: int) -> list[int]:
+        if not config.common_seeds:
+            return config.episode_seeds(repetition, iteration)
+        if repetition not in common:
+            common[repetition] = config.episode_seeds(repetition, iteration)
+        return common[repetition]
 
     def check(record: Any, where: str) -> None:
         if not isinstance(record, dict):
             raise CheckpointError(f"{where}: expected a JSON object (one evaluated parameter set)")
-        for key in ("repetition", "iteration", "parameters", "successes", "successful", "episodes", *numbers):
+        for key in (*RECORD_KEYS, *summary_keys(objectives)):
             if key not in record:
                 raise CheckpointError(f"{where}: {key}: missing; expected a record btmg learn wrote")
         if not _index(record["repetition"], config.repetitions) or not _index(record["iteration"], config.iterations):
             raise CheckpointError(
                 f"{where}: repetition, iteration: expected indices below {config.repetitions} and"
-                f" {config.iterations}, got {record['repetition']!r}, {record['iteration']!r}"
+                f" {config.iterations}, got {_short(record['repetition'])}, {_short(record['iteration'])}"
             )
+        repetition, iteration = record["repetition"], record["iteration"]
         parameters = record["parameters"]
         if not isinstance(parameters, dict) or set(parameters) != set(config.parameters):
             raise CheckpointError(f"{where}: parameters: expected values of {', '.join(config.parameters)}")
-        for key, value in [*parameters.items(), *((key, record[key]) for key in numbers)]:
+        for key in (*parameters, "optimizer_seconds", "evaluation_seconds"):
+            value = parameters[key] if key in parameters else record[key]
             if not _number(value):
-                raise CheckpointError(f"{where}: {key}: expected a finite number, got {value!r}")
-        if not _index(record["successes"], config.evals + 1) or not isinstance(record["successful"], bool):
-            raise CheckpointError(
-                f"{where}: successes, successful: expected a count of at most {config.evals} and a boolean"
-            )
-        _check_episodes(record["episodes"], where, config, objectives, config.evals)
-        key = (record["repetition"], record["iteration"])
+                raise CheckpointError(f"{where}: {key}: expected a finite number, got {_short(value)}")
+        hand_set = iteration == 0 and config.start_from_hand_set
+        source = record["proposed_by"]
+        if (source == HAND_SET_SOURCE) != hand_set or not isinstance(source, str):
+            expected = f"{HAND_SET_SOURCE!r}" if hand_set else f"not {HAND_SET_SOURCE!r}"
+            raise CheckpointError(f"{where}: proposed_by: expected {expected} (config.json's start_from_hand_set"
+                                  f" {str(config.start_from_hand_set).lower()}), got {_short(source)}")  # fmt: skip
+        for name, value in parameters.items():
+            spec = bounds.get(name)
+            if name not in config.learnable or hand_set:
+                if value != config.parameters[name]:
+                    what = "the hand-set value" if name in config.learnable else "fixed"
+                    raise CheckpointError(f"{where}: parameters.{name}: expected {config.parameters[name]!r}"
+                                          f" ({what} in config.json), got {value!r}")  # fmt: skip
+            elif spec is not None and not spec.contains(value):
+                raise CheckpointError(f"{where}: parameters.{name}: expected {spec.expectation()}, got {value!r}")
+        seeds = seeds_of(repetition, iteration)
+        _check_episodes(record["episodes"], where, config, objectives, seeds.__getitem__, parameters, config.evals)
+        summary = summarize_episodes(record["episodes"], config.min_successes, objectives)
+        for key, value in summary.items():
+            if record[key] != value:
+                raise CheckpointError(f"{where}: {key}: expected {value!r}, what its episodes give, got"
+                                      f" {_short(record[key])}")  # fmt: skip
+        key = (repetition, iteration)
         if key in seen:
             raise CheckpointError(f"{where}: repetition {key[0]}, iteration {key[1]} a second time")
         seen.add(key)
@@ -394,22 +496,45 @@ def evaluation_check(config: LearnConfig, objectives: Objectives) -> Callable[[A
     return check
 
 
-def held_out_check(config: LearnConfig, objectives: Objectives) -> Callable[[Any, str], None]:
+def held_out_check(
+    config: LearnConfig, objectives: Objectives, policies: dict[PolicyKey, dict[str, Any]] | None = None
+) -> Callable[[Any, str], None]:
+    """What a line of heldout.jsonl must hold: a policy's (the hand-set parameters', or with
+    `policies` one of them, run with its parameters) episodes on the run's held-out seeds from
+    `first_seed_index` on, within the held-out budget."""
+    budget = config.held_out * config.repetitions
+
     def check(record: Any, where: str) -> None:
         if not isinstance(record, dict) or not all(
             isinstance(record.get(key), int) and not isinstance(record.get(key), bool)
             for key in ("repetition", "iteration", "first_seed_index")
         ):
             raise CheckpointError(f"{where}: expected a held-out record: repetition, iteration, first_seed_index")
-        _check_episodes(record.get("episodes"), where, config, objectives, None)
+        key = (record["repetition"], record["iteration"])
+        if key != HAND_SET and not (_index(key[0], config.repetitions) and _index(key[1], config.iterations)):
+            raise CheckpointError(
+                f"{where}: repetition, iteration: expected {list(HAND_SET)} (the hand-set parameters) or indices"
+                f" below {config.repetitions} and {config.iterations}"
+            )
+        parameters = config.parameters if key == HAND_SET else None
+        if policies is not None and key != HAND_SET:
+            if key not in policies:
+                raise CheckpointError(f"{where}: repetition {key[0]}, iteration {key[1]}: a policy evaluations.jsonl"
+                                      " does not hold")  # fmt: skip
+            parameters = policies[key]
+        first = record["first_seed_index"]
+        episodes = record.get("episodes")
+        count = len(episodes) if isinstance(episodes, list) else 0
+        if not 0 <= first or first + count > budget:
+            raise CheckpointError(f"{where}: first_seed_index: expected episodes within the held-out budget of"
+                                  f" {budget}, got {count} from index {first}")  # fmt: skip
+
+        def seed(k: int) -> int:
+            return episode_seed(SEED_HELD_OUT, config.seed, first + k)
+
+        _check_episodes(episodes, where, config, objectives, seed, parameters, None)
 
     return check
-
-
-PolicyKey = tuple[int, int]  # (repetition, iteration)
-Proposal = tuple[dict[str, float], str, float]  # learnable values, who proposed them, optimizer seconds
-HAND_SET: PolicyKey = (-1, -1)  # the scenario's parameters, in heldout.jsonl
-HAND_SET_SOURCE = "hand-set"  # proposed_by of the initial design's first point
 
 
 def propose(
@@ -564,6 +689,55 @@ class LearningFlow:
             raise RuntimeError(f"learning ended with {len(self.order) - self.kept} evaluations not done")
 
 
+def repetition_records(records: list[dict[str, Any]], repetition: int, folder: RunFolder) -> list[dict[str, Any]]:
+    """The repetition's records, which must be its iterations 0, 1, 2, ... in order."""
+    done = [r for r in records if r["repetition"] == repetition]
+    for expected, record in enumerate(done):
+        if record["iteration"] != expected:
+            raise CheckpointError(
+                f"{folder.evaluations}: repetition {repetition}: iteration {record['iteration']} where"
+                f" {expected} was expected; expected 0, 1, 2, ... in order (a line is missing or out of place)"
+            )
+    return done
+
+
+def read_held_out(
+    config: LearnConfig,
+    objectives: Objectives,
+    records: list[dict[str, Any]],
+    folder: RunFolder,
+    warn: Callable[[str], None] = lambda message: None,
+) -> list[dict[str, Any]]:
+    """heldout.jsonl's lines, each verified: episodes of a policy `records` hold, with its parameters."""
+    policies = {(r["repetition"], r["iteration"]): r["parameters"] for r in records}
+    return RunFolder.read(folder.held_out, held_out_check(config, objectives, policies), warn)
+
+
+def read_checkpoint(
+    config: LearnConfig,
+    scenario: Scenario,
+    specs: tuple[ParameterSpec, ...],
+    folder: RunFolder,
+    warn: Callable[[str], None] = lambda message: None,
+) -> list[dict[str, Any]]:
+    """The run's evaluations, every line of evaluations.jsonl and heldout.jsonl verified against
+    config.json (`evaluation_check`, `held_out_check`); CheckpointError naming the file and line
+    of the first that does not. Only reads: a refused resume leaves the folder as it was."""
+    physics_rate = scenario.timing.for_engine(config.backend).physics_rate
+    if physics_rate != config.physics_rate:  # its episodes would not be those of the run so far
+        raise CheckpointError(
+            f"{folder.config}: physics_rate: the run stepped {config.backend} at {config.physics_rate:g} Hz; "
+            f"the scenario now gives {physics_rate:g} Hz; expected the physics the run was learned with"
+        )
+    objectives = scenario_task(scenario).objectives
+    learnable = tuple(spec for spec in specs if spec.name in config.learnable)
+    records = RunFolder.read(folder.evaluations, evaluation_check(config, objectives, learnable), warn)
+    for repetition in range(config.repetitions):
+        repetition_records(records, repetition, folder)
+    read_held_out(config, objectives, records, folder, warn)
+    return records
+
+
 class Learner:
     def __init__(
         self,
@@ -576,12 +750,7 @@ class Learner:
         warn: Callable[[str], None] = lambda message: None,
     ) -> None:
         """Reads the checkpoint: CheckpointError (one line, naming file and line) if it is not sound."""
-        physics_rate = scenario.timing.for_engine(config.backend).physics_rate
-        if physics_rate != config.physics_rate:  # its episodes would not be those of the run so far
-            raise CheckpointError(
-                f"{folder.config}: physics_rate: the run stepped {config.backend} at {config.physics_rate:g} Hz; "
-                f"the scenario now gives {physics_rate:g} Hz; expected the physics the run was learned with"
-            )
+        self.records = read_checkpoint(config, scenario, specs, folder, warn)
         self.config = config
         self.warn = warn
         self.scenario = scenario
@@ -593,9 +762,6 @@ class Learner:
         self.on_record = on_record
         self.learnable_specs = tuple(spec for spec in specs if spec.name in config.learnable)
         self.proposer = PROPOSERS[config.optimizer](self.learnable_specs, self.reference, config.success_target)
-        self.records = RunFolder.read(folder.evaluations, evaluation_check(config, self.objectives), warn)
-        for repetition in range(config.repetitions):
-            self.repetition_records(repetition)
         self.optimizer_seconds: list[float] = []
         self.learning_seconds = 0.0  # wall time of this session's learning, before the race
 
@@ -608,13 +774,12 @@ class Learner:
         return self.write_results(selection, hand_set, time.perf_counter() - start)
 
     def repetition_records(self, repetition: int) -> list[dict[str, Any]]:
-        done = [r for r in self.records if r["repetition"] == repetition]
-        if [r["iteration"] for r in done] != list(range(len(done))):
-            raise CheckpointError(
-                f"{self.folder.evaluations}: repetition {repetition}: iterations {[r['iteration'] for r in done]};"
-                " expected 0, 1, 2, ... in order (a line is missing or out of place)"
-            )
-        return done
+        return repetition_records(self.records, repetition, self.folder)
+
+
+    def read_held_out(self) -> list[dict[str, Any]]:
+        """heldout.jsonl's lines, each verified (as `read_checkpoint` did: a cut last line is not said again)."""
+        return read_held_out(self.config, self.objectives, self.records, self.folder)
 
     def learn_repetitions(self) -> None:
         flow = LearningFlow(self)
@@ -725,7 +890,7 @@ class Learner:
         entrants = {(r["repetition"], r["iteration"]): r["parameters"] for r in self.entrants()}
         entrants[HAND_SET] = self.config.parameters
         cache: dict[PolicyKey, list[dict[str, Any]]] = {}
-        for line in RunFolder.read(self.folder.held_out, held_out_check(self.config, self.objectives), self.warn):
+        for line in self.read_held_out():
             key = (line["repetition"], line["iteration"])
             if line["first_seed_index"] == len(cache.get(key, [])):
                 cache.setdefault(key, []).extend(line["episodes"])

@@ -7,6 +7,7 @@ option, the key and what was expected, and exit code 2; tracebacks are for bugs 
 
 from __future__ import annotations
 
+import errno
 import json
 import sys
 from collections.abc import Callable
@@ -23,6 +24,7 @@ from backends.cameras import CAMERAS, DEFAULT_CAMERA
 from backends.offscreen_gl import OffscreenGLUnavailable, choose_offscreen_gl
 from backends.robot_interface import RobotBackend
 from backends.scene import SceneDescription
+from btmg_cli.bounded_input import InputError, read_json
 from btmg_cli.catalog import load_catalogued_scenarios, scenario_specs, tree_file_problems, with_recoveries
 from btmg_cli.cli_common import (
     BUNDLED_SCENARIOS,
@@ -30,7 +32,9 @@ from btmg_cli.cli_common import (
     ExecutorOption,
     ScenariosOption,
     WorkersOption,
+    at_most,
     check_backend,
+    check_episode_seeds,
     check_executor,
     check_output_file,
     check_output_folder,
@@ -44,6 +48,17 @@ from btmg_cli.episode import EpisodeResult, EpisodeRunner, parameters_the_file_f
 from btmg_cli.executors import ExecutorUnavailable
 from btmg_cli.experiment_command import experiment_command
 from btmg_cli.learn_command import OBJECTIVES_HELP, learn_command, read_learned_parameters, warning
+from btmg_cli.limits import MAX_COUNT, MAX_SEED
+from btmg_cli.output_files import (
+    STANDARD_OUTPUT,
+    OutputError,
+    guard_stdout,
+    inside,
+    meaning,
+    silence_stdout,
+    write_json,
+    write_stdout,
+)
 from btmg_cli.scenarios import Scenario, ScenarioError, parse_param_overrides
 from btmg_cli.tick_log import TickLog
 from btmg_cli.trace import FIGURE_SUFFIXES, trace_episode, write_trace
@@ -98,8 +113,10 @@ def options(
 def run(
     scenario: Annotated[str, typer.Argument(help="Scenario name from the scenario file, e.g. baseline.")],
     backend: Annotated[str, typer.Option(help=f"Physics engine: {', '.join(sorted(BACKENDS))}.")] = DEFAULT_BACKEND,
-    seed: Annotated[int, typer.Option(min=0, help="Seed of the first episode; episode i uses seed + i.")] = 0,
-    episodes: Annotated[int, typer.Option(min=1, help="Number of episodes.")] = 1,
+    seed: Annotated[
+        int, typer.Option(min=0, callback=at_most(MAX_SEED), help="Seed of the first episode; episode i uses seed + i.")
+    ] = 0,
+    episodes: Annotated[int, typer.Option(min=1, callback=at_most(MAX_COUNT), help="Number of episodes.")] = 1,
     param: Annotated[
         list[str] | None, typer.Option(help="Override a parameter: name=value (SI units). Repeatable.")
     ] = None,
@@ -107,8 +124,8 @@ def run(
         Path | None, typer.Option(help="A learned pareto.json to take the parameters from.")
     ] = None,
     pick: Annotated[
-        str, typer.Option(help="With --params: the candidate's index in the file, or best.")
-    ] = "best",
+        str | None, typer.Option(help="With --params: the candidate's index in the file, or best [default: best].")
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the results as JSON only.")] = False,
     without_recovery: Annotated[
         bool, typer.Option("--without-recovery", help="Run the skill alone, without the recovery subtrees.")
@@ -176,16 +193,18 @@ def run(
     history = None
     if recovery_history is not None:
         try:
-            history = RecoveryHistory.load(recovery_history)
+            history = read_recovery_history(recovery_history)
         except HistoryError as error:
             fail(str(error))
         try:
             history.save(recovery_history)  # before any work: the file can be written
         except OSError as error:
             fail(f"--recovery-history {recovery_history}: cannot write it ({error.strerror or error}); expected a file")
+    if pick is not None and params is None:
+        fail(f"--pick {pick}: picks a candidate of a learned pareto.json; expected --params FILE with it")
     if params is not None:
         try:
-            learned = read_learned_parameters(params, pick, scenario_specs(chosen))
+            learned = read_learned_parameters(params, pick or "best", scenario_specs(chosen))
         except ScenarioError as error:
             fail(str(error))
         chosen = chosen.with_parameters(learned)
@@ -195,7 +214,7 @@ def run(
         chosen = chosen.with_parameters(parse_param_overrides(param or [], scenario_specs(chosen)))
     except ScenarioError as error:
         fail(str(error))
-    seeds = [seed + i for i in range(episodes)]
+    seeds = check_episode_seeds(seed, episodes)
     try:
         paths = video_paths(video, seeds) if video is not None else []
         width, height = parse_size(size, check_video_path(video)) if video is not None else (0, 0)
@@ -257,13 +276,13 @@ def run(
             if plot is not None:
                 from btmg_cli.trace_plot import plot_trace  # matplotlib only when a figure is asked for
 
-                figure = plot if episodes == 1 else plot.with_name(f"{plot.stem}-seed{episode_seed}{plot.suffix}")
+                figure = plot if episodes == 1 else inside(plot.parent, f"{plot.stem}-seed{episode_seed}{plot.suffix}")
                 plot_trace(recorded, figure)
                 written.append(figure)
         results.append(result)
         written += watch.finish(result, video_path, camera, notes)
         if history is not None and recovery_history is not None:
-            history.save(recovery_history)  # after every episode: a killed run keeps what it learned
+            write_json(recovery_history, history.to_json())  # after every episode: a killed run keeps what it learned
     if log is not None:
         if tick_log is not None:
             log.write_jsonl(tick_log)
@@ -278,7 +297,7 @@ def run(
             "parameters": chosen.parameters,
             "episodes": [result.to_json() for result in results],
         }
-        sys.stdout.write(json.dumps(payload, indent=2) + "\n")
+        write_stdout(json.dumps(payload, indent=2, allow_nan=False) + "\n")
     else:
         print_run(chosen, backend, runner, results)
         if log is not None:
@@ -371,8 +390,10 @@ def both(hooks: list[Callable[[RobotBackend], None]]) -> Callable[[RobotBackend]
 def learned_elsewhere(path: Path, scenario: str, backend: str) -> list[str]:
     """What differs between where a pareto.json was learned and where it is replayed."""
     try:
-        pareto = json.loads(Path(path).read_text())
-    except (OSError, ValueError):
+        pareto = read_json(path, "a learned pareto.json")
+    except InputError:
+        return []
+    if not isinstance(pareto, dict):
         return []
     found = []
     for key, here in (("scenario", scenario), ("backend", backend)):
@@ -432,8 +453,10 @@ def compare_backends(
     backends: Annotated[str, typer.Option(help="Comma-separated engines to compare.")] = ",".join(
         sorted(BACKENDS)
     ),
-    episodes: Annotated[int, typer.Option(min=1, help="Episodes per engine (seeds seed .. seed+N-1).")] = 10,
-    seed: Annotated[int, typer.Option(min=0, help="Seed of the first episode.")] = 0,
+    episodes: Annotated[
+        int, typer.Option(min=1, callback=at_most(MAX_COUNT), help="Episodes per engine (seeds seed .. seed+N-1).")
+    ] = 10,
+    seed: Annotated[int, typer.Option(min=0, callback=at_most(MAX_SEED), help="Seed of the first episode.")] = 0,
     param: Annotated[
         list[str] | None, typer.Option(help="Override a parameter: name=value (SI units). Repeatable.")
     ] = None,
@@ -460,7 +483,7 @@ def compare_backends(
     unknown = [name for name in names if name not in BACKENDS]
     if unknown or not names:
         fail(f"--backends {backends}: expected a comma-separated subset of {', '.join(sorted(BACKENDS))}")
-    seeds = list(range(seed, seed + episodes))
+    seeds = check_episode_seeds(seed, episodes)
     if out is not None:
         check_output_folder(out, "--out")
     renderer = None
@@ -497,7 +520,7 @@ def compare_backends(
     if video is not None and renderer is not None and comparison.episodes:
         written += write_comparison_videos(comparison, recorders, renderer, video, camera, fps)
     if as_json:
-        sys.stdout.write(json.dumps(comparison.to_json(), indent=2) + "\n")
+        write_stdout(json.dumps(comparison.to_json(), indent=2, allow_nan=False) + "\n")
         return
     for name, reason in comparison.unavailable.items():
         console.print(f"[yellow]{name} unavailable:[/] {reason}")
@@ -524,7 +547,7 @@ def write_comparison_videos(
             recorders[backend, episode_seed].finish(results[i].time_to_success)
             for backend, results in comparison.episodes.items()
         ]
-        path = folder / f"{comparison.scenario}-seed{episode_seed}.mp4"
+        path = inside(folder, f"{comparison.scenario}-seed{episode_seed}.mp4")
         if any(recording.frames for recording in recordings):  # else every engine's episode ended at once
             write_video(path, recordings, renderer, camera, fps)
             paths.append(path)
@@ -632,8 +655,23 @@ def declarations_table() -> Table:
     return table
 
 
+WRITE_FAILURES = (errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EROFS, errno.EPIPE)  # nowhere to write to
+
+
+def read_recovery_history(path: Path) -> RecoveryHistory:
+    """The history in `path` (empty if there is none), read within the bounds of every input file."""
+    if not path.exists():
+        return RecoveryHistory()
+    try:
+        data = read_json(path, "a recovery history (JSON)")
+    except InputError as error:
+        raise HistoryError(str(error)) from None
+    return RecoveryHistory.from_json(data, str(path))
+
+
 def main() -> None:
     """The `btmg` entry point: command-line mistakes end in one line and exit code 2, like bad files."""
+    guard_stdout()
     try:
         code = app(standalone_mode=False, prog_name="btmg")
     except TyperException as error:  # unknown command, missing argument, value out of an option's range
@@ -643,6 +681,18 @@ def main() -> None:
         if message:  # empty when the help was shown instead (no arguments at all)
             errors.print(f"error: {where}{message}", markup=False, highlight=False, soft_wrap=True)
         sys.exit(getattr(error, "exit_code", 2))
+    except OutputError as error:  # a full disk, a file too large: what was complete before is intact
+        errors.print(f"error: {error}", markup=False, highlight=False, soft_wrap=True)
+        sys.exit(2)
+    except OSError as error:  # one no writer of ours saw: standard output, a library's own file
+        if error.errno not in WRITE_FAILURES:
+            raise
+        if error.filename == STANDARD_OUTPUT:
+            silence_stdout()
+        where = f"{error.filename}: " if error.filename else ""
+        errors.print(f"error: {where}cannot write it: {meaning(error)}", markup=False, highlight=False,
+                     soft_wrap=True)  # fmt: skip
+        sys.exit(2)
     except (KeyboardInterrupt, typer.Abort):
         errors.print("interrupted", markup=False)
         sys.exit(130)

@@ -1,6 +1,7 @@
 """Pareto-front figures like the paper's: the task's reward against its cost, one colour per repetition.
 
-Contract: `plot_pareto(records, pareto, objectives, stem, title)` writes `stem.png` and `stem.svg`. Every
+Contract: `plot_pareto(records, pareto, objectives, stem, title)` writes `stem.png` and `stem.svg`, each
+replaced in one step (`output_files.write_figure`). Every
 evaluated policy is a point (hollow if unsuccessful); the front is the staircase through the
 successful non-dominated policies of each repetition, exactly those pareto.json marks
 `on_front`; the picked best is starred, the hand-set start a diamond; each front point is
@@ -15,6 +16,7 @@ from typing import Any
 
 import matplotlib
 
+from btmg_cli.output_files import write_figure
 from skills.task import Objectives
 
 matplotlib.use("Agg")
@@ -93,6 +95,8 @@ def plot_pareto(
     axes.plot([], [], color="grey", label="front of successful policies; n/m: held-out successes")
     axes.legend(fontsize=8, loc="best")
     figure.tight_layout()
-    for suffix in (".png", ".svg"):
-        figure.savefig(Path(f"{stem}{suffix}"))
-    plt.close(figure)
+    try:
+        for suffix in (".png", ".svg"):  # each replaced in one step, as the JSON files are
+            write_figure(Path(f"{stem}{suffix}"), figure)
+    finally:
+        plt.close(figure)

@@ -24,7 +24,6 @@ import difflib
 import json
 import math
 import re
-import tomllib
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,6 +31,9 @@ from typing import Any
 
 from backends import BACKENDS
 from backends.scene import ARM_REACH, HoleBox, Obstacle, SceneDescription, single_arm_scene
+from btmg_cli import limits
+from btmg_cli.bounded_input import InputError, parse_toml, read_text
+from btmg_cli.output_files import name_problem
 from skills.parameters import ParameterSpec
 from skills.peg_insertion_task import ObjectiveWeights, Randomization
 
@@ -205,8 +207,6 @@ class Scenario:
 # Formatting helpers
 
 _BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
-_TOML_POSITION = re.compile(r"^(?P<msg>.*) \(at line (?P<line>\d+), column (?P<col>\d+)\)$")
-_TOML_AT_END = re.compile(r"^(?P<msg>.*) \(at end of document\)$")
 
 
 def _key_part(part: str) -> str:
@@ -306,14 +306,14 @@ SINGLE_ARM_SCENE = "single-arm"
 
 _EPISODE_DURATION = _Range(0.0, 600.0, low_open=True, unit="s")
 _INSERTION_DEPTH = _Range(0.0, 0.09, low_open=True, unit="m")
-_COUNT = _Range(1, 1_000_000, integer=True)  # episodes, iterations, repetitions: more is a typo, not a plan
+_COUNT = _Range(1, limits.MAX_COUNT, integer=True)  # episodes, iterations, repetitions: more is a typo, not a plan
 _SIGMA = _Range(0.0, 0.05, unit="m")
 _TRUNCATION = _Range(0.5, 10.0, unit="sigmas")  # below half a sigma the rejection sampler crawls
 _WEIGHT = _Range(0.0, 1e6)  # large enough for any scaling, small enough that sums stay finite
 _PROBABILITY = _Range(0.0, 1.0, low_open=True, high_open=True)
 _RATE = _Range(1.0, 100000.0, unit="Hz")
 _PHYSICS_RATE = _Range(100.0, 100000.0, unit="Hz")  # slower steps than 10 ms make every engine diverge
-MAX_FILE_BYTES = 1 << 20
+MAX_FILE_BYTES = limits.MAX_FILE_BYTES
 _START_CONFIGURATION = _Range(*START_CONFIGURATION_RANGE, integer=True)
 
 _RANDOMIZATION_KEYS = tuple(f.name for f in dataclasses.fields(Randomization))
@@ -1035,33 +1035,18 @@ def load_scenarios(
     source = str(path)
     check = _Checker(source)
     try:
-        raw = Path(path).read_bytes()
-    except FileNotFoundError:
-        raise ScenarioError(f"{source}: file not found") from None
-    except IsADirectoryError:
-        raise ScenarioError(f"{source}: expected a file, found a directory") from None
-    except OSError as exc:
-        raise ScenarioError(f"{source}: cannot read file: {exc.strerror or exc}") from None
-    if len(raw) > MAX_FILE_BYTES:
-        raise ScenarioError(f"{source}: {len(raw)} bytes; expected a scenario file of at most {MAX_FILE_BYTES} bytes")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(f"{source}: not valid UTF-8 text (byte offset {exc.start})") from None
-    try:
-        document = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(_syntax_error_message(source, exc)) from None
-    except RecursionError:
-        raise ScenarioError(f"{source}: arrays or tables nested too deeply to read; expected a scenario file") from None
-    except ValueError as exc:  # e.g. an integer of more than 4300 digits
-        raise ScenarioError(f"{source}: cannot read a value ({exc}); expected numbers of ordinary size") from None
+        document = parse_toml(read_text(path, "a scenario file"), source)
+    except InputError as error:
+        raise ScenarioError(str(error)) from None
 
     if not document:
         raise ScenarioError(f"{source}: expected at least one scenario table (e.g. [baseline]), found none")
     for name, table in document.items():
         if not isinstance(table, dict):
             raise check.wrong(_dotted(name), "a table (a scenario, e.g. [name])", table)
+        problem = name_problem(name)
+        if problem is not None:  # a scenario's name becomes part of file names (run folders, traces)
+            raise check.fail(_dotted(name), f"a scenario name: {problem}")
     scenarios: dict[str, Scenario] = {}
     for name in document:
         table = _inherited(check, document, name)
@@ -1108,15 +1093,6 @@ def _merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, An
         else:
             merged[key] = value
     return merged
-
-
-def _syntax_error_message(source: str, exc: tomllib.TOMLDecodeError) -> str:
-    message = " ".join(str(exc).split())
-    if match := _TOML_POSITION.match(message):
-        return f"{source}: line {match['line']}, column {match['col']}: TOML syntax error: {match['msg']}"
-    if match := _TOML_AT_END.match(message):
-        return f"{source}: at end of file: TOML syntax error: {match['msg']}"
-    return f"{source}: TOML syntax error: {message}"
 
 
 def get_scenario(scenarios: Mapping[str, Scenario], name: str, source: str) -> Scenario:

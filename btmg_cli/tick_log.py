@@ -41,6 +41,7 @@ import struct
 from dataclasses import dataclass
 from pathlib import Path
 
+from btmg_cli.output_files import write_bytes, write_text
 from skills.behavior_tree import BehaviorTree, Node, Status, walk
 from skills.tree_xml import tree_to_xml
 
@@ -94,7 +95,7 @@ class TickLog:
 
     def write_jsonl(self, path: Path) -> None:
         lines = [json.dumps(transition.to_json(), allow_nan=False) for transition in self.transitions]
-        Path(path).write_text("".join(line + "\n" for line in lines))
+        write_text(path, "".join(line + "\n" for line in lines))
 
     def btlog_bytes(self) -> bytes:
         xml = self.tree_xml.encode("utf-8")
@@ -108,4 +109,4 @@ class TickLog:
         return b"".join(parts)
 
     def write_btlog(self, path: Path) -> None:
-        Path(path).write_bytes(self.btlog_bytes())
+        write_bytes(path, self.btlog_bytes())

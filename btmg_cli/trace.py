@@ -17,13 +17,14 @@ that period's physics (the same moment the task measures), in SI units, with col
 Observing changes nothing: the recorder only reads, so a traced episode's result is the
 untraced one's, bit for bit. `write_trace` writes `<scenario>-<backend>-seed<S>.csv` (a header
 of column names, then the rows) and a `.json` beside it with the columns' units and meanings
-and the episode's result (strict JSON). Parquet is not written: pyarrow is not a dependency.
+and the episode's result (strict JSON), each inside the folder and replaced in one step. Parquet
+is not written: pyarrow is not a dependency.
 """
 
 from __future__ import annotations
 
 import csv
-import json
+import io
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,6 +32,7 @@ from typing import Any
 
 from backends.robot_interface import RobotBackend
 from btmg_cli.episode import EpisodeResult, EpisodeRunner
+from btmg_cli.output_files import inside, write_json, write_text
 from skills.behavior_tree import BehaviorTree, running_actions
 from skills.task import TraceColumn, TracePanel
 
@@ -138,11 +140,12 @@ def trace_episode(
 
 def write_trace(trace: Trace, folder: Path) -> list[Path]:
     """`folder/<stem>.csv` and `folder/<stem>.json`; the folder must exist."""
-    csv_path, json_path = folder / f"{trace.stem}.csv", folder / f"{trace.stem}.json"
-    with csv_path.open("w", newline="") as stream:
-        writer = csv.writer(stream)
-        writer.writerow(column.name for column in trace.columns)
-        writer.writerows(trace.rows)
+    csv_path, json_path = inside(folder, f"{trace.stem}.csv"), inside(folder, f"{trace.stem}.json")
+    table = io.StringIO(newline="")
+    writer = csv.writer(table)
+    writer.writerow(column.name for column in trace.columns)
+    writer.writerows(trace.rows)
+    write_text(csv_path, table.getvalue())
     description = {
         "csv": csv_path.name,
         "rows": len(trace.rows),
@@ -150,5 +153,5 @@ def write_trace(trace: Trace, folder: Path) -> list[Path]:
         "columns": [{"name": c.name, "unit": c.unit, "meaning": c.meaning} for c in trace.columns],
         "result": None if trace.result is None else trace.result.to_json(),
     }
-    json_path.write_text(json.dumps(description, indent=2, allow_nan=False) + "\n")
+    write_json(json_path, description)
     return [csv_path, json_path]

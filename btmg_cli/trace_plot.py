@@ -16,6 +16,7 @@ from pathlib import Path
 
 import matplotlib
 
+from btmg_cli.output_files import write_figure
 from btmg_cli.trace import ACTION_SEPARATOR, FIGURE_SUFFIXES, RUNNING_ACTIONS, Trace
 from skills.task import TracePanel
 
@@ -94,8 +95,11 @@ def plot_trace(trace: Trace, path: Path) -> None:
         )  # fmt: skip
     rows_of_legend = -(-len(nodes) // 6)
     figure.tight_layout(rect=(0.0, 0.035 + 0.03 * rows_of_legend if nodes else 0.0, 1.0, 1.0))
-    figure.savefig(path, metadata={"Date": None} if path.suffix == ".svg" else None)
-    plt.close(figure)
+    metadata = {"Date": None} if path.suffix == ".svg" else None
+    try:
+        write_figure(path, figure, metadata=metadata)  # replaced in one step
+    finally:
+        plt.close(figure)
 
 
 def node_colours(count: int) -> list[tuple[float, ...]]:

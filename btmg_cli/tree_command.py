@@ -17,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 from typing import Annotated
 
@@ -26,6 +25,7 @@ import typer
 from btmg_cli.catalog import tree_file_problems
 from btmg_cli.cli_common import BUNDLED_SCENARIOS, ScenariosOption, console, errors, fail, load_scenario
 from btmg_cli.episode import scenario_tree
+from btmg_cli.output_files import write_stdout, write_text
 from skills.behavior_tree import walk
 from skills.conditions import provided_conditions
 from skills.tree_dot import tree_to_dot
@@ -86,13 +86,13 @@ def export_tree(
     if output_format == "svg":
         text = _render_svg(text)
     if out is None:
-        sys.stdout.write(text)
+        write_stdout(text)
         return
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(text)
     except OSError as error:
         fail(f"--out {out}: cannot write there ({error.strerror or error}); expected a writable file")
+    write_text(out, text)  # replaced in one step; a full disk is one line (OutputError)
     console.print(f"wrote {out}", markup=False, highlight=False, soft_wrap=True)
 
 

@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
+from btmg_cli.output_files import write_with
 from skills.behavior_tree import running_actions
 
 if TYPE_CHECKING:  # the renderer imports mujoco: only after backends.offscreen_gl chose its OpenGL
@@ -160,8 +161,15 @@ def write_video(
     path: Path, recordings: Sequence[Recording], renderer: FrameRenderer, camera: str, fps: float
 ) -> int:
     """Every frame of the recordings side by side (a shorter one holds its last frame, one without
-    any is black); returns the count. At least one recording must have a frame."""
+    any is black), the file replaced in one step; returns the count. At least one recording must have a frame."""
     count = max(len(recording.frames) for recording in recordings)
+    write_with(path, lambda temporary: _write_frames(temporary, recordings, renderer, camera, fps, count))
+    return count
+
+
+def _write_frames(
+    path: Path, recordings: Sequence[Recording], renderer: FrameRenderer, camera: str, fps: float, count: int
+) -> None:
     writer = VideoWriter(path, fps)
     try:
         for k in range(count):
@@ -176,7 +184,6 @@ def write_video(
             writer.append(panels[0] if len(panels) == 1 else np.hstack(panels))
     finally:
         writer.close()
-    return count
 
 
 @lru_cache(maxsize=8)

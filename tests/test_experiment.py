@@ -4,6 +4,7 @@ study killed and resumed reports exactly what an uninterrupted one reports."""
 from __future__ import annotations
 
 import json
+import shutil
 import signal
 import subprocess
 import sys
@@ -138,3 +139,65 @@ def test_a_study_killed_twice_and_resumed_reports_what_an_uninterrupted_one_does
     assert resumed["timings"]["interrupted_sessions"] == 2
     again = experiment(str(path), "--out", str(out), "--resume", "--repetitions", "3")
     assert again.returncode == 2 and "cannot change repetitions 3 (the study has 2)" in again.stderr
+
+
+@pytest.fixture(scope="module")
+def finished_study(tmp_path_factory) -> tuple[Path, Path]:
+    tmp = tmp_path_factory.mktemp("study")
+    path, _ = uninterrupted(tmp)
+    return path, tmp / "whole"
+
+
+def edit_jsonl(path: Path, index: int, edit) -> None:
+    lines = path.read_text().splitlines(keepends=True)
+    record = json.loads(lines[index])
+    edit(record)
+    lines[index] = json.dumps(record) + "\n"
+    path.write_text("".join(lines))
+
+
+def first_episode(**changes):
+    return lambda record: record["episodes"][0].update(changes)
+
+
+def other_parameters(record: dict) -> None:
+    """Consistently other parameters: the record's and each of its episodes'."""
+    record["parameters"] = record["parameters"] | {"force": 1.0}
+    for episode in record["episodes"]:
+        episode["parameters"] = record["parameters"]
+
+
+TAMPERED = {
+    "a transfer episode's seed": (
+        lambda out: edit_jsonl(out / "transfer.jsonl", 0, first_episode(seed=7)),
+        "transfer.jsonl: line 1: episodes[0]: expected the episode of transfer seed",
+    ),
+    "a transfer record's parameters, its episodes' too": (
+        lambda out: edit_jsonl(out / "transfer.jsonl", 0, other_parameters),
+        "transfer.jsonl: line 1: parameters: expected those of the policy",
+    ),
+    "a run's record marked successful": (
+        lambda out: edit_jsonl(out / "runs" / "baseline-mujoco-bo" / "evaluations.jsonl", 0,
+                               lambda r: r.update(successful=not r["successful"])),
+        "evaluations.jsonl: line 1: successful: expected",
+    ),
+    "a run's pareto.json best": (
+        lambda out: (out / "runs" / "baseline-mujoco-bo" / "pareto.json").write_text('{"best": 99, "policies": []}'),
+        "pareto.json: best: expected null or an index of policies, got 99",
+    ),
+    "a session line": (lambda out: (out / "sessions.jsonl").write_text("{}\n"), "sessions.jsonl: line 1: session"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("case", list(TAMPERED))
+def test_a_resumed_study_verifies_what_it_reuses_and_a_refusal_changes_nothing(finished_study, tmp_path, case):
+    path, whole = finished_study
+    out = tmp_path / "copy"
+    shutil.copytree(whole, out)
+    edit, fragment = TAMPERED[case]
+    edit(out)
+    before = {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
+    refused = experiment(str(path), "--out", str(out), "--resume")
+    assert refused.returncode == 2 and "Traceback" not in refused.stderr, refused.stderr
+    assert len(refused.stderr.splitlines()) == 1 and fragment in refused.stderr, refused.stderr
+    assert {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()} == before

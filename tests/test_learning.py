@@ -587,10 +587,34 @@ def test_repetitions_run_together_and_each_is_the_run_of_it_alone(reference_run,
 def corrupted_copy(reference: Path, tmp_path: Path, edit) -> Path:
     out = tmp_path / "edited"
     out.mkdir()
-    for name in ("config.json", "evaluations.jsonl"):
+    for name in ("config.json", "evaluations.jsonl", "heldout.jsonl"):
         (out / name).write_bytes((reference / name).read_bytes())
     edit(out)
     return out
+
+
+def edit_held_out(out: Path, **changes) -> None:
+    """The first held-out line's first episode changed."""
+    lines = (out / "heldout.jsonl").read_bytes().splitlines(keepends=True)
+    edited = json.loads(lines[0])
+    edited["episodes"][0] |= changes
+    lines[0] = json.dumps(edited).encode() + b"\n"
+    (out / "heldout.jsonl").write_bytes(b"".join(lines))
+
+
+def record(out: Path, index: int) -> dict:
+    return json.loads((out / "evaluations.jsonl").read_bytes().splitlines()[index])
+
+
+def edit_record(out: Path, index: int, **changes) -> None:
+    replace_line(out, index, json.dumps(record(out, index) | changes).encode() + b"\n")
+
+
+def edit_episode(out: Path, index: int, **changes) -> None:
+    """The record's first episode changed, the rest of the line as it was."""
+    edited = record(out, index)
+    edited["episodes"][0] |= changes
+    replace_line(out, index, json.dumps(edited).encode() + b"\n")
 
 
 def replace_line(out: Path, index: int, text: bytes) -> None:
@@ -614,7 +638,30 @@ def edit_config(out: Path, **changes) -> None:
         (lambda out: replace_line(out, 2, (out / "evaluations.jsonl").read_bytes().splitlines(keepends=True)[1]),
          "evaluations.jsonl: line 3: repetition 0, iteration 1 a second time"),
         (lambda out: edit_config(out, optimizer="cma"), "config.json: optimizer: expected one of bo"),
-        (lambda out: edit_config(out, iterations="4"), "config.json: iterations: expected an integer >= 1"),
+        (lambda out: edit_config(out, iterations="4"), "config.json: iterations: expected an integer in [1, 1000000]"),
+        (lambda out: edit_config(out, seed=2**64), "config.json: seed: expected an integer in [0, 922337203685477580"),
+        (lambda out: edit_config(out, seed=2), "line 1: episodes[0].seed: expected"),
+        (lambda out: edit_config(out, iterations=10**6, evals=10**6), "above the limit of 1,000,000"),
+        (lambda out: edit_record(out, 0, successful=True, successes=0), "line 1: successes: expected"),
+        (lambda out: edit_record(out, 1, successful=not record(out, 1)["successful"]), "line 2: successful: expected"),
+        (lambda out: edit_episode(out, 1, seed=record(out, 1)["episodes"][0]["seed"] + 1),
+         "line 2: episodes[0].seed: expected"),
+        (lambda out: edit_episode(out, 1, insertion_reward=1.0), "line 2: insertion_reward: expected"),
+        (lambda out: edit_episode(out, 1, success=not record(out, 1)["episodes"][0]["success"]),
+         "line 2: successes: expected"),
+        (lambda out: edit_record(out, 1, parameters=record(out, 1)["parameters"] | {"force": 25.0}),
+         "line 2: parameters.force: expected a number in [0, 20] N, got 25.0"),
+        (lambda out: edit_record(out, 1, parameters=record(out, 1)["parameters"] | {"search_tilt": 0.1}),
+         "line 2: parameters.search_tilt: expected 0.0 (fixed in config.json)"),
+        (lambda out: edit_record(out, 0, parameters=record(out, 0)["parameters"] | {"force": 9.0}),
+         "line 1: parameters.force: expected 8.0 (the hand-set value in config.json)"),
+        (lambda out: edit_record(out, 1, proposed_by="hand-set"), "line 2: proposed_by: expected not 'hand-set'"),
+        (lambda out: replace_line(out, 1, b"[" * 5000 + b"]" * 5000 + b"\n"), "line 2: arrays or objects nested"),
+        (lambda out: replace_line(out, 1, b'{"repetition": ' + b"9" * 5000 + b"}\n"), "line 2: not strict JSON"),
+        (lambda out: edit_held_out(out, seed=0), "heldout.jsonl: line 1: episodes[0].seed: expected"),
+        (lambda out: edit_held_out(out, parameters={}), "heldout.jsonl: line 1: episodes[0].parameters: expected"),
+        (lambda out: ((out / "evaluations.jsonl").unlink(), (out / "evaluations.jsonl").mkdir()),
+         "evaluations.jsonl: expected a checkpoint btmg wrote (one JSON record per line), found a directory"),
         (lambda out: edit_config(out, budget=3), "config.json: budget: unknown key"),
         (lambda out: edit_config(out, parameters={"force": 8.0}), "config.json: learnable: expected"),
         (lambda out: edit_config(out, scenario="static-recovery"), "of scenario static-recovery, not baseline"),
@@ -623,11 +670,15 @@ def edit_config(out: Path, **changes) -> None:
 def test_a_damaged_run_folder_is_refused_in_one_line_and_left_as_it_was(reference_run, tmp_path, edit, fragment):
     _, reference = reference_run
     out = corrupted_copy(reference, tmp_path, edit)
-    before = (out / "evaluations.jsonl").read_bytes()
-    refused = resume(out)
+    before = folder_bytes(out)
+    refused = resume(out, "--iterations", "6")  # an extension would rewrite config.json: not before verifying
     assert refused.returncode == 2 and "Traceback" not in refused.stderr, refused.stderr
     assert fragment in refused.stderr and len(refused.stderr.strip().splitlines()) == 1, refused.stderr
-    assert (out / "evaluations.jsonl").read_bytes() == before
+    assert folder_bytes(out) == before
+
+
+def folder_bytes(out: Path) -> dict[str, bytes | None]:
+    return {path.name: None if path.is_dir() else path.read_bytes() for path in sorted(out.iterdir())}
 
 
 def test_replaying_on_another_engine_warns_that_the_policy_was_learned_elsewhere(reference_run):

@@ -197,7 +197,7 @@ def test_missing_file(tmp_path: Path) -> None:
     path = tmp_path / FILE
     with pytest.raises(ScenarioError) as info:
         load_scenarios(path, REGISTRY)
-    assert str(info.value) == f"{path}: file not found"
+    assert str(info.value) == f"{path}: file not found; expected a scenario file"
 
 
 def test_toml_syntax_error_names_line_and_column(tmp_path: Path) -> None:
