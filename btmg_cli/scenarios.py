@@ -811,7 +811,7 @@ def _scene_preset(
         raise check.wrong(_dotted(name, "scene"), f"a preset name (one of {_names(scenes)}) or a table", value)
     check.check_keys(value, _SCENE_KEYS, name, "scene")
     preset = value.get("preset", SINGLE_ARM_SCENE)
-    if preset not in scenes:
+    if not isinstance(preset, str) or preset not in scenes:  # a list or table is no name (nor hashable)
         raise check.wrong(_dotted(name, "scene", "preset"), f"one of {_names(scenes)}", preset)
     return preset, value
 

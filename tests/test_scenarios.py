@@ -875,6 +875,14 @@ OBSTACLE = '[[baseline.scene.obstacles]]\nname = "a"\nsize = [0.05, 0.05, 0.05]\
             'baseline.scene.preset: expected one of single-arm, dual-arm, light-obstacle',
         ),
         (
+            "[baseline.scene]\npreset = []",
+            "baseline.scene.preset: expected one of single-arm, dual-arm, light-obstacle",
+        ),
+        (
+            "[baseline.scene]\npreset = {}",
+            "baseline.scene.preset: expected one of single-arm, dual-arm, light-obstacle",
+        ),
+        (
             "scene = 3",
             "baseline.scene: expected a preset name (one of single-arm, dual-arm, light-obstacle, "
             "heavy-obstacle, dropped-peg) or a table, got 3",
