@@ -975,7 +975,7 @@ class Learner:
             key = hand_set_key if r is None else (r["repetition"], r["iteration"])
             runner = runners.get(key)
             held_out = None
-            if runner is not None:
+            if runner is not None and runner.episodes:  # a reference alone in the race runs none
                 held_out = held_out_summary(runner.episodes, o) | {
                     "dropped_in_round": runner.dropped_in_round,
                     "dropped_because": runner.dropped_because,

@@ -769,3 +769,17 @@ def test_records_do_not_depend_on_the_order_jobs_finish_in(reference_run, tmp_pa
     assert keys == [(0, 0), (0, 1), (0, 2), (1, 0), (1, 1), (1, 2), (0, 3), (0, 4), (1, 3), (1, 4), (0, 5),
                     (0, 6), (1, 5), (1, 6)]  # fmt: skip
     assert [r["proposed_by"] for r in in_order if r["repetition"] == 0] == ["hand-set"] + ["initial"] * 2 + ["bo"] * 4
+
+
+def test_a_run_with_no_successful_policy_races_nothing_and_writes_strict_json(tmp_path):
+    """With nothing learned successful the hand-set parameters race alone: no held-out episode is run
+    for them, and pareto.json says so with null (it was a mean over no episodes, NaN, and a traceback)."""
+    scenarios = tmp_path / "scenarios.toml"
+    scenarios.write_text(SCENARIOS_FILE.read_text().replace("episode_duration = 18.0", "episode_duration = 1.0"))
+    args = [sys.executable, "-m", "btmg_cli.main", "learn", "baseline", "--scenarios", str(scenarios)]
+    args += ["--iterations", "2", "--initial", "2", "--evals", "1", "--held-out", "5", "--out", str(tmp_path / "run")]
+    done = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0 and "Traceback" not in done.stderr, done.stderr
+    pareto = json.loads((tmp_path / "run" / "pareto.json").read_text(), parse_constant=lambda name: 1 / 0)
+    best = pareto["policies"][pareto["best"]]
+    assert best["proposed_by"] == "hand-set" and best["held_out"] is None and not best["successful"]
