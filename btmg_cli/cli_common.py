@@ -27,6 +27,8 @@ errors = Console(stderr=True, width=1000)
 ScenariosOption = Annotated[
     Path, typer.Option("--scenarios", help="Scenario file (TOML).", show_default="the bundled scenarios.toml")
 ]
+
+
 def at_most(limit: int) -> Callable[[int | None], int | None]:
     """A typer callback bounding an option: its value, or one line naming the option, the value and `limit`."""
 
