@@ -17,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 from typing import Annotated
 
@@ -26,9 +25,11 @@ import typer
 from btmg_cli.catalog import tree_file_problems
 from btmg_cli.cli_common import BUNDLED_SCENARIOS, ScenariosOption, console, errors, fail, load_scenario
 from btmg_cli.episode import scenario_tree
+from btmg_cli.output_files import write_stdout, write_text
 from skills.behavior_tree import walk
+from skills.conditions import provided_conditions
 from skills.tree_dot import tree_to_dot
-from skills.tree_xml import MAX_FILE_BYTES, ExportError, TreeFileError, read_tree, tree_to_xml
+from skills.tree_xml import MAX_FILE_BYTES, ExportError, TreeFileError, read_tree, scene_problems, tree_to_xml
 
 FORMATS = ("btcpp-xml", "dot", "svg")
 
@@ -85,13 +86,13 @@ def export_tree(
     if output_format == "svg":
         text = _render_svg(text)
     if out is None:
-        sys.stdout.write(text)
+        write_stdout(text)
         return
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(text)
     except OSError as error:
         fail(f"--out {out}: cannot write there ({error.strerror or error}); expected a writable file")
+    write_text(out, text)  # replaced in one step; a full disk is one line (OutputError)
     console.print(f"wrote {out}", markup=False, highlight=False, soft_wrap=True)
 
 
@@ -124,7 +125,8 @@ def check_tree(
         if param:
             fail("--param: reads a scenario's parameters; expected --scenario too")
         try:
-            found, document = [], read_tree(text, str(file))
+            document = read_tree(text, str(file))
+            found = scene_problems(document, str(file), provided_conditions())  # the conditions it ensures
         except TreeFileError as error:
             found, document = error.problems, None
     else:

@@ -197,7 +197,7 @@ def test_missing_file(tmp_path: Path) -> None:
     path = tmp_path / FILE
     with pytest.raises(ScenarioError) as info:
         load_scenarios(path, REGISTRY)
-    assert str(info.value) == f"{path}: file not found"
+    assert str(info.value) == f"{path}: file not found; expected a scenario file"
 
 
 def test_toml_syntax_error_names_line_and_column(tmp_path: Path) -> None:
@@ -873,6 +873,14 @@ OBSTACLE = '[[baseline.scene.obstacles]]\nname = "a"\nsize = [0.05, 0.05, 0.05]\
         (
             '[baseline.scene]\npreset = "moon"',
             'baseline.scene.preset: expected one of single-arm, dual-arm, light-obstacle',
+        ),
+        (
+            "[baseline.scene]\npreset = []",
+            "baseline.scene.preset: expected one of single-arm, dual-arm, light-obstacle",
+        ),
+        (
+            "[baseline.scene]\npreset = {}",
+            "baseline.scene.preset: expected one of single-arm, dual-arm, light-obstacle",
         ),
         (
             "scene = 3",
