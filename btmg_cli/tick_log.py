@@ -27,11 +27,14 @@ Two files, from the same transitions:
             simulated start, so the file does not depend on when it was written
   9 each    one transition per record: 6 bytes the time since the first timestamp in
             microseconds (unsigned), 2 bytes the node's UID (uint16), 1 byte its new status
-            (BT.CPP's NodeStatus: 0 IDLE, 1 RUNNING, 2 SUCCESS, 3 FAILURE)
+            (BT.CPP's NodeStatus: 0 IDLE, 1 RUNNING, 2 SUCCESS, 3 FAILURE, 4 SKIPPED)
   ========  =====================================================================================
 
   As in FileLogger2 a record holds the new status only; the previous one is the node's last
-  record (IDLE before its first).
+  record (IDLE before its first). The transitions are BT.CPP's, in its order: a control node
+  RUNNING before its children tick, finished children reset to IDLE by their parent, the root
+  reset to IDLE once it finished (tests/test_tick_log.py compares them with BT.CPP's own
+  FileLogger2 on random trees).
 """
 
 from __future__ import annotations
@@ -46,7 +49,8 @@ from skills.tree_xml import tree_to_xml
 
 BTLOG_MAGIC = b"BTCPP4-FileLogger2"
 BTLOG_PROTOCOL = 1
-NODE_STATUS = {Status.IDLE: 0, Status.RUNNING: 1, Status.SUCCESS: 2, Status.FAILURE: 3}  # BT.CPP's NodeStatus
+NODE_STATUS = {Status.IDLE: 0, Status.RUNNING: 1, Status.SUCCESS: 2, Status.FAILURE: 3,
+               Status.SKIPPED: 4}  # fmt: skip  (BT.CPP's NodeStatus)
 MAX_UID = (1 << 16) - 1
 MAX_MICROSECONDS = (1 << 48) - 1
 

@@ -25,8 +25,9 @@ Contract, per tick:
 - Once a candidate achieved the condition, it stays chosen: when the condition fails again (an
   undone effect: the block pushed back onto the hole), the same subtree is run again from its
   start, without choosing. A candidate interrupted by a halt is restarted the same way.
-- `will_act()`: not while idle with the condition holding (a guard that holds never halts the
-  skill a reactive parent runs after it); halting it halts the running candidate.
+- Halting it halts the running candidate. A guard that holds acts on nothing, so a reactive
+  parent ticking it before a running skill leaves that skill running (the motion rule of
+  `skills/behavior_tree.py` halts the skill only once a recovery's motion leaf is ticked).
 
 The node explains itself (`decisions()`): which condition failed, every candidate considered
 with why (feasible or not, history, cost), which ran, which was abandoned and why, and what
@@ -159,12 +160,6 @@ class Backchain(Composite):
         return self.candidate_names[index - 1]
 
     # ------------------------------------------------------------------ ticking
-
-    def will_act(self) -> bool:
-        if self.status is Status.RUNNING:
-            return True
-        condition = self.children[0]
-        return not (condition.peek() if isinstance(condition, Condition) else False)
 
     def _evaluate(self) -> Status:
         if self.status is not Status.RUNNING:

@@ -1,42 +1,64 @@
 """Behavior-tree engine whose action leaves drive a Cartesian impedance controller.
 
-Every node that shares a name with BehaviorTree.CPP v4 behaves as BT.CPP's does, so a tree
-reads (and exports to XML) name for name:
+Every node that shares a name with BehaviorTree.CPP v4 behaves as BT.CPP 4.8.2's does, tick by
+tick, with one declared difference, the motion rule below; `tests/test_btcpp_differential.py`
+runs seeded random trees in both engines and compares every tick, and
+`tests/test_btcpp_gtests.py` ports BT.CPP's own gtest cases. In BT.CPP's words:
 
-=====================  =========================================================================
-node                   on RUNNING / FAILURE / SUCCESS of a child (BT.CPP v4 semantics)
-=====================  =========================================================================
-ReactiveSequence       every tick restarts at the first child; FAILURE: FAILURE
-ReactiveFallback       every tick restarts at the first child; SUCCESS: SUCCESS
-Sequence               resumes at the running child; FAILURE: FAILURE, next run starts at child 0
-SequenceWithMemory     resumes at the running child; FAILURE: FAILURE, and the next tick resumes
-                       at the failed child (only success or a halt starts it over)
-Fallback               resumes at the running child; SUCCESS: SUCCESS, next run starts at child 0
-Parallel               every unfinished child each tick; thresholds of successes and failures
-Inverter, ForceSuccess, ForceFailure, Timeout   as in BT.CPP
-=====================  =========================================================================
+=========================  ===================================================================
+node                       per tick (BT.CPP 4 semantics)
+=========================  ===================================================================
+ReactiveSequence           ticks every child from the first; RUNNING halts all the other
+                           children; FAILURE: FAILURE; all succeed: SUCCESS
+ReactiveFallback           the same, with SUCCESS and FAILURE swapped
+Sequence, Fallback         resume at the running child; FAILURE (Fallback: SUCCESS) returns
+                           it, and the next run starts at child 0
+AsyncSequence/Fallback     as Sequence/Fallback, and yield after a child that finished at once
+SequenceWithMemory         as AsyncSequence; a FAILURE or a halt keeps the index
+Parallel                   every unfinished child; children finished in earlier ticks stay
+                           counted; thresholds (default success -1 = all, failure 1; negative
+                           counts from the number of children) checked after each child
+ParallelAll                every unfinished child until all finished; max_failures decides
+IfThenElse, WhileDoElse    the condition once per run / every tick
+Inverter, ForceSuccess,    as in BT.CPP; RetryUntilSuccessful and Repeat yield between runs
+ForceFailure, Repeat,      of a child that finished at once; Timeout, Delay and Sleep count
+RetryUntilSuccessful,      the tree's (simulated) clock
+KeepRunningUntilFailure,
+RunOnce, Timeout, Delay,
+Sleep, AlwaysSuccess/Failure
+=========================  ===================================================================
 
-BT.CPP has no FallbackWithMemory, so neither has this engine. ``Retry`` keeps its own name:
-BT.CPP's RetryUntilSuccessful returns RUNNING for one tick between the attempts of a child that
-failed at once, ours starts the next attempt within the tick (see ``Retry``).
+As in BT.CPP a parent resets a child that finished to IDLE (when the parent finishes, when it
+halts it, a decorator after every tick), so the status-change log (``subscribe``: tick logs,
+.btlog files) shows the transitions Groot2 shows for BT.CPP; ``last_result`` keeps what each
+node's last tick returned, for explanations. "Yield" is BT.CPP's wake-up: the node returns
+RUNNING and ``BehaviorTree.tick`` ticks the root again at once, at the same time of the clock
+(BT.CPP's ``tickOnce``), so a reactive parent re-checks its conditions in between.
 
-The one rule this engine exists to enforce
-------------------------------------------
-Two motion generators must never command the controller at the same time. Every action leaf
-is a potential motion generator, so outside of an explicit ``Parallel`` at most one action may
-be RUNNING, and an action may only be started or ticked once the previously running one has
-been halted (its ``on_halt`` has stopped its motion).
+The motion rule, the one difference from BT.CPP
+------------------------------------------------
+Two motions must never command the robot at the same time. BT.CPP's reactive composites tick
+a child first and halt the formerly RUNNING child only once that child returned RUNNING, so a
+new motion started in that child would command the robot while the old one still does. Here a
+leaf that declares ``commands_motion = True`` (the motion generators and grippers of
+``skills/motion_nodes.py``; a user's leaf only if it declares it) is ticked only after the
+RUNNING child of every reactive ancestor that is ticking another child (a ReactiveSequence or
+ReactiveFallback re-checking an earlier child, a WhileDoElse its condition) has been halted:
+right before that leaf's tick, innermost first. Nothing else changes: conditions, synchronous
+actions and leaves that do not declare it are ticked in BT.CPP's order exactly, and a sync
+action ticked before a running one does not restart it. Where it matters::
 
-BehaviorTree.CPP users keep hitting the opposite order: a reactive sequence whose condition
-flips ticks (and thereby starts) the next action first, and halts the formerly running one
-only afterwards, so for one control cycle both command the robot. Here the reactive
-composites remember the index of their running child and, *before* ticking any child that is
-not instantaneous and is not that running child, halt the running child. Instantaneous
-subtrees (conditions, and composites/decorators made only of conditions) cannot command
-anything, so they are ticked every tick in front of the running child without halting it;
-that is what reactivity means. When a composite returns SUCCESS or FAILURE, or is itself
-halted, it halts its running children first, so a finished or halted node never leaves a
-RUNNING descendant behind.
+    ReactiveSequence
+    ├── Fallback
+    │   ├── HoleClear              (a condition)
+    │   └── GoToLinear "MakeRoom"  (commands motion)
+    └── GoToLinear "Insert"        (RUNNING, commands motion)
+
+While HoleClear holds, Insert keeps running (BT.CPP's behaviour). Once it fails, BT.CPP ticks
+MakeRoom (starting its motion) and halts Insert afterwards; here Insert is halted first, then
+MakeRoom starts. Should MakeRoom finish in that very tick, the ReactiveSequence goes on to
+Insert, which here starts afresh where BT.CPP would resume it: the only way the results differ.
+Inside a ``Parallel`` motions run side by side by design: no halt.
 
 Trees are data: construction is configuration, ``setup`` binds the robot
 ---------------------------------------------------------------------------
@@ -67,6 +89,7 @@ import math
 import numbers
 import operator
 import re
+import threading
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Collection, Hashable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
@@ -76,6 +99,10 @@ __all__ = [
     "REQUIRED",
     "Action",
     "ActionFunction",
+    "AlwaysFailure",
+    "AlwaysSuccess",
+    "AsyncFallback",
+    "AsyncSequence",
     "BehaviorTree",
     "Blackboard",
     "Composite",
@@ -83,32 +110,41 @@ __all__ = [
     "ConditionFunction",
     "Decision",
     "Decorator",
+    "Delay",
     "Fallback",
     "Flag",
     "ForceFailure",
     "ForceSuccess",
+    "IfThenElse",
     "InputPort",
     "Integer",
     "InvalidTree",
     "Inverter",
+    "KeepRunningUntilFailure",
     "Names",
     "Node",
     "Parallel",
+    "ParallelAll",
     "PortInfo",
     "PortType",
     "Real",
     "Reals",
     "ReactiveFallback",
     "ReactiveSequence",
-    "Retry",
+    "Repeat",
+    "RetryUntilSuccessful",
+    "RunOnce",
     "Sequence",
     "SequenceWithMemory",
+    "Sleep",
     "Status",
     "StatusCallback",
+    "SyncAction",
     "Text",
     "Timeout",
     "TreeContext",
     "Vector",
+    "WhileDoElse",
     "decisions",
     "problems",
     "validate",
@@ -117,15 +153,18 @@ __all__ = [
 
 
 class Status(enum.Enum):
-    """Result of a tick. IDLE means not ticked since the last reset or halt."""
+    """Result of a tick (BT.CPP's NodeStatus). IDLE: not ticked since its parent reset it, a halt
+    or a new episode. SKIPPED: returned by a composite all of whose children were skipped, as in
+    BT.CPP; a node that returns it keeps the status it had."""
 
     SUCCESS = "SUCCESS"
     FAILURE = "FAILURE"
     RUNNING = "RUNNING"
     IDLE = "IDLE"
+    SKIPPED = "SKIPPED"
 
 
-_TICK_RESULTS = (Status.SUCCESS, Status.FAILURE, Status.RUNNING)
+_TICK_RESULTS = (Status.SUCCESS, Status.FAILURE, Status.RUNNING, Status.SKIPPED)
 
 
 class Blackboard:
@@ -160,10 +199,32 @@ class Blackboard:
 
 @dataclass
 class TreeContext:
-    """What every node of one tree shares: its blackboard and the simulated clock."""
+    """What every node of one tree shares: its blackboard, the simulated clock, and ``woken``
+    (a node asked for an immediate re-tick of the root, BT.CPP's wake-up signal)."""
 
     blackboard: Blackboard
     now: Callable[[], float]
+    woken: bool = False
+
+
+class _Preempting(threading.local):
+    """The RUNNING children that reactive composites being ticked will halt once the child they
+    tick returns RUNNING, innermost last; empty between ticks. Per thread, so trees ticked in
+    different threads do not meet."""
+
+    def __init__(self) -> None:
+        self.entries: list[tuple[Node, Node]] = []
+
+    def halt_all(self) -> None:
+        """The motion rule: a leaf that commands motion is about to be ticked, so every RUNNING
+        child registered is halted first, the innermost first (the order in which BT.CPP halts
+        them, after the tick)."""
+        for parent, running in reversed(self.entries):
+            if running.status is Status.RUNNING:
+                parent._halt_child(running)
+
+
+_PREEMPTING = _Preempting()
 
 
 # --------------------------------------------------------------------------- ports
@@ -282,25 +343,26 @@ class Real(PortType):
 
 @dataclass(frozen=True)
 class Integer(PortType):
-    """An integer >= ``minimum`` (numpy integers too; bools and floats not).
+    """An integer >= ``minimum`` (None: any), numpy integers too; bools and floats not.
 
     With a ``domain`` it is an index of something the world has (``meaning`` says what).
     """
 
-    minimum: int = 0
+    minimum: int | None = 0
     meaning: str = ""
     domain: str | None = None
 
     @property
     def expected(self) -> str:
-        return f"an int >= {self.minimum}{_unit(self.meaning)}"
+        bound = "" if self.minimum is None else f" >= {self.minimum}"
+        return f"an int{bound}{_unit(self.meaning)}"
 
     def convert(self, value: Any) -> int:
         try:
             number = None if isinstance(value, bool) else operator.index(value)
         except TypeError:
             number = None
-        if number is None or number < self.minimum:
+        if number is None or (self.minimum is not None and number < self.minimum):
             raise ValueError(self.expected)
         return number
 
@@ -520,11 +582,19 @@ class Node(ABC):
     ``_stop`` (what halting means for them). ``tick`` and ``halt`` keep ``status`` and
     ``halted`` consistent so subclasses cannot forget to. A node type with ports declares
     them in ``provided_ports``; a node that needs the world takes it in ``setup``.
+
+    ``status`` is BT.CPP's: a parent resets a finished child to IDLE (``_reset_status``) as
+    BT.CPP does, so the status-change log shows the same transitions Groot2 shows for BT.CPP.
+    ``last_result`` keeps what the node's last tick returned (IDLE once halted or reset for a
+    new episode): what an explanation (``why_failed``) or a report reads after the fact.
     """
 
     #: Blackboard keys this node reads / writes; checked by ``BehaviorTree`` at construction.
     blackboard_reads: tuple[str, ...] = ()
     blackboard_writes: tuple[str, ...] = ()
+    #: True for a leaf that commands motion (a motion generator, a gripper): the motion rule
+    #: (module docstring) halts the running motion of a reactive parent before it is ticked.
+    commands_motion: bool = False
     #: Told (node, previous, status) of every status change; set by ``BehaviorTree.subscribe``.
     _on_status: Callable[[Node, Status, Status], None] | None = None
 
@@ -533,6 +603,7 @@ class Node(ABC):
             raise TypeError(f"node name must be a str, got {name!r}")
         self.name = name
         self.status = Status.IDLE
+        self.last_result = Status.IDLE
         self.halted = False
         self.ticks = 0  # ticks since the episode started: which branches ran, and for how long
         self.children: list[Node] = list(children)
@@ -597,20 +668,38 @@ class Node(ABC):
             )
         return self.context
 
-    def tick(self) -> Status:
-        """Tick once, record and return the result (``status``) and clear ``halted``."""
+    def _set_status(self, status: Status) -> None:
+        """Take a status and report the change (BT.CPP's ``setStatus``)."""
         previous = self.status
+        self.status = status
+        if self._on_status is not None and status is not previous:
+            self._on_status(self, previous, status)
+
+    def _reset_status(self) -> None:
+        """Back to IDLE without halting (BT.CPP's ``resetStatus``): what a parent does to a finished child."""
+        if self.status is not Status.IDLE:
+            self._set_status(Status.IDLE)
+
+    def tick(self) -> Status:
+        """Tick once, record and return the result and clear ``halted``.
+
+        A leaf that ``commands_motion`` first has the tree halt the motion a reactive ancestor
+        is running in another branch (the motion rule, module docstring). SKIPPED (a child
+        whose every child was skipped) is passed up and leaves the status as it was, as in BT.CPP.
+        """
+        if self.commands_motion and _PREEMPTING.entries:
+            _PREEMPTING.halt_all()
         status = self._evaluate()
         if status not in _TICK_RESULTS:
             raise ValueError(
                 f"node {self._label()} returned {status!r} from a tick; "
                 "expected Status.SUCCESS, FAILURE or RUNNING"
             )
-        self.status = status
+        if status is not Status.SKIPPED:
+            self._set_status(status)
+        self.last_result = status
         self.halted = False
         self.ticks += 1
-        if self._on_status is not None and status is not previous:
-            self._on_status(self, previous, status)
         return status
 
     def halt(self) -> None:
@@ -618,41 +707,22 @@ class Node(ABC):
         if self.status is not Status.RUNNING:
             return
         self._stop()
-        self.status = Status.IDLE
         self.halted = True
-        if self._on_status is not None:
-            self._on_status(self, Status.RUNNING, Status.IDLE)
+        self.last_result = Status.IDLE
+        self._set_status(Status.IDLE)
 
     def reset(self) -> None:
         """Return the subtree to IDLE for a new episode without calling ``on_halt``.
 
         Use ``halt()`` first if anything may still be running (``BehaviorTree.reset`` does).
         """
-        previous = self.status
-        self.status = Status.IDLE
-        if self._on_status is not None and previous is not Status.IDLE:
-            self._on_status(self, previous, Status.IDLE)
+        self._reset_status()
+        self.last_result = Status.IDLE
         self.halted = False
         self.ticks = 0
         self._clear_memory()
         for child in self.children:
             child.reset()
-
-    @property
-    def is_instantaneous(self) -> bool:
-        """True if this subtree finishes within one tick and commands nothing.
-
-        The default is conservative: a leaf that is neither Action nor Condition may command.
-        """
-        return bool(self.children) and all(child.is_instantaneous for child in self.children)
-
-    def will_act(self) -> bool:
-        """Could ticking this node now command anything? (Asked by reactive composites.)
-
-        The default is the static answer, `not is_instantaneous`; a memory composite guarded by
-        a condition that decides it at once answers no (see `_ResumingComposite.will_act`).
-        """
-        return not self.is_instantaneous
 
     def decisions(self) -> list[Decision]:
         """What this node decided and why, for the episode's report; nodes that choose at run
@@ -660,18 +730,36 @@ class Node(ABC):
         return []
 
     def why_failed(self) -> str:
-        """One line on why this node's last run ended in FAILURE, from the statuses its subtree
-        was left in (each composite names the child that decided it)."""
+        """One line on why this node's last run ended in FAILURE, from the results its subtree
+        was left with (each composite names the child that decided it)."""
         return f"{self.name} failed"
 
     @abstractmethod
     def _evaluate(self) -> Status:
         """Do one tick's work and return SUCCESS, FAILURE or RUNNING."""
 
-    def _stop(self) -> None:
-        """Halt hook, called only while RUNNING: composites/decorators halt running children."""
-        for child in self.children:
+    def _halt_child(self, child: Node) -> None:
+        """Halt a RUNNING child, then reset it to IDLE whatever it was (BT.CPP's ``haltChild``)."""
+        if child.status is Status.RUNNING:
             child.halt()
+        child._reset_status()
+
+    def _reset_children(self) -> None:
+        """Every child halted if RUNNING and reset to IDLE, in order (BT.CPP's ``resetChildren``)."""
+        for child in self.children:
+            self._halt_child(child)
+
+    def _wake_up(self) -> bool:
+        """Ask the tree to tick the root again at once (BT.CPP's ``emitWakeUpSignal``); False for a
+        node outside a tree, which has nobody to wake (BT.CPP's ``requiresWakeUp`` is false then)."""
+        if self.context is None:
+            return False
+        self.context.woken = True
+        return True
+
+    def _stop(self) -> None:
+        """Halt hook, called only while RUNNING: composites/decorators halt and reset their children."""
+        self._reset_children()
         self._clear_memory()
 
     def _clear_memory(self) -> None:
@@ -682,11 +770,14 @@ class Node(ABC):
 
 
 class Action(Node):
-    """Leaf that may run over several ticks and command the controller.
+    """Leaf that may run over several ticks (BT.CPP's StatefulActionNode).
 
-    Lifecycle: ``on_start`` when ticked while not RUNNING (a fresh start, also after it
-    finished or was halted), then ``on_tick`` on every tick; ``on_halt`` when interrupted
-    while RUNNING, where a motion generator must stop commanding.
+    Lifecycle: ``on_start`` when ticked while IDLE (a fresh start: its parent reset it after
+    it finished, or it was halted), then ``on_tick`` on every tick; ``on_halt`` when interrupted
+    while RUNNING, where a motion generator must stop commanding. Ticked again while SUCCESS or
+    FAILURE (a parent that did not reset it), it returns that result and runs nothing, as BT.CPP's
+    StatefulActionNode. An action that commands
+    motion says so with ``commands_motion = True``.
     """
 
     def __init__(self, name: str, **ports: Any) -> None:
@@ -702,12 +793,11 @@ class Action(Node):
     def on_halt(self) -> None:
         """Called when the action is interrupted while RUNNING."""
 
-    @property
-    def is_instantaneous(self) -> bool:
-        return False
-
     def _evaluate(self) -> Status:
-        if self.status is not Status.RUNNING:
+        status = self.status
+        if status is Status.SUCCESS or status is Status.FAILURE:
+            return status  # finished and not reset by its parent: BT.CPP's StatefulActionNode answers the same
+        if status is not Status.RUNNING:
             self.on_start()
         return self.on_tick()
 
@@ -716,40 +806,17 @@ class Action(Node):
 
 
 class Condition(Node):
-    """Leaf that checks something and never runs: SUCCESS if ``check()`` is true, else FAILURE.
-
-    Conditions must not command the controller; reactive composites rely on that to tick them
-    in front of a running action without halting it.
-    """
+    """Leaf that checks something and never runs: SUCCESS if ``check()`` is true, else FAILURE."""
 
     def __init__(self, name: str, **ports: Any) -> None:
         super().__init__(name, ports=ports)
-        self._answer: bool | None = None
 
     @abstractmethod
     def check(self) -> bool:
         """Return whether the condition holds now."""
 
-    def peek(self) -> bool:
-        """Check now, and answer the tick that follows the same way.
-
-        A parent that decides from a peek whether to halt a running motion must see the tick
-        agree with it, even if the condition's answer would change in between.
-        """
-        self._answer = self.check()
-        return self._answer
-
-    @property
-    def is_instantaneous(self) -> bool:
-        return True
-
     def _evaluate(self) -> Status:
-        answer = self.check() if self._answer is None else self._answer
-        self._answer = None
-        return Status.SUCCESS if answer else Status.FAILURE
-
-    def _clear_memory(self) -> None:
-        self._answer = None
+        return Status.SUCCESS if self.check() else Status.FAILURE
 
     def why_failed(self) -> str:
         return f"{self.name} does not hold"
@@ -769,7 +836,8 @@ class ConditionFunction(Condition):
 class ActionFunction(Action):
     """Action backed by a callable returning the tick's status, for tests and simple trees.
 
-    Optional ``on_start`` / ``on_halt`` callables let a simple action stop its motion.
+    Optional ``on_start`` / ``on_halt`` callables let a simple action stop its motion;
+    ``commands_motion=True`` declares that it commands motion (the motion rule applies to it).
     """
 
     def __init__(
@@ -779,11 +847,13 @@ class ActionFunction(Action):
         *,
         on_start: Callable[[], None] | None = None,
         on_halt: Callable[[], None] | None = None,
+        commands_motion: bool = False,
     ) -> None:
         super().__init__(name)
         self.fn = fn
         self._start_fn = on_start
         self._halt_fn = on_halt
+        self.commands_motion = commands_motion
 
     def on_start(self) -> None:
         if self._start_fn is not None:
@@ -797,7 +867,62 @@ class ActionFunction(Action):
             self._halt_fn()
 
 
+class SyncAction(Node):
+    """Leaf that finishes within its tick (BT.CPP's SyncActionNode): ``on_tick`` on every tick,
+    returning SUCCESS or FAILURE; it is never RUNNING, so it has nothing to halt."""
+
+    def __init__(self, name: str, **ports: Any) -> None:
+        super().__init__(name, ports=ports)
+
+    @abstractmethod
+    def on_tick(self) -> Status:
+        """Do the work; return SUCCESS or FAILURE."""
+
+    def _evaluate(self) -> Status:
+        status = self.on_tick()
+        if status is Status.RUNNING:
+            raise ValueError(f"node {self._label()} is a synchronous action and returned RUNNING; expected "
+                             "SUCCESS or FAILURE (an Action may run)")  # fmt: skip
+        return status
+
+
+class AlwaysSuccess(SyncAction):
+    """SUCCESS at once (BT.CPP's AlwaysSuccess)."""
+
+    def on_tick(self) -> Status:
+        return Status.SUCCESS
+
+
+class AlwaysFailure(SyncAction):
+    """FAILURE at once (BT.CPP's AlwaysFailure)."""
+
+    def on_tick(self) -> Status:
+        return Status.FAILURE
+
+    def why_failed(self) -> str:
+        return f"{self.name} always fails"
+
+
+class Sleep(Action):
+    """RUNNING until ``msec`` ms of the tree's clock have passed since it started, then SUCCESS;
+    0: SUCCESS at once (BT.CPP's Sleep, on simulated time)."""
+
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (InputPort("msec", Integer(0, "ms"), description="how long to sleep"),)
+
+    def on_start(self) -> None:
+        self._until = self._require_context().now() + self.ports["msec"] / 1000
+
+    def on_tick(self) -> Status:
+        if self.status is not Status.RUNNING:
+            return Status.SUCCESS if self.ports["msec"] <= 0 else Status.RUNNING
+        return Status.SUCCESS if self._require_context().now() >= self._until else Status.RUNNING
+
+
 # --------------------------------------------------------------------------- composites
+
+_LOOP_COUNT = Integer(-1, "-1: no end")
 
 
 class Composite(Node):
@@ -815,8 +940,23 @@ class Composite(Node):
     def problems(self, provided: Mapping[str, Collection[Hashable]]) -> list[str]:
         return super().problems(provided) + self._shape_problems()
 
+    def _tick_preempting(self, child: Node) -> Status:
+        """Tick `child` while another child may be RUNNING (a reactive composite re-checking an
+        earlier child, WhileDoElse its condition): that one is registered for the motion rule, so
+        a leaf that commands motion inside `child` is ticked only once it has been halted."""
+        others = self.children
+        running = next((other for other in others if other.status is Status.RUNNING and other is not child), None)
+        if running is None:
+            return child.tick()
+        preempting = _PREEMPTING.entries
+        preempting.append((self, running))
+        try:
+            return child.tick()
+        finally:
+            preempting.pop()
+
     def _failed_children(self) -> list[Node]:
-        return [child for child in self.children if child.status is Status.FAILURE]
+        return [child for child in self.children if child.last_result is Status.FAILURE]
 
     def _why_sequence_failed(self) -> str:
         """A sequence fails at its first failed child: the ones before it succeeded in this run."""
@@ -832,60 +972,37 @@ class Composite(Node):
 
 
 class _ReactiveComposite(Composite):
-    """Shared logic of ReactiveSequence / ReactiveFallback (see the module docstring).
+    """Shared logic of ReactiveSequence / ReactiveFallback, BT.CPP 4's.
 
-    ``_continue_on`` is the child result that moves on to the next child; any other finished
-    result is returned immediately; if every child yields ``_continue_on`` it is returned.
+    Every tick ticks the children from the first. ``_continue_on`` moves on to the next child;
+    the other finished result resets all children and is returned; RUNNING halts every other
+    child and is returned; if every child gives ``_continue_on``, all are reset and it is
+    returned. The motion rule: while a child other than the RUNNING one is ticked, the RUNNING
+    one is registered with the tree, which halts it before any leaf that commands motion is
+    ticked (``_Preempting.halt_all``).
     """
 
     _continue_on: Status
 
-    def __init__(self, name: str, children: Iterable[Node]) -> None:
-        super().__init__(name, children)
-        self._running_index = -1
-        self._refresh_instantaneous()
-
-    def _refresh_instantaneous(self) -> None:
-        # Cached so the per-tick loop does not walk subtrees; refreshed in setup in case the
-        # children list was edited after construction.
-        self._instantaneous = tuple(child.is_instantaneous for child in self.children)
-
-    def _attach(self, context: TreeContext) -> None:
-        super()._attach(context)
-        self._refresh_instantaneous()
-
-    def _halt_running_child(self) -> None:
-        index = self._running_index
-        if index >= 0:
-            self._running_index = -1
-            self.children[index].halt()
-
     def _evaluate(self) -> Status:
         children = self.children
-        instantaneous = self._instantaneous
-        for i in range(len(children)):
-            running = self._running_index
-            if running >= 0 and running != i and not instantaneous[i] and children[i].will_act():
-                # Stop the old motion before anything else may command.
-                self._halt_running_child()
-            status = children[i].tick()
+        all_skipped = True
+        self._set_status(Status.RUNNING)
+        for child in children:
+            status = self._tick_preempting(child)
+            all_skipped = all_skipped and status is Status.SKIPPED
             if status is Status.RUNNING:
-                if self._running_index != i:
-                    # Only reachable if an instantaneous child reports RUNNING: a composite
-                    # has at most one running child.
-                    self._halt_running_child()
-                    self._running_index = i
+                for other in children:
+                    if other is not child:
+                        self._halt_child(other)
                 return Status.RUNNING
-            if self._running_index == i:
-                self._running_index = -1
-            if status is not self._continue_on:
-                self._halt_running_child()
+            if status is Status.SKIPPED:
+                self._halt_child(child)
+            elif status is not self._continue_on:
+                self._reset_children()
                 return status
-        self._halt_running_child()
-        return self._continue_on
-
-    def _clear_memory(self) -> None:
-        self._running_index = -1
+        self._reset_children()
+        return Status.SKIPPED if all_skipped else self._continue_on
 
     def why_failed(self) -> str:
         return self._why_sequence_failed() if self._continue_on is Status.SUCCESS else self._why_fallback_failed()
@@ -893,64 +1010,89 @@ class _ReactiveComposite(Composite):
 
 class ReactiveSequence(_ReactiveComposite):
     """Ticks children from the first on every tick: FAILURE at the first FAILURE, RUNNING at
-    the first RUNNING, SUCCESS if all succeed. Guard conditions placed first are re-checked
-    every tick while the action after them runs; if one fails, that action is halted."""
+    the first RUNNING (the other children halted), SUCCESS if all succeed. Guard conditions
+    placed first are re-checked every tick while the action after them runs; if one fails,
+    that action is halted."""
 
     _continue_on = Status.SUCCESS
+
+    def _shape_problems(self) -> list[str]:
+        found = super()._shape_problems()
+        asynchronous = sum(type(child) is AsyncSequence for child in self.children)
+        if asynchronous > 1:  # BT.CPP 4.8.2 refuses the file: its check counts AsyncSequence children
+            found.append(f"{self._label()} has {asynchronous} AsyncSequence children; BT.CPP allows a "
+                         "ReactiveSequence at most one async child")  # fmt: skip
+        return found
 
 
 class ReactiveFallback(_ReactiveComposite):
     """Ticks children from the first on every tick: SUCCESS at the first SUCCESS, RUNNING at
-    the first RUNNING, FAILURE if all fail. A higher-priority child that succeeds (or starts
-    running) pre-empts a running lower-priority one, which is halted first."""
+    the first RUNNING (the other children halted), FAILURE if all fail. A higher-priority
+    child that succeeds (or starts running) pre-empts a running lower-priority one."""
 
     _continue_on = Status.FAILURE
 
 
 class _ResumingComposite(Composite):
-    """Shared logic of Sequence / SequenceWithMemory / Fallback: resume at the running child."""
+    """Shared logic of Sequence / SequenceWithMemory / Fallback and their Async forms, BT.CPP 4's:
+    resume at the running child.
+
+    ``_continue_on`` moves on to the next child; the other finished result is returned. Finished
+    children are reset to IDLE when the composite finishes. ``_yields``: after a child that
+    finished with ``_continue_on`` at once (it was IDLE), return RUNNING and ask the tree for a
+    wake-up (an immediate re-tick), so a reactive parent can interrupt it between children.
+    ``_keeps_index`` (SequenceWithMemory): a FAILURE or a halt keeps the index, so the next tick
+    resumes at that child; only success starts it over.
+    """
 
     _continue_on: Status
-    _keep_index_on_stop = False  # SequenceWithMemory: a failed child is ticked again next time
+    _yields = False
+    _keeps_index = False
 
     def __init__(self, name: str, children: Iterable[Node]) -> None:
         super().__init__(name, children)
-        self._current = 0
-
-    def will_act(self) -> bool:
-        """Not if it is idle and its first child, a condition, decides it at once.
-
-        Fallback(condition, recovery) whose condition holds succeeds without acting:
-        the guard pattern of a production tree, ticked before the running skill by a reactive
-        parent, must not halt that skill on every tick just because the recovery could act.
-        Conditions only read the world, so peeking at one changes nothing.
-        """
-        if self.is_instantaneous:
-            return False
-        first = self.children[0]
-        if self.status is not Status.RUNNING and self._current == 0 and isinstance(first, Condition):
-            return (Status.SUCCESS if first.peek() else Status.FAILURE) is self._continue_on
-        return True
+        self._clear_memory()
 
     def _evaluate(self) -> Status:
-        if self.status is not Status.RUNNING and not self._keep_index_on_stop:
-            self._current = 0
         children = self.children
         count = len(children)
+        if self.status is not Status.RUNNING:
+            self._skipped = 0
+        self._set_status(Status.RUNNING)
         while self._current < count:
-            status = children[self._current].tick()
+            child = children[self._current]
+            previous = child.status
+            status = child.tick()
             if status is Status.RUNNING:
                 return Status.RUNNING
-            if status is not self._continue_on:
-                if not self._keep_index_on_stop:
+            if status is Status.SKIPPED:
+                self._current += 1
+                self._skipped += 1
+            elif status is self._continue_on:
+                self._current += 1
+                if self._yields and previous is Status.IDLE and self._current < count and self._wake_up():
+                    return Status.RUNNING
+            else:
+                if self._keeps_index:
+                    for later in children[self._current :]:
+                        self._halt_child(later)
+                else:
+                    self._reset_children()
                     self._current = 0
                 return status
-            self._current += 1
-        self._current = 0
-        return self._continue_on
+        all_skipped = self._skipped == count
+        self._reset_children()
+        self._current = self._skipped = 0
+        return Status.SKIPPED if all_skipped else self._continue_on
+
+    def _stop(self) -> None:
+        self._reset_children()
+        if not self._keeps_index:
+            self._clear_memory()
 
     def _clear_memory(self) -> None:
         self._current = 0
+        self._skipped = 0
 
     def why_failed(self) -> str:
         return self._why_sequence_failed() if self._continue_on is Status.SUCCESS else self._why_fallback_failed()
@@ -964,13 +1106,21 @@ class Sequence(_ResumingComposite):
     _continue_on = Status.SUCCESS
 
 
+class AsyncSequence(Sequence):
+    """A Sequence that yields after each child that succeeded at once: RUNNING, with a wake-up
+    that has the tree tick the root again within the same tick (BT.CPP's AsyncSequence)."""
+
+    _yields = True
+
+
 class SequenceWithMemory(_ResumingComposite):
-    """As Sequence, but a FAILURE keeps the index: the next tick resumes at the child that
-    failed, so children that already succeeded are not run again (BT.CPP's SequenceWithMemory).
-    Success or a halt starts it over."""
+    """As Sequence, but a FAILURE or a halt keeps the index: the next tick resumes at that child,
+    so children that already succeeded are not run again; it yields after a child that succeeded
+    at once, as AsyncSequence (BT.CPP 4's SequenceWithMemory). Only success starts it over."""
 
     _continue_on = Status.SUCCESS
-    _keep_index_on_stop = True
+    _yields = True
+    _keeps_index = True
 
 
 class Fallback(_ResumingComposite):
@@ -980,24 +1130,52 @@ class Fallback(_ResumingComposite):
     _continue_on = Status.FAILURE
 
 
-class Parallel(Composite):
-    """Ticks every unfinished child each tick.
+class AsyncFallback(Fallback):
+    """A Fallback that yields after each child that failed at once (BT.CPP's AsyncFallback)."""
 
-    SUCCESS once ``success_threshold`` children succeeded, FAILURE once ``failure_threshold``
-    failed, or as soon as success has become impossible (fewer unfailed children than the
-    success threshold), so the node can never hang with all children finished. Thresholds are
-    checked after each child, so the tick stops at the deciding child. On finishing, children
-    still RUNNING are halted. Finished children are not re-ticked until the parallel finishes
-    or is halted. Unlike the other composites it deliberately runs several children at once:
-    put at most one motion generator in it.
+    _yields = True
+
+
+class _CountingParallel(Composite):
+    """Children that finished are counted once and not ticked again until the node finishes or is
+    halted (BT.CPP's ``completed_list_``)."""
+
+    def __init__(self, name: str, children: Iterable[Node], ports: Mapping[str, Any]) -> None:
+        super().__init__(name, children, ports)
+        self._clear_memory()
+
+    def _clear_memory(self) -> None:
+        self._completed: set[int] = set()
+        self._successes = 0
+        self._failures = 0
+
+    def why_failed(self) -> str:
+        return self._why_sequence_failed()
+
+
+def _all_but(threshold: int, count: int) -> int:
+    """A BT.CPP threshold resolved: a negative one counts from the number of children (-1: all)."""
+    return max(count + threshold + 1, 0) if threshold < 0 else threshold
+
+
+class Parallel(_CountingParallel):
+    """Ticks every unfinished child each tick (BT.CPP's Parallel).
+
+    Children that finished are counted once, in the tick they finished, and not ticked again.
+    After each child: SUCCESS once ``success_threshold`` children succeeded, FAILURE once
+    ``failure_threshold`` failed or success has become impossible; either way every child still
+    RUNNING is halted and all are reset. A negative threshold counts from the number of
+    children: -1 is all of them (BT.CPP's defaults: success -1, failure 1). Unlike the other
+    composites it deliberately runs several children at once: put at most one motion
+    generator per arm in it.
     """
 
     def __init__(
         self,
         name: str,
         children: Iterable[Node],
-        success_threshold: int,
-        failure_threshold: int,
+        success_threshold: int = -1,
+        failure_threshold: int = 1,
     ) -> None:
         ports = {"success_threshold": success_threshold, "failure_threshold": failure_threshold}
         super().__init__(name, children, ports)
@@ -1007,43 +1185,170 @@ class Parallel(Composite):
     @classmethod
     def provided_ports(cls) -> tuple[PortInfo, ...]:
         return (
-            InputPort("success_threshold", Integer(1), description="successes that make it succeed"),
-            InputPort("failure_threshold", Integer(1), description="failures that make it fail"),
+            InputPort("success_threshold", Integer(None), -1, "successes that make it succeed; -1: all children"),
+            InputPort("failure_threshold", Integer(None), 1, "failures that make it fail; -1: all children"),
         )
 
     def _shape_problems(self) -> list[str]:
         count = len(self.children)
-        too_many = [
-            f"{self._label()}: port {name!r} must be at most {count} (number of children), got {value!r}"
-            for name in ("success_threshold", "failure_threshold")
-            if isinstance(value := self.ports.get(name), int) and value > count
-        ]
-        return super()._shape_problems() + too_many
+        found = super()._shape_problems()
+        for name in ("success_threshold", "failure_threshold"):
+            value = self.ports.get(name)
+            if isinstance(value, int) and value > count:
+                found.append(f"{self._label()}: port {name!r} must be at most {count} (number of children), "
+                             f"got {value!r}")  # fmt: skip
+            elif isinstance(value, int) and value < -(count + 1):
+                found.append(f"{self._label()}: port {name!r} must be at least -{count + 1} (-1: all {count} "
+                             f"children), got {value!r}")  # fmt: skip
+        return found
 
     def _evaluate(self) -> Status:
-        fresh = self.status is not Status.RUNNING
-        count = len(self.children)
-        successes = 0
-        failures = 0
-        result = Status.RUNNING
-        for child in self.children:
-            status = child.status
-            if fresh or status is Status.RUNNING or status is Status.IDLE:
+        children = self.children
+        count = len(children)
+        required = _all_but(self.success_threshold, count)
+        allowed = _all_but(self.failure_threshold, count)
+        self._set_status(Status.RUNNING)
+        skipped = 0
+        for index, child in enumerate(children):
+            if index not in self._completed:
                 status = child.tick()
+                if status is Status.SKIPPED:
+                    skipped += 1
+                elif status is Status.SUCCESS:
+                    self._completed.add(index)
+                    self._successes += 1
+                elif status is Status.FAILURE:
+                    self._completed.add(index)
+                    self._failures += 1
+            if self._successes >= required or (self.success_threshold < 0 and self._successes + skipped >= required):
+                self._clear_memory()
+                self._reset_children()
+                return Status.SUCCESS
+            if count - self._failures < required or self._failures == allowed:
+                self._clear_memory()
+                self._reset_children()
+                return Status.FAILURE
+        return Status.SKIPPED if skipped == count else Status.RUNNING
+
+
+class ParallelAll(_CountingParallel):
+    """Ticks every unfinished child until all have finished (BT.CPP's ParallelAll): then FAILURE
+    if at least ``max_failures`` failed (negative: counted from the number of children), else
+    SUCCESS."""
+
+    def __init__(self, name: str, children: Iterable[Node], max_failures: int = 1) -> None:
+        super().__init__(name, children, {"max_failures": max_failures})
+
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (InputPort("max_failures", Integer(None), 1, "failures that make it fail; -1: all children"),)
+
+    def _shape_problems(self) -> list[str]:
+        count = len(self.children)
+        value = self.ports.get("max_failures")
+        found = super()._shape_problems()
+        if isinstance(value, int) and not _all_but(value, count) <= count:
+            found.append(f"{self._label()}: port 'max_failures' must be at most {count} (number of children), "
+                         f"got {value!r}")  # fmt: skip
+        return found
+
+    def _evaluate(self) -> Status:
+        children = self.children
+        count = len(children)
+        skipped = 0
+        self._set_status(Status.RUNNING)
+        for index, child in enumerate(children):
+            if index in self._completed:
+                continue
+            status = child.tick()
             if status is Status.SUCCESS:
-                successes += 1
+                self._completed.add(index)
             elif status is Status.FAILURE:
-                failures += 1
-            if successes >= self.success_threshold:
-                result = Status.SUCCESS
-                break
-            if failures >= self.failure_threshold or count - failures < self.success_threshold:
-                result = Status.FAILURE
-                break
-        if result is not Status.RUNNING:
-            for child in self.children:
-                child.halt()
-        return result
+                self._completed.add(index)
+                self._failures += 1
+            elif status is Status.SKIPPED:
+                skipped += 1
+        if skipped == count:
+            return Status.SKIPPED
+        if skipped + len(self._completed) >= count:
+            failed = self._failures >= _all_but(self.ports["max_failures"], count)
+            self._reset_children()
+            self._clear_memory()
+            return Status.FAILURE if failed else Status.SUCCESS
+        return Status.RUNNING
+
+
+class IfThenElse(Composite):
+    """Two or three children: if child 0 succeeds, child 1 runs, else child 2 (or FAILURE without
+    one); the condition is not re-checked while the branch runs (BT.CPP's IfThenElse)."""
+
+    def __init__(self, name: str, children: Iterable[Node]) -> None:
+        super().__init__(name, children)
+        self._branch = 0
+
+    def _shape_problems(self) -> list[str]:
+        count = len(self.children)
+        return [] if count in (2, 3) else [f"{self._label()} needs 2 or 3 children, has {count}"]
+
+    def _evaluate(self) -> Status:
+        children = self.children
+        self._set_status(Status.RUNNING)
+        if self._branch == 0:
+            condition = children[0].tick()
+            if condition is Status.RUNNING:
+                return Status.RUNNING
+            if condition is Status.SUCCESS:
+                self._branch = 1
+            elif condition is Status.FAILURE:
+                if len(children) != 3:
+                    return Status.FAILURE
+                self._branch = 2
+            else:
+                return condition
+        status = children[self._branch].tick()
+        if status is Status.RUNNING:
+            return Status.RUNNING
+        self._reset_children()
+        self._branch = 0
+        return status
+
+    def _clear_memory(self) -> None:
+        self._branch = 0
+
+    def why_failed(self) -> str:
+        return self._why_sequence_failed()
+
+
+class WhileDoElse(Composite):
+    """Two or three children: child 0 is ticked every tick; while it succeeds child 1 runs, else
+    child 2 (or FAILURE without one), the other branch halted first (BT.CPP's WhileDoElse). The
+    motion rule applies to the condition as to a reactive composite's earlier children."""
+
+    def _shape_problems(self) -> list[str]:
+        count = len(self.children)
+        return [] if count in (2, 3) else [f"{self._label()} needs 2 or 3 children, has {count}"]
+
+    def _evaluate(self) -> Status:
+        children = self.children
+        self._set_status(Status.RUNNING)
+        condition = self._tick_preempting(children[0])
+        if condition is Status.RUNNING:
+            return Status.RUNNING
+        status = Status.IDLE
+        if condition is Status.SUCCESS:
+            if len(children) == 3:
+                self._halt_child(children[2])
+            status = children[1].tick()
+        elif condition is Status.FAILURE:
+            if len(children) == 3:
+                self._halt_child(children[1])
+                status = children[2].tick()
+            else:
+                status = Status.FAILURE
+        if status is Status.RUNNING:
+            return Status.RUNNING
+        self._reset_children()
+        return status
 
     def why_failed(self) -> str:
         return self._why_sequence_failed()
@@ -1053,7 +1358,8 @@ class Parallel(Composite):
 
 
 class Decorator(Node):
-    """Node with exactly one child."""
+    """Node with exactly one child; a child that finished is reset to IDLE after every tick
+    (BT.CPP's DecoratorNode)."""
 
     def __init__(self, name: str, child: Node, ports: Mapping[str, Any] | None = None) -> None:
         super().__init__(name, (child,), ports)
@@ -1062,6 +1368,13 @@ class Decorator(Node):
     def child(self) -> Node:
         return self.children[0]
 
+    def tick(self) -> Status:
+        status = super().tick()
+        child = self.children[0]
+        if child.status is Status.SUCCESS or child.status is Status.FAILURE:
+            child._reset_status()
+        return status
+
     def problems(self, provided: Mapping[str, Collection[Hashable]]) -> list[str]:
         count = len(self.children)
         shape = [] if count == 1 else [f"{self._label()} needs exactly one child, has {count}"]
@@ -1069,7 +1382,7 @@ class Decorator(Node):
 
     def why_failed(self) -> str:
         child = self.child
-        return f"{self.name}: {child.why_failed()}" if child.status is Status.FAILURE else super().why_failed()
+        return f"{self.name}: {child.why_failed()}" if child.last_result is Status.FAILURE else super().why_failed()
 
 
 class Inverter(Decorator):
@@ -1079,10 +1392,13 @@ class Inverter(Decorator):
         return f"{self.name}: {self.child.name} holds" if isinstance(self.child, Condition) else super().why_failed()
 
     def _evaluate(self) -> Status:
+        self._set_status(Status.RUNNING)
         status = self.child.tick()
         if status is Status.SUCCESS:
+            self._halt_child(self.child)
             return Status.FAILURE
         if status is Status.FAILURE:
+            self._halt_child(self.child)
             return Status.SUCCESS
         return status
 
@@ -1091,53 +1407,151 @@ class ForceSuccess(Decorator):
     """Turns FAILURE into SUCCESS; RUNNING passes through."""
 
     def _evaluate(self) -> Status:
+        self._set_status(Status.RUNNING)
         status = self.child.tick()
-        return Status.RUNNING if status is Status.RUNNING else Status.SUCCESS
+        if status is Status.SUCCESS or status is Status.FAILURE:
+            self._halt_child(self.child)
+            return Status.SUCCESS
+        return status
 
 
 class ForceFailure(Decorator):
     """Turns SUCCESS into FAILURE; RUNNING passes through."""
 
     def _evaluate(self) -> Status:
+        self._set_status(Status.RUNNING)
         status = self.child.tick()
-        return Status.RUNNING if status is Status.RUNNING else Status.FAILURE
+        if status is Status.SUCCESS or status is Status.FAILURE:
+            self._halt_child(self.child)
+            return Status.FAILURE
+        return status
 
 
-class Retry(Decorator):
-    """Restarts a failing child, up to ``attempts`` attempts in total.
+class KeepRunningUntilFailure(Decorator):
+    """RUNNING while its child succeeds or runs (the child restarted after each success); FAILURE
+    when the child fails (BT.CPP's KeepRunningUntilFailure)."""
 
-    When the child fails, the next attempt starts immediately within the same tick (as in
-    BehaviorTree.CPP's RetryNode), so there is no idle tick between attempts and a Retry around
-    a condition stays instantaneous. The failed child is not RUNNING, so restarting it cannot
-    overlap with anything. FAILURE after the last attempt fails; the count restarts whenever
-    the Retry finishes or is halted.
-    """
+    def _evaluate(self) -> Status:
+        self._set_status(Status.RUNNING)
+        status = self.child.tick()
+        if status is Status.FAILURE:
+            self._halt_child(self.child)
+            return Status.FAILURE
+        if status is Status.SUCCESS:
+            self._halt_child(self.child)
+            return Status.RUNNING
+        return Status.RUNNING if status is Status.RUNNING else self.status
 
-    def __init__(self, name: str, child: Node, attempts: int) -> None:
-        super().__init__(name, child, {"attempts": attempts})
-        self.attempts: int = self.ports["attempts"]
-        self.failed_attempts = 0
+
+class _Looping(Decorator):
+    """Shared logic of RetryUntilSuccessful and Repeat, BT.CPP 4's: run the child again, up to a
+    count (-1: without end); after a child that finished at once, yield (RUNNING and a wake-up)
+    before the next run, so a reactive parent can interrupt between runs."""
+
+    _count_port: str
+    _again_on: Status  # the child result that runs it again
+
+    def __init__(self, name: str, child: Node, ports: Mapping[str, Any]) -> None:
+        super().__init__(name, child, ports)
+        self._done = 0
+
+    def _evaluate(self) -> Status:
+        limit = self.ports[self._count_port]
+        again = self._done < limit or limit == -1
+        self._set_status(Status.RUNNING)
+        while again:
+            previous = self.child.status
+            status = self.child.tick()
+            if status is Status.RUNNING:
+                return Status.RUNNING
+            if status is Status.SKIPPED:
+                self._halt_child(self.child)
+                return Status.SKIPPED
+            if status is not self._again_on:
+                self._done = 0
+                self._halt_child(self.child)
+                return status
+            self._done += 1
+            again = self._done < limit or limit == -1
+            self._halt_child(self.child)
+            if previous is Status.IDLE and again and self._wake_up():
+                return Status.RUNNING
+        self._done = 0
+        return self._again_on
+
+    def _clear_memory(self) -> None:
+        self._done = 0
+
+
+class RetryUntilSuccessful(_Looping):
+    """Runs a failing child again, up to ``num_attempts`` attempts in total (-1: until it
+    succeeds): SUCCESS when it succeeds, FAILURE after the last failed attempt (BT.CPP's
+    RetryUntilSuccessful; its wake-up re-ticks the root at once, so a retry around a condition
+    still finishes within one tick of the tree)."""
+
+    _count_port = "num_attempts"
+    _again_on = Status.FAILURE
+
+    def __init__(self, name: str, child: Node, num_attempts: int) -> None:
+        super().__init__(name, child, {"num_attempts": num_attempts})
 
     @classmethod
     def provided_ports(cls) -> tuple[PortInfo, ...]:
-        return (InputPort("attempts", Integer(1), description="attempts in total, the first included"),)
+        attempts = "attempts in total, the first included; -1: no end"
+        return (InputPort("num_attempts", _LOOP_COUNT, description=attempts),)
+
+    @property
+    def attempts(self) -> int:
+        return self.ports["num_attempts"]
+
+    @property
+    def failed_attempts(self) -> int:
+        """Attempts failed in the current run."""
+        return self._done
+
+
+class Repeat(_Looping):
+    """Runs a succeeding child again, ``num_cycles`` times in total (-1: until it fails):
+    SUCCESS after the last, FAILURE as soon as the child fails (BT.CPP's Repeat)."""
+
+    _count_port = "num_cycles"
+    _again_on = Status.SUCCESS
+
+    def __init__(self, name: str, child: Node, num_cycles: int) -> None:
+        super().__init__(name, child, {"num_cycles": num_cycles})
+
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (InputPort("num_cycles", _LOOP_COUNT, description="runs in total; -1: until the child fails"),)
+
+
+class RunOnce(Decorator):
+    """Ticks its child until it finishes once; after that SKIPPED (``then_skip``, the default) or
+    the child's result again, without ticking it (BT.CPP's RunOnce). A new episode forgets."""
+
+    def __init__(self, name: str, child: Node, then_skip: bool = True) -> None:
+        super().__init__(name, child, {"then_skip": then_skip})
+        self._clear_memory()
+
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (InputPort("then_skip", Flag(), True, "after the first run: skip, or repeat its result"),)
 
     def _evaluate(self) -> Status:
-        if self.status is not Status.RUNNING:
-            self.failed_attempts = 0
-        while True:
-            status = self.child.tick()
-            if status is not Status.FAILURE:
-                if status is Status.SUCCESS:
-                    self.failed_attempts = 0
-                return status
-            self.failed_attempts += 1
-            if self.failed_attempts >= self.attempts:
-                self.failed_attempts = 0
-                return Status.FAILURE
+        if self._returned is not None:
+            return Status.SKIPPED if self.ports["then_skip"] else self._returned
+        self._set_status(Status.RUNNING)
+        status = self.child.tick()
+        if status is Status.SUCCESS or status is Status.FAILURE:
+            self._returned = status
+            self._halt_child(self.child)
+        return status
+
+    def _stop(self) -> None:
+        self._halt_child(self.child)
 
     def _clear_memory(self) -> None:
-        self.failed_attempts = 0
+        self._returned: Status | None = None
 
 
 class Timeout(Decorator):
@@ -1158,7 +1572,7 @@ class Timeout(Decorator):
         return (InputPort("seconds", Real("s", minimum=0.0, strict=True), description="simulated time allowed"),)
 
     def why_failed(self) -> str:
-        if self.child.status is Status.FAILURE:
+        if self.child.last_result is Status.FAILURE:
             return super().why_failed()
         return f"{self.name}: timed out after {self.seconds:g} s"
 
@@ -1166,10 +1580,47 @@ class Timeout(Decorator):
         now = self._require_context().now()
         if self.status is not Status.RUNNING:
             self._start = now
+            self._set_status(Status.RUNNING)
         elif now - self._start >= self.seconds:
-            self.child.halt()
+            self._halt_child(self.child)
             return Status.FAILURE
-        return self.child.tick()
+        status = self.child.tick()
+        if status is Status.SUCCESS or status is Status.FAILURE:
+            self._halt_child(self.child)
+        return status
+
+
+class Delay(Decorator):
+    """RUNNING for ``delay_msec`` ms of the tree's clock after it starts, then ticks its child and
+    passes its result through (BT.CPP's Delay, on simulated time)."""
+
+    def __init__(self, name: str, child: Node, delay_msec: int) -> None:
+        super().__init__(name, child, {"delay_msec": delay_msec})
+        self._clear_memory()
+
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (InputPort("delay_msec", Integer(0, "ms"), description="how long to wait before ticking the child"),)
+
+    def _evaluate(self) -> Status:
+        now = self._require_context().now()
+        if self._until is None:
+            self._until = now + self.ports["delay_msec"] / 1000
+            self._set_status(Status.RUNNING)
+        if now < self._until:
+            return Status.RUNNING
+        status = self.child.tick()
+        if status is Status.SUCCESS or status is Status.FAILURE:
+            self._until = None
+            self._halt_child(self.child)
+        return status
+
+    def _stop(self) -> None:
+        self._halt_child(self.child)
+        self._clear_memory()
+
+    def _clear_memory(self) -> None:
+        self._until: float | None = None
 
 
 # --------------------------------------------------------------------------- tree
@@ -1358,13 +1809,34 @@ class BehaviorTree:
             node.setup(**kwargs)
 
     def tick(self) -> Status:
+        """Tick the root once, as BT.CPP's ``Tree::tickOnce``: again at once while it is RUNNING and
+        a node asked for a wake-up (a SequenceWithMemory that yields between children), all at the
+        same time of the clock; a root that finished is reset to IDLE."""
+        return self._tick(again_when_woken=True)
+
+    def tick_exactly_once(self) -> Status:
+        """Tick the root once even if a node asked for a wake-up (BT.CPP's ``tickExactlyOnce``)."""
+        return self._tick(again_when_woken=False)
+
+    def _tick(self, again_when_woken: bool) -> Status:
+        context = self.context  # a wake-up asked for in a tick that then finished stays pending, as in BT.CPP
         status = self.root.tick()
+        while again_when_woken and status is Status.RUNNING and context.woken:
+            context.woken = False
+            status = self.root.tick()
+        if status is Status.SUCCESS or status is Status.FAILURE:
+            self.root._reset_status()
         self.tick_count += 1
         return status
 
     def halt(self) -> None:
-        """Halt every running node (running actions get ``on_halt``)."""
+        """Halt every running node (running actions get ``on_halt``) and reset every status to
+        IDLE, as BT.CPP's ``Tree::haltTree``; what nodes remember across a halt (a
+        SequenceWithMemory's index, a RunOnce's run) they keep."""
         self.root.halt()
+        for node in walk(self.root):
+            node._reset_children()
+        self.root._reset_status()
 
     def reset(self) -> None:
         """Start a new episode: halt what is running, return all nodes to IDLE, zero the tick

@@ -214,6 +214,8 @@ def _source(
 class _ArmAction(Action):
     """An action commanding the controller of its arm (bound at setup)."""
 
+    commands_motion = True  # the motion rule of skills/behavior_tree.py applies to it
+
     def __init__(self, name: str, **ports: Any) -> None:
         super().__init__(name, **ports)
         self.controller: CartesianImpedanceController = _Unbound(self, "controllers")  # type: ignore[assignment]
@@ -250,6 +252,7 @@ class _GripperAction(Action):
     In the single-arm scene (no gripper: the peg welded to the flange) it succeeds at once.
     """
 
+    commands_motion = True  # the motion rule of skills/behavior_tree.py applies to it
     SETTLED = 0.0005  # m of opening change per tick below which the fingers count as stopped
     MIN_TICKS = 2  # ticks before "stopped" can be believed (the fingers need a moment to start)
 

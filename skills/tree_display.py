@@ -1,5 +1,8 @@
 """How a tree looks on a terminal: each node as `name [Type]: STATUS`, coloured by status.
 
+STATUS is what the node's last tick returned (`Node.last_result`): BT.CPP resets a finished child
+to IDLE, which would leave an episode's report all IDLE.
+
 Kept apart from the engine (`behavior_tree.py` runs without rich), as py_trees keeps its
 display module: a tree can be built, ticked and checked without a terminal library. It reads
 only what a node is built from (name, type, ports, children) and its bookkeeping, so a tree
@@ -37,12 +40,12 @@ def port_text(node: Node) -> str:
 def _node_label(node: Node, show_ticks: bool, show_ports: bool) -> Text:
     # Text, not markup: "[Type]" would otherwise be parsed as a rich style tag.
     ports = f" {port_text(node)}" if show_ports and node.ports else ""
-    label = f"{node.name} [{type(node).__name__}]{ports}: {node.status.name}"
+    label = f"{node.name} [{type(node).__name__}]{ports}: {node.last_result.name}"
     if node.halted:
         label += " (halted)"
     if show_ticks:
         label += f", ticked {node.ticks}x" if node.ticks else ", never ran"
-    style = _STATUS_STYLE[node.status] if node.ticks or not show_ticks else "dim"
+    style = _STATUS_STYLE[node.last_result] if node.ticks or not show_ticks else "dim"
     return Text(label, style=style)
 
 

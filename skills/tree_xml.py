@@ -2,7 +2,8 @@
 
 Contract. `tree_to_xml(root, tree_id)` writes `<root BTCPP_format="4" main_tree_to_execute=ID>`
 holding one `<BehaviorTree ID=ID>` (each node an element named by its registered type,
-`skills/node_types.py`, with `name` and then its ports as attributes in declaration order) and a
+`skills/node_types.py`'s `NODES` unless another registry is given, with `name` and then its ports
+as attributes in declaration order) and a
 `<TreeNodesModel>` declaring every registered node type BT.CPP does not know, with its ports
 (`<input_port name= type= default=>` and the port's meaning and expected values as text), as
 Groot2 needs to edit and display them. A port's value is the canonical text of its PortType
@@ -22,7 +23,10 @@ number), children a node's kind cannot have. `TreeFileError.problems` holds the 
 What a file may hold beyond what `tree_to_xml` writes (BT.CPP v4 features that mean something
 here): the explicit form `<Action ID="GoToLinear" .../>` (Condition, Control, Decorator too);
 `<SubTree ID="X"/>`, tree X of the same file inlined (without port remapping: our ports are
-values, not blackboard entries); a node without `name` (named by its type, as BT.CPP does);
+values, not blackboard entries); a lone `<BehaviorTree>` without ID (BT.CPP calls it
+`BehaviorTree_0`); `<Retry attempts=N>`, which btmg wrote before, read as BT.CPP's
+`<RetryUntilSuccessful num_attempts=N>` with a note (`TreeDocument.notes`); a node without
+`name` (named by its type, as BT.CPP does);
 `_uid` and `_fullpath`, ignored; and parameter references in BT.CPP's blackboard syntax: a
 number port `"{force}"`, or a vector element `{name}` / `-{name}` (`"0;0;-{force};0;0;0"`), is the
 episode's parameter of that name, read when the tree is built (without `parameters` the names
@@ -32,6 +36,7 @@ registry is what a node type is.
 
 from __future__ import annotations
 
+import difflib
 import re
 from collections.abc import Collection, Hashable, Iterator, Mapping
 from dataclasses import dataclass, field
@@ -39,7 +44,7 @@ from typing import Any
 from xml.parsers import expat
 
 from skills.behavior_tree import REQUIRED, Node, PortType, Real, Vector, walk
-from skills.node_types import KINDS, NODE_TYPES, Attribute, NodeType, node_type
+from skills.node_types import KINDS, LEGACY, NODES, Attribute, NodeRegistry, NodeType
 
 __all__ = ["ExportError", "TreeDocument", "TreeFileError", "read_tree", "scene_problems", "tree_to_xml"]
 
@@ -74,12 +79,12 @@ def _text(value: str) -> str:
     return value.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
 
 
-def _entry(node: Node) -> NodeType:
-    entry = node_type(node)
+def _entry(node: Node, registry: NodeRegistry) -> NodeType:
+    entry = registry.of(node)
     if entry is None:
         raise ExportError(
             f"node {node.name!r} [{type(node).__name__}]: no registered node type "
-            "(skills/node_types.py NODE_TYPES), so no file can name it"
+            "(skills/node_types.py: NODES.register), so no file can name it"
         )
     return entry
 
@@ -99,13 +104,13 @@ def _port_attributes(node: Node, entry: NodeType) -> list[tuple[str, str]]:
     return pairs
 
 
-def _node_lines(root: Node, metadata: bool, depth: int) -> Iterator[str]:
+def _node_lines(root: Node, metadata: bool, depth: int, registry: NodeRegistry) -> Iterator[str]:
     """The elements of the subtree, one line each, in pre-order (explicit stack: any depth)."""
     uids = {id(node): uid for uid, node in enumerate(walk(root), start=1)}
     stack: list[tuple[Node, int, bool]] = [(root, depth, False)]
     while stack:
         node, level, closing = stack.pop()
-        entry = _entry(node)
+        entry = _entry(node, registry)
         indent = "  " * level
         if closing:
             yield f"{indent}</{entry.id}>"
@@ -145,17 +150,19 @@ def _model_port(attribute: Attribute) -> str:
     return f"<input_port {text}>{_text(meaning + attribute.type.text_expected)}</input_port>"
 
 
-def tree_to_xml(root: Node, tree_id: str, metadata: bool = False) -> str:
-    """The tree as a BT.CPP v4 XML document (see the module docstring); ExportError if it cannot be."""
+def tree_to_xml(root: Node, tree_id: str, metadata: bool = False, registry: NodeRegistry | None = None) -> str:
+    """The tree as a BT.CPP v4 XML document (see the module docstring); ExportError if it cannot be.
+
+    `registry`: the node types (default `NODES`, btmg's and the installed packages')."""
+    registry = NODES if registry is None else registry
     lines = ['<?xml version="1.0" encoding="UTF-8"?>']
     lines.append(f"<root BTCPP_format={_attribute(FORMAT)} main_tree_to_execute={_attribute(tree_id)}>")
     fullpath = ' _fullpath=""' if metadata else ""
     lines.append(f"  <BehaviorTree ID={_attribute(tree_id)}{fullpath}>")
-    lines += _node_lines(root, metadata, 2)
+    lines += _node_lines(root, metadata, 2, registry)
     lines.append("  </BehaviorTree>")
     lines.append("  <TreeNodesModel>")
-    for type_id in sorted(NODE_TYPES):
-        entry = NODE_TYPES[type_id]
+    for entry in registry:
         if metadata or not entry.builtin:
             lines += _model_lines(entry)
     lines.append("  </TreeNodesModel>")
@@ -216,11 +223,13 @@ def _parse_xml(data: bytes, source: str) -> _Element:
 @dataclass
 class TreeDocument:
     """A tree file read: the main tree's ID, its root (None if parameter references were left
-    unresolved) and the line each node was read from (by `id(node)`), for messages."""
+    unresolved), the line each node was read from (by `id(node)`), for messages, and notes on
+    what was read differently from how it is written (a legacy name), one line each."""
 
     main_tree: str
     root: Node | None
     lines: dict[int, int]
+    notes: list[str] = field(default_factory=list)
 
 
 def _names(names: list[str]) -> str:
@@ -228,10 +237,13 @@ def _names(names: list[str]) -> str:
 
 
 class _Reader:
-    def __init__(self, source: str, parameters: Mapping[str, float] | None) -> None:
+    def __init__(self, source: str, parameters: Mapping[str, float] | None, registry: NodeRegistry) -> None:
         self.source = source
         self.parameters = parameters
+        self.registry = registry
         self.problems: list[str] = []
+        self.notes: list[str] = []
+        self.unknown_types = False
         self.lines: dict[int, int] = {}
         self.unresolved = False
         self.trees: dict[str, _Element] = {}
@@ -254,8 +266,12 @@ class _Reader:
         for element in root.children:
             if element.tag == "BehaviorTree":
                 tree_id = element.attributes.get("ID")
+                lone = sum(1 for other in root.children if other.tag == "BehaviorTree") == 1
+                if tree_id is None and lone:
+                    tree_id = "BehaviorTree_0"  # BT.CPP's name for a tree without ID; only a lone tree may have none
                 if not tree_id:
-                    self.problem(element.line, "<BehaviorTree> without ID; expected ID=\"a name\"")
+                    self.problem(element.line, "<BehaviorTree> without ID in a file of several trees; expected "
+                                 "ID=\"a name\"")  # fmt: skip
                 elif tree_id in self.trees:
                     self.problem(element.line, f"a second <BehaviorTree ID={tree_id!r}>; expected distinct IDs")
                 else:
@@ -331,14 +347,24 @@ class _Reader:
                              f"form <Action ID=...> (Condition, Control, Decorator)")  # fmt: skip
                 attributes.pop("ID")
         name = attributes.pop("name", type_id)
+        legacy = LEGACY.get(type_id)
+        if legacy is not None and legacy.now in self.registry:
+            self.notes.append(f"{self.source}:{element.line}: <{type_id}> is read as BT.CPP's {legacy.now}"
+                              + "".join(f" ({old} as {new})" for old, new in legacy.ports.items()
+                                        if old in attributes))  # fmt: skip
+            attributes = {legacy.ports.get(key, key): value for key, value in attributes.items()}
+            type_id = legacy.now
         label = f"node {name!r} [{type_id}]"
-        entry = NODE_TYPES.get(type_id)
+        entry = self.registry.get(type_id)
         count = len(self.problems)
         values = None
         if entry is None:
+            self.unknown_types = True
             if type_id:
-                self.problem(element.line, f"{label}: unknown node type {type_id!r}; expected one of "
-                             f"{_names(sorted(NODE_TYPES))}")  # fmt: skip
+                known = self.registry.ids()
+                close = difflib.get_close_matches(type_id, known, n=3)
+                expected = f"did you mean {' or '.join(close)}?" if close else f"expected one of {_names(known)}"
+                self.problem(element.line, f"{label}: unknown node type {type_id!r}; {expected}")
         else:
             if explicit and entry.kind != element.tag:
                 self.problem(element.line, f"{label}: {type_id} is a {entry.kind}, not a {element.tag}")
@@ -464,17 +490,26 @@ def scene_problems(document: TreeDocument, source: str, provided: Mapping[str, C
     return found
 
 
-def read_tree(data: bytes | str, source: str, parameters: Mapping[str, float] | None = None) -> TreeDocument:
+def read_tree(
+    data: bytes | str,
+    source: str,
+    parameters: Mapping[str, float] | None = None,
+    registry: NodeRegistry | None = None,
+) -> TreeDocument:
     """The main tree of a BT.CPP v4 XML document, or TreeFileError listing every problem.
 
     `parameters` resolve `{name}` references; without them references are checked for syntax
-    only, and the document's `root` is None if it has any.
+    only, and the document's `root` is None if it has any. `registry`: the node types (default
+    `NODES`); a package whose node types failed to load is reported as a problem.
     """
+    registry = NODES if registry is None else registry
     raw = data.encode("utf-8") if isinstance(data, str) else data
     if len(raw) > MAX_FILE_BYTES:
         raise TreeFileError([f"{source}: {len(raw)} bytes; expected a tree file of at most {MAX_FILE_BYTES} bytes"])
-    reader = _Reader(source, parameters)
+    reader = _Reader(source, parameters, registry)
     main, root = reader.document(_parse_xml(raw, source))
-    if reader.problems:
-        raise TreeFileError(reader.problems)
-    return TreeDocument(main, None if reader.unresolved else root, reader.lines)
+    loading = registry.load_problems if reader.unknown_types else []  # what may explain an unknown type
+    problems = [f"{source}: node types not loaded: {problem}" for problem in loading]
+    if reader.problems or problems:
+        raise TreeFileError(problems + reader.problems)
+    return TreeDocument(main, None if reader.unresolved else root, reader.lines, reader.notes)

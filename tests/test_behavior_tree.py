@@ -1,7 +1,8 @@
 """Behaviour of the BT engine that skills and recovery trees rely on.
 
-Most important: a running action is halted before any other action is started or ticked
-(two motion generators never command the controller at once).
+Most important: BT.CPP 4's semantics, and the motion rule: a running motion is halted before
+another leaf that commands motion is ticked (two motion generators never command the controller at
+once), while every other leaf is ticked in BT.CPP's order.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from skills.behavior_tree import (
     ReactiveFallback,
     ReactiveSequence,
     Real,
-    Retry,
+    RetryUntilSuccessful,
     Sequence,
     SequenceWithMemory,
     Status,
@@ -56,8 +57,9 @@ class Scripted(Action):
     The last status of the script repeats. ``script`` restarts at each on_start.
     """
 
-    def __init__(self, name: str, events: list[Event], script: list[Status]) -> None:
+    def __init__(self, name: str, events: list[Event], script: list[Status], motion: bool = False) -> None:
         super().__init__(name)
+        self.commands_motion = motion
         self.events = events
         self.script = script
         self._step = 0
@@ -193,7 +195,9 @@ def test_action_lifecycle_start_tick_finish_restart() -> None:
     assert events == [("start", "a"), ("tick", "a"), ("tick", "a"), ("tick", "a")]
     assert action.status is S
     events.clear()
-    assert action.tick() is R  # finished action is started afresh
+    assert action.tick() is S and events == []  # not reset: it answers its result again (BT.CPP)
+    action._reset_status()  # what its parent does once it finished
+    assert action.tick() is R  # reset: started afresh
     assert events == [("start", "a"), ("tick", "a")]
 
 
@@ -243,16 +247,6 @@ def test_condition_returns_success_or_failure_and_never_runs() -> None:
     assert ConditionFunction("n", lambda: np.bool_(True)).tick() is S
 
 
-def test_is_instantaneous() -> None:
-    cond = ConditionFunction("c", lambda: True)
-    act = ActionFunction("a", lambda: S)
-    assert cond.is_instantaneous
-    assert not act.is_instantaneous
-    assert ReactiveSequence("s", [cond, Inverter("i", ConditionFunction("d", bool))]).is_instantaneous
-    assert not ReactiveSequence("m", [ConditionFunction("e", bool), act]).is_instantaneous
-    assert not Inverter("j", ActionFunction("b", lambda: S)).is_instantaneous
-
-
 # --------------------------------------------------------------------------- reactive ordering
 
 
@@ -260,22 +254,45 @@ def test_is_instantaneous() -> None:
     ("composite", "passes_on"),
     [(ReactiveSequence, S), (ReactiveFallback, F)],
 )
-def test_reactive_composite_halts_running_child_before_ticking_an_earlier_action(
-    composite: type, passes_on: Status
+@pytest.mark.parametrize(
+    ("motion", "order"),
+    [
+        (True, [("halt", "B"), ("start", "A"), ("tick", "A")]),  # the motion rule: halt first
+        (False, [("start", "A"), ("tick", "A"), ("halt", "B")]),  # BT.CPP's order: halt once A runs
+    ],
+)
+def test_reactive_composite_halts_the_running_child_before_a_motion_and_after_anything_else(
+    composite: type, passes_on: Status, motion: bool, order: list[Event]
 ) -> None:
     # A finishes at once so B starts; next tick A is re-evaluated and now runs instead.
     events: list[Event] = []
-    a = Scripted("A", events, [passes_on])
-    b = Scripted("B", events, [R])
+    a = Scripted("A", events, [passes_on], motion)
+    b = Scripted("B", events, [R], motion)
     root = composite("root", [a, b])
     assert root.tick() is R
     assert b.status is R
     events.clear()
     a.script = [R]
     assert root.tick() is R
-    assert events == [("halt", "B"), ("start", "A"), ("tick", "A")]
+    assert events == order
     assert running_nodes(root) == ["root", "A"]
     assert b.halted
+
+
+def test_reactive_sequence_resumes_a_running_action_after_one_that_succeeds_at_once() -> None:
+    """Issue 31's first case: BT.CPP succeeds on tick 2; btmg used to restart B every tick."""
+    events: list[Event] = []
+    root = ReactiveSequence("root", [Scripted("A", events, [S]), Scripted("B", events, [R, S])])
+    assert [root.tick(), root.tick()] == [R, S]
+    assert events.count(("start", "B")) == 1 and ("halt", "B") not in events
+
+
+def test_a_sync_action_before_a_running_motion_does_not_restart_it() -> None:
+    events: list[Event] = []
+    motion = Scripted("Move", events, [R, R, S], motion=True)
+    root = ReactiveSequence("root", [Scripted("Log", events, [S]), motion])
+    assert [root.tick() for _ in range(3)] == [R, R, S]
+    assert events.count(("start", "Move")) == 1 and ("halt", "Move") not in events
 
 
 def test_condition_flip_moves_fallback_to_b_only_after_a_is_halted() -> None:
@@ -297,16 +314,16 @@ def test_condition_flip_moves_fallback_to_b_only_after_a_is_halted() -> None:
 def test_condition_flip_back_halts_b_before_a_restarts() -> None:
     events: list[Event] = []
     use_a = Flag("use_A", events, False)
-    a = Scripted("A", events, [R])
-    b = Scripted("B", events, [R])
+    a = Scripted("A", events, [R], motion=True)
+    b = Scripted("B", events, [R], motion=True)
     root = ReactiveFallback("root", [ReactiveSequence("guarded_A", [use_a, a]), b])
     root.tick()
     assert b.status is R
     events.clear()
     use_a.value = True
     assert root.tick() is R
-    # guarded_A is not instantaneous, so B is halted before even the guard is checked.
-    assert events == [("halt", "B"), ("check", "use_A"), ("start", "A"), ("tick", "A")]
+    # the guard is checked with B still running; B is halted right before motion A is ticked
+    assert events == [("check", "use_A"), ("halt", "B"), ("start", "A"), ("tick", "A")]
 
 
 def test_conditions_before_running_action_are_rechecked_without_halting_it() -> None:
@@ -451,7 +468,7 @@ def test_sequence_with_memory_resumes_at_the_failed_child_as_in_bt_cpp() -> None
     assert plain.tick() is S and events == [("tick", "A"), ("tick", "B")]  # Sequence starts over
 
 
-def test_sequence_with_memory_starts_over_after_a_halt() -> None:
+def test_sequence_with_memory_keeps_its_place_after_a_halt_as_in_bt_cpp() -> None:
     events: list[Event] = []
     root = SequenceWithMemory("root", [calls("A", events, [S]), calls("B", events, [F, R])])
     assert root.tick() is F
@@ -460,22 +477,36 @@ def test_sequence_with_memory_starts_over_after_a_halt() -> None:
     root.halt()
     events.clear()
     root.tick()
-    assert events == [("tick", "A"), ("tick", "B")]
+    assert events == [("tick", "B")]  # BT.CPP's halt keeps the index: A is not run again
 
 
-def test_a_guard_is_ticked_with_the_answer_its_peek_gave() -> None:
-    """A reactive parent keeps a motion running because a guard's peek said "holds"; the guard's
-    tick must not then decide otherwise and start its recovery while that motion still runs."""
+def test_sequence_with_memory_yields_after_a_child_that_succeeded_at_once() -> None:
+    """BT.CPP 4 returns RUNNING with a wake-up after A; the tree ticks the root again at once,
+    so a reactive parent re-checks its guard between A and B, within one tick of the tree."""
     events: list[Event] = []
-    answers = iter([True, True, False, False, False])
-    recovery = Scripted("Recover", events, [R])
-    skill = Scripted("Skill", events, [R])
-    root = ReactiveSequence("root", [Fallback("Guard", [ConditionFunction("Holds", lambda: next(answers)), recovery]),
-                                     skill])  # fmt: skip
-    assert root.tick() is R and skill.status is R
-    assert root.tick() is R and skill.status is R and recovery.status is Status.IDLE  # peek and tick: holds
-    assert root.tick() is R  # the next peek says "fails": the skill is halted before the recovery starts
-    assert events.index(("halt", "Skill")) < events.index(("start", "Recover"))
+    guard = Flag("guard", events)
+    memory = SequenceWithMemory("memory", [Scripted("A", events, [S]), Scripted("B", events, [R])])
+    tree = BehaviorTree(ReactiveSequence("root", [guard, memory]))
+    assert tree.tick() is R
+    assert events == [("check", "guard"), ("start", "A"), ("tick", "A"), ("check", "guard"), ("start", "B"),
+                      ("tick", "B")]  # fmt: skip
+    assert memory.ticks == 2
+
+
+def test_a_recovery_motion_starts_only_after_the_running_skill_is_halted() -> None:
+    """The guard pattern of the production trees: while the guard holds the skill keeps running;
+    once it fails the skill is halted right before the recovery's motion starts, not before."""
+    events: list[Event] = []
+    answers = iter([True, True, False, False])
+    recovery = Scripted("Recover", events, [R], motion=True)
+    skill = Scripted("Skill", events, [R], motion=True)
+    holds = ConditionFunction("Holds", lambda: next(answers))
+    tree = BehaviorTree(ReactiveSequence("root", [Fallback("Guard", [holds, Flag("Check", events, False), recovery]),
+                                                  skill]))  # fmt: skip
+    assert tree.tick() is R and tree.tick() is R and skill.status is R and recovery.status is Status.IDLE
+    events.clear()
+    assert tree.tick() is R
+    assert events == [("check", "Check"), ("halt", "Skill"), ("start", "Recover"), ("tick", "Recover")]
 
 
 def test_fallback_resumes_and_does_not_retick_failed_children() -> None:
@@ -515,7 +546,7 @@ def test_composite_needs_children_and_nodes() -> None:
 # --------------------------------------------------------------------------- parallel
 
 
-@pytest.mark.parametrize("threshold", [0, 3, 1.0, True])
+@pytest.mark.parametrize("threshold", [3, -4, 1.0, True])
 def test_parallel_threshold_validation(threshold: object) -> None:
     children = [ActionFunction("a", lambda: S), ActionFunction("b", lambda: S)]
     with pytest.raises(ValueError, match="success_threshold"):
@@ -620,14 +651,14 @@ def test_retry_restarts_failed_child_within_the_same_tick() -> None:
     events: list[Event] = []
     outcomes = iter([F, F, S])
     child = ActionFunction("A", lambda: next(outcomes), on_start=lambda: events.append(("start", "A")))
-    node = Retry("retry", child, attempts=3)
+    node = RetryUntilSuccessful("retry", child, num_attempts=3)
     assert node.tick() is S
     assert events.count(("start", "A")) == 3
 
 
 def test_retry_fails_after_the_last_attempt() -> None:
     events: list[Event] = []
-    node = Retry("retry", Scripted("A", events, [F]), attempts=2)
+    node = RetryUntilSuccessful("retry", Scripted("A", events, [F]), num_attempts=2)
     assert node.tick() is F
     assert events.count(("start", "A")) == 2
     events.clear()
@@ -637,7 +668,7 @@ def test_retry_fails_after_the_last_attempt() -> None:
 
 def test_retry_counts_attempts_across_running_ticks() -> None:
     events: list[Event] = []
-    node = Retry("retry", Scripted("A", events, [R, F]), attempts=2)
+    node = RetryUntilSuccessful("retry", Scripted("A", events, [R, F]), num_attempts=2)
     assert node.tick() is R
     assert node.tick() is R  # first attempt failed, second started in the same tick
     assert node.failed_attempts == 1
@@ -647,7 +678,7 @@ def test_retry_counts_attempts_across_running_ticks() -> None:
 
 def test_retry_halt_resets_attempts() -> None:
     events: list[Event] = []
-    node = Retry("retry", Scripted("A", events, [R, F]), attempts=2)
+    node = RetryUntilSuccessful("retry", Scripted("A", events, [R, F]), num_attempts=2)
     node.tick()
     node.tick()
     node.halt()
@@ -657,16 +688,19 @@ def test_retry_halt_resets_attempts() -> None:
     assert events.count(("start", "A")) == 2
 
 
-@pytest.mark.parametrize("attempts", [0, -1, 1.5, True])
+@pytest.mark.parametrize("attempts", [-2, 1.5, True])
 def test_retry_attempts_validation(attempts: object) -> None:
-    with pytest.raises(ValueError, match="attempts"):
-        Retry("r", ActionFunction("a", lambda: S), attempts=attempts)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="num_attempts"):
+        RetryUntilSuccessful("r", ActionFunction("a", lambda: S), num_attempts=attempts)  # type: ignore[arg-type]
 
 
-def test_retry_around_condition_stays_instantaneous() -> None:
-    node = Retry("r", ConditionFunction("c", lambda: False), attempts=3)
-    assert node.is_instantaneous
-    assert node.tick() is F
+def test_retry_around_a_condition_finishes_within_one_tick_of_the_tree() -> None:
+    """BT.CPP yields between attempts of a child that failed at once; its wake-up re-ticks the root
+    at once, so the tree's tick still sees all three attempts."""
+    checks: list[Event] = []
+    tree = BehaviorTree(RetryUntilSuccessful("r", Flag("c", checks, False), num_attempts=3))
+    assert tree.tick() is F
+    assert len(checks) == 3 and tree.root.ticks == 3
 
 
 def make_timeout_tree(child: Node, seconds: float) -> tuple[BehaviorTree, Timeout, list[float]]:
@@ -783,7 +817,8 @@ class Move(Action):
 def test_setup_hands_the_owners_keywords_to_every_node() -> None:
     moves = [Move("a", speed=0.1), Move("b", speed=0.2)]
     guard = ConditionFunction("g", lambda: True)
-    tree = BehaviorTree(ReactiveSequence("root", [guard, Retry("r", moves[0], attempts=2), moves[1]]))
+    retry = RetryUntilSuccessful("r", moves[0], num_attempts=2)
+    tree = BehaviorTree(ReactiveSequence("root", [guard, retry, moves[1]]))
     assert [m.bound_to for m in moves] == [None, None]  # building binds nothing
     robot = object()
     tree.setup(robot=robot, controllers=[], anything_else=1)  # a node takes what it needs
@@ -805,7 +840,7 @@ def test_ports_are_declared_per_type_converted_and_checked_when_built() -> None:
     parallel = Parallel("p", pair, success_threshold=np.int64(1), failure_threshold=2)
     assert parallel.ports == {"success_threshold": 1, "failure_threshold": 2}
     assert Timeout("t", Move("c", speed=1.0), seconds=2).ports == {"seconds": 2.0}
-    assert Retry("r", Move("d", speed=1.0), attempts=3).ports == {"attempts": 3}
+    assert RetryUntilSuccessful("r", Move("d", speed=1.0), num_attempts=3).ports == {"num_attempts": 3}
 
 
 def test_problems_lists_everything_wrong_with_a_tree_at_once() -> None:
@@ -895,6 +930,8 @@ def test_render_returns_rich_tree_with_status_colours() -> None:
 class Motion(Action):
     """Random-duration motion that checks no other motion is running whenever it commands."""
 
+    commands_motion = True
+
     def __init__(self, name: str, rng: random.Random, registry: list[Motion]) -> None:
         super().__init__(name)
         self.rng = rng
@@ -936,7 +973,7 @@ def random_tree(rng: random.Random, registry: list[Motion], depth: int = 0) -> N
                 lambda: Inverter(name, child),
                 lambda: ForceSuccess(name, child),
                 lambda: ForceFailure(name, child),
-                lambda: Retry(name, child, attempts=rng.randint(1, 3)),
+                lambda: RetryUntilSuccessful(name, child, num_attempts=rng.randint(1, 3)),
                 lambda: Timeout(name, child, seconds=rng.choice([0.15, 0.3])),
             ]
         )

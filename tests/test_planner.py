@@ -68,6 +68,8 @@ class Holds(Condition):
 class Effect(Action):
     """Runs `ticks` ticks, then makes `effects` true (and `undoes` false) and succeeds."""
 
+    commands_motion = True  # it stands for a recovery's motions: the motion rule applies
+
     def __init__(self, label: str, world: World, effects: tuple[str, ...], undoes: tuple[str, ...], ticks: int) -> None:
         super().__init__(label)
         self.world, self.effects, self.undoes, self.duration = world, effects, undoes, ticks
@@ -89,6 +91,8 @@ class Effect(Action):
 
 class Skill(Action):
     """The production skill: runs until the world says it is done."""
+
+    commands_motion = True
 
     def __init__(self, world: World) -> None:
         super().__init__("Skill")

@@ -99,14 +99,14 @@ def test_a_gripper_node_counts_each_tick_once(node_type) -> None:
     tree.setup(robot=robot)
     torques = np.zeros((len(robot.arm_names), 7))
     calls = 0
-    while calls < 30 and node.status is not Status.SUCCESS:
+    while calls < 30 and node.last_result is not Status.SUCCESS:  # its status is IDLE again once it finished
         for _ in range(50):  # gravity compensation only: the arms hold still while the fingers move
             for arm, state in enumerate(robot.states):
                 torques[arm] = state.bias
             robot.advance(torques, 2)
         tree.tick()
         calls += 1
-    assert node.status is Status.SUCCESS and calls >= node_type.MIN_TICKS
+    assert node.last_result is Status.SUCCESS and calls >= node_type.MIN_TICKS
     assert node.ticks == calls
 
 

@@ -18,7 +18,9 @@ from btmg_cli.episode import EpisodeRunner
 from btmg_cli.tick_log import TickLog
 from skills.behavior_tree import ActionFunction, BehaviorTree, ConditionFunction, Node, ReactiveSequence, Status, walk
 from skills.tree_xml import read_tree
+from tests.btcpp_oracle import Spec, btcpp_transitions, btmg_transitions
 from tests.conftest import SCENARIOS_FILE
+from tests.test_btcpp_differential import random_case
 
 ROOT = Path(__file__).resolve().parent.parent
 STATUS_NAMES = {0: "IDLE", 1: "RUNNING", 2: "SUCCESS", 3: "FAILURE"}  # BT.CPP's NodeStatus
@@ -60,27 +62,50 @@ def test_subscribers_see_every_status_change_with_the_trees_clock_and_only_while
     unsubscribe = tree.subscribe(lambda t, node, old, new: seen.append((t, node.name, old.name, new.name)))
     tree.tick()
     clock[0] = 0.1
-    tree.tick()  # nothing changes: nothing is reported
+    tree.tick()  # the guard is ticked and reset again
     clock[0] = 0.2
     guard_holds[0] = False
     tree.tick()  # the guard fails: the running action is halted
     clock[0] = 0.3
     tree.reset()
-    assert seen == [
+    assert seen == [  # BT.CPP's FileLogger2 records the same (test_transitions_are_the_ones_btcpp_logs)
+        (0.0, "Root", "IDLE", "RUNNING"),  # a control node is RUNNING before its children tick
         (0.0, "Guard", "IDLE", "SUCCESS"),
         (0.0, "Act", "IDLE", "RUNNING"),
-        (0.0, "Root", "IDLE", "RUNNING"),
-        (0.2, "Guard", "SUCCESS", "FAILURE"),
-        (0.2, "Act", "RUNNING", "IDLE"),  # halted
+        (0.0, "Guard", "SUCCESS", "IDLE"),  # the other children are reset once one is RUNNING
+        (0.1, "Guard", "IDLE", "SUCCESS"),
+        (0.1, "Guard", "SUCCESS", "IDLE"),
+        (0.2, "Guard", "IDLE", "FAILURE"),  # the guard fails: every child is reset, the action halted
+        (0.2, "Guard", "FAILURE", "IDLE"),
+        (0.2, "Act", "RUNNING", "IDLE"),
         (0.2, "Root", "RUNNING", "FAILURE"),
-        (0.3, "Root", "FAILURE", "IDLE"),  # reset
-        (0.3, "Guard", "FAILURE", "IDLE"),
+        (0.2, "Root", "FAILURE", "IDLE"),  # the tree resets a root that finished
     ]
     unsubscribe()
     tree.tick()
-    assert len(seen) == 8 and all(node._on_status is None for node in walk(tree.root))
+    assert len(seen) == 11 and all(node._on_status is None for node in walk(tree.root))
     with pytest.raises(ValueError, match="needs the tree's clock"):
         BehaviorTree(ConditionFunction("C", lambda: True)).subscribe(lambda *args: None)
+
+
+def _plain(tree: Spec) -> Spec:
+    """The tree with its sync actions as conditions: BT.CPP's SimpleActionNode also logs a RUNNING
+    before its result, which btmg's sync actions (BT.CPP's SyncActionNode) do not."""
+    return Spec("Cond" if tree.tag == "Sync" else tree.tag, dict(tree.attributes), [_plain(c) for c in tree.children])
+
+
+@pytest.mark.parametrize("seeds", [range(0, 60)])
+def test_transitions_are_the_ones_btcpp_logs(seeds):
+    """Every status change of random trees (`tests/test_btcpp_differential.py`'s), in order, as
+    btmg reports it (tick logs, .btlog files) and as BT.CPP's own FileLogger2 writes it."""
+    for seed in seeds:
+        tree, scripts, steps = random_case(seed)
+        xml = _plain(tree).document()
+        try:
+            expected = btcpp_transitions(xml, scripts, steps)
+        except RuntimeError:
+            continue  # a tree BT.CPP refuses (btmg too: the differential test)
+        assert btmg_transitions(xml, scripts, steps) == expected, f"seed {seed}:\n{xml}"
 
 
 @pytest.fixture(scope="module")
@@ -99,9 +124,11 @@ def test_logging_an_episode_does_not_change_it_and_logs_its_tree_from_start_to_s
         (t.uid, nodes[t.uid - 1].name) for t in log.transitions
     ]  # UIDs in pre-order from 1, BT.CPP's order
     first, last = log.transitions[0], log.transitions[-1]
-    assert (first.time, first.node, first.status) == (0.0, "GoToApproach", Status.RUNNING)
-    assert (last.uid, last.status) == (1, Status.SUCCESS)
+    assert (first.time, first.node, first.status) == (0.0, "PegInsertion", Status.RUNNING)
+    assert [(t.uid, t.status) for t in log.transitions[-2:]] == [(1, Status.SUCCESS), (1, Status.IDLE)]
     assert last.microseconds == round(plain["time_to_success"] * 1e6)  # the tick that saw it inserted
+    finished = [t.node for t in log.transitions if t.previous is Status.SUCCESS and t.status is Status.IDLE]
+    assert "GoToApproach" in finished  # a child that finished is reset to IDLE, as BT.CPP does
 
 
 def test_run_writes_the_log_as_jsonl_and_btlog_the_same_transitions_the_same_every_time(tmp_path, quick):

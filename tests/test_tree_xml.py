@@ -21,9 +21,9 @@ import skills.motion_nodes as motion_nodes
 from btmg_cli.catalog import load_catalogued_scenarios, tree_file_problems
 from btmg_cli.episode import EpisodeRunner, parameters_the_file_fixes, scenario_tree
 from btmg_cli.scenarios import ScenarioError
-from skills.behavior_tree import ActionFunction, Node, Retry, Sequence, Status, Timeout, Vector, walk
+from skills.behavior_tree import ActionFunction, Node, RetryUntilSuccessful, Sequence, Status, Timeout, Vector, walk
 from skills.motion_nodes import HoleClear, Place
-from skills.node_types import NODE_TYPES
+from skills.node_types import NODES
 from skills.tree_display import render_text
 from skills.tree_xml import ExportError, TreeFileError, read_tree, tree_to_xml
 from tests.conftest import SCENARIOS_FILE
@@ -68,12 +68,30 @@ def test_control_nodes_take_btcpp_names_and_ports_where_the_semantics_match():
     model = text[text.index("<TreeNodesModel>") :]
     assert '<input_port name="tolerance" type="double" default="0.005">' in model
     assert '<input_port name="wrench" type="std::vector&lt;double&gt;">' in model  # required: no default
-    for own in ("Retry", "WaitUntil", "GoToLinear", "PegInserted"):
+    for own in ("WaitUntil", "GoToLinear", "PegInserted"):
         assert f'ID="{own}"' in model
-    for builtin in ("Sequence", "ReactiveSequence", "Parallel", "Timeout", "Inverter"):
+    for builtin in ("Sequence", "ReactiveSequence", "Parallel", "Timeout", "Inverter", "RetryUntilSuccessful"):
         assert f'ID="{builtin}"' not in model  # BT.CPP's own: Groot2 knows them
-    retry = tree_to_xml(Retry("Again", HoleClear("Clear"), attempts=3), "retry")
-    assert '<Retry name="Again" attempts="3">' in retry  # not RetryUntilSuccessful: a different semantics
+    retry = tree_to_xml(RetryUntilSuccessful("Again", HoleClear("Clear"), num_attempts=3), "retry")
+    assert '<RetryUntilSuccessful name="Again" num_attempts="3">' in retry
+
+
+def test_a_file_with_the_old_retry_still_loads_as_retry_until_successful_with_a_note():
+    text = ('<root BTCPP_format="4">\n <BehaviorTree ID="t">\n  <Retry name="Again" attempts="3">\n'
+            '   <HoleClear name="Clear"/>\n  </Retry>\n </BehaviorTree>\n</root>\n')  # fmt: skip
+    document = read_tree(text, "old.xml")
+    assert isinstance(document.root, RetryUntilSuccessful) and document.root.ports == {"num_attempts": 3}
+    assert document.notes == ["old.xml:3: <Retry> is read as BT.CPP's RetryUntilSuccessful (attempts as num_attempts)"]
+
+
+def test_a_lone_behavior_tree_without_id_is_the_main_tree_as_in_bt_cpp():
+    lone = '<root BTCPP_format="4"><BehaviorTree><HoleClear name="Clear"/></BehaviorTree></root>'
+    document = read_tree(lone, "lone.xml")
+    assert document.main_tree == "BehaviorTree_0" and isinstance(document.root, HoleClear)
+    two = '<root BTCPP_format="4"><BehaviorTree><HoleClear/></BehaviorTree><BehaviorTree ID="b"><HoleClear/>' \
+          '</BehaviorTree></root>'  # fmt: skip
+    with pytest.raises(TreeFileError, match="without ID in a file of several trees"):
+        read_tree(two, "two.xml")
 
 
 def test_metadata_numbers_nodes_in_btcpp_uid_order_and_declares_every_model():
@@ -93,8 +111,9 @@ def test_every_node_class_is_registered_under_its_own_name():
         if issubclass(cls, Node) and not inspect.isabstract(cls) and not cls.__name__.startswith("_")
     }
     callables = {behavior_tree.ActionFunction, behavior_tree.ConditionFunction}  # no file can hold a callable
-    assert {entry.cls for entry in NODE_TYPES.values()} == classes - callables
-    assert all(entry.id == entry.cls.__name__ for entry in NODE_TYPES.values())
+    entries = [entry for entry in NODES if entry.cls.__module__.startswith("skills.")]  # not plugins' types
+    assert {entry.cls for entry in entries} == classes - callables
+    assert all(entry.id == entry.cls.__name__ for entry in entries if entry.id != "SequenceStar")  # BT.CPP's alias
 
 
 def test_port_texts_read_back_exactly_and_refuse_what_is_not_a_value():
@@ -122,7 +141,7 @@ MALFORMED = {
     "unknown node type": (
         '<root BTCPP_format="4">\n <BehaviorTree ID="t">\n  <GoToLinaer name="Go" target="hole"/>\n'
         " </BehaviorTree>\n</root>\n",
-        "bad.xml:3: node 'Go' [GoToLinaer]: unknown node type 'GoToLinaer'; expected one of ApplyForce,",
+        "bad.xml:3: node 'Go' [GoToLinaer]: unknown node type 'GoToLinaer'; did you mean GoToLinear?",
     ),
     "unknown port": (
         '<root BTCPP_format="4">\n <BehaviorTree ID="t">\n  <GoToLinear name="Go" target="hole" tolerence="0.1"/>\n'

@@ -1,0 +1,330 @@
+"""btmg against BehaviorTree.CPP 4.8.2 itself: seeded random trees of every node both engines have,
+with scripted leaves (`tests/btcpp_oracle.py`), compared step by step: the root's status and the
+ordered tick and halt events of every leaf.
+
+Every shared node takes part except the three that count time (Timeout, Delay, Sleep: BT.CPP's run
+on wall-clock timer threads, btmg's on the episode's clock; `tests/test_btcpp_gtests.py` covers
+them). Trees are ticked with `tick_once` (wake-ups re-tick the root at once) or, in a third of them,
+with `tick_exactly_once`, which is also the only mode given a loop without end (-1: with
+`tick_once` a Repeat of a child that succeeds at once never returns, in BT.CPP as here); a third
+of the runs halt the tree once on the way. A step that never ends (wake-ups re-ticking the root
+without end: a reactive parent resetting a child that yields again, which BT.CPP allows too) ends
+the run as LIVELOCK; both engines must reach it at the same step. BT.CPP's callbacks cannot stop
+it, so with `tick_once` the generator keeps Retry, Repeat and Async* from under a node that halts
+other children (they forget their progress when halted and yield again).
+
+Allowed divergences: none. A divergent tree is shrunk (subtrees replaced by a child or a leaf,
+children dropped, scripts and steps shortened, while it still diverges) and the failure message
+shows the minimal tree, its scripts and both engines' steps. The motion rule is the one declared
+difference: the same trees with some actions declaring `commands_motion` may diverge, and there
+btmg must never tick a motion while another one outside a shared Parallel is RUNNING.
+
+200 trees by default; `-m slow` runs 1000 more (`BTMG_DIFFERENTIAL_TREES` sets that number).
+"""
+
+from __future__ import annotations
+
+import os
+import random
+from collections.abc import Callable, Mapping, Sequence
+
+import pytest
+
+from skills.behavior_tree import Node, Parallel, ParallelAll, Status, walk
+from skills.tree_xml import TreeFileError
+from tests.btcpp_oracle import (
+    HALT,
+    TICK,
+    TICK_EXACTLY_ONCE,
+    Spec,
+    Step,
+    _Script,
+    btmg_tree,
+    run_btcpp,
+    run_btmg,
+)
+
+CONTROLS = ("Sequence", "Fallback", "ReactiveSequence", "ReactiveFallback", "SequenceWithMemory", "AsyncSequence",
+            "AsyncFallback", "Parallel", "ParallelAll", "IfThenElse", "WhileDoElse")  # fmt: skip
+DECORATORS = ("Inverter", "ForceSuccess", "ForceFailure", "RetryUntilSuccessful", "Repeat", "KeepRunningUntilFailure",
+              "RunOnce")  # fmt: skip
+SHARED_LEAVES = ("AlwaysSuccess", "AlwaysFailure")
+FORGETTING_YIELDERS = ("RetryUntilSuccessful", "Repeat", "AsyncSequence", "AsyncFallback")
+DEFAULT_TREES = 200
+SLOW_TREES = int(os.environ.get("BTMG_DIFFERENTIAL_TREES", "1000"))
+
+
+class _Generator:
+    """One seeded random tree, its leaves' scripts and the steps to run."""
+
+    def __init__(self, seed: int) -> None:
+        self.rng = random.Random(seed)
+        self.scripts: dict[str, list[str]] = {}
+        self.exactly_once = seed % 3 == 2
+        self.count = 0
+
+    def leaf(self) -> Spec:
+        rng = self.rng
+        kind = rng.choice(("Cond", "Cond", "Act", "Act", "Act", "Sync", *SHARED_LEAVES))
+        if kind in SHARED_LEAVES:
+            return Spec(kind)
+        self.count += 1
+        name = f"{kind[0].lower()}{self.count}"
+        outcomes = ("SUCCESS", "FAILURE", "RUNNING") if kind == "Act" else ("SUCCESS", "FAILURE")
+        weights = (3, 2, 4) if kind == "Act" else (3, 2)
+        self.scripts[name] = rng.choices(outcomes, weights, k=rng.randint(1, 5))
+        return Spec(kind, {"name": name})
+
+    def node(self, depth: int, skippable: bool = True, halted: bool = False) -> Spec:
+        """A random subtree. Not `skippable`: without RunOnce, whose SKIPPED BT.CPP's IfThenElse and
+        WhileDoElse have no branch for (a condition skipped is a logic error there). `halted` (under
+        a node that halts other children: Reactive*, WhileDoElse) with `tick_once`: without the nodes
+        that forget their progress on a halt and yield (Retry, Repeat, Async*), which can livelock."""
+        rng = self.rng
+        if depth >= 4 or (depth > 0 and rng.random() < 0.15 + 0.15 * depth):
+            return self.leaf()
+        allowed = {kind for kind in (*DECORATORS, *CONTROLS) if skippable or kind != "RunOnce"}
+        if halted and not self.exactly_once:
+            allowed -= set(FORGETTING_YIELDERS)
+        if rng.random() < 0.3:
+            kind = rng.choice([kind for kind in DECORATORS if kind in allowed])
+            return Spec(kind, self.decorator_ports(kind), [self.node(depth + 1, skippable, halted)])
+        kind = rng.choice([kind for kind in CONTROLS if kind in allowed])
+        branching = kind in ("IfThenElse", "WhileDoElse")
+        count = rng.randint(2, 3) if branching else rng.randint(1, 4)
+        halts = halted or kind in ("ReactiveSequence", "ReactiveFallback", "WhileDoElse")
+        children = [self.node(depth + 1, skippable and not (branching and i == 0), halts) for i in range(count)]
+        return Spec(kind, self.control_ports(kind, count), children)
+
+    def loop_count(self) -> str:
+        choices = [0, 1, 2, 3] + ([-1] if self.exactly_once else [])
+        return str(self.rng.choice(choices))
+
+    def decorator_ports(self, kind: str) -> dict[str, str]:
+        if kind == "RetryUntilSuccessful":
+            return {"num_attempts": self.loop_count()}
+        if kind == "Repeat":
+            return {"num_cycles": self.loop_count()}
+        if kind == "RunOnce" and self.rng.random() < 0.5:
+            return {"then_skip": self.rng.choice(("true", "false"))}
+        return {}
+
+    def control_ports(self, kind: str, count: int) -> dict[str, str]:
+        rng = self.rng
+        if kind == "Parallel":
+            ports = {}
+            if rng.random() < 0.8:
+                ports["success_count"] = str(rng.randint(-count - 1, count))
+            if rng.random() < 0.8:
+                ports["failure_count"] = str(rng.randint(-count - 1, count))
+            return ports
+        if kind == "ParallelAll" and rng.random() < 0.8:
+            return {"max_failures": str(rng.randint(-count - 1, count))}
+        return {}
+
+    def steps(self) -> list[str]:
+        tick = TICK_EXACTLY_ONCE if self.exactly_once else TICK
+        steps = [tick] * self.rng.randint(6, 12)
+        if self.rng.random() < 0.33:
+            steps.insert(self.rng.randrange(1, len(steps)), HALT)
+        return steps
+
+
+def random_case(seed: int) -> tuple[Spec, dict[str, list[str]], list[str]]:
+    generator = _Generator(seed)
+    tree = generator.node(0)
+    return tree, generator.scripts, generator.steps()
+
+
+# --------------------------------------------------------------------------- comparing, shrinking
+
+
+def divergence(tree: Spec, scripts: Mapping[str, Sequence[str]], steps: Sequence[str]) -> str | None:
+    """None if both engines do the same at every step, else where and how they part."""
+    xml = tree.document()
+    ours, theirs = _outcome(run_btmg, xml, scripts, steps), _outcome(run_btcpp, xml, scripts, steps)
+    if isinstance(ours, str) or isinstance(theirs, str):  # a file refused: by both, or a divergence
+        return None if isinstance(ours, str) and isinstance(theirs, str) else f"btmg {ours!r}, BT.CPP {theirs!r}"
+    if len(ours) != len(theirs):
+        return f"btmg ran {len(ours)} steps, BT.CPP {len(theirs)}: {_show(ours[-1])} against {_show(theirs[-1])}"
+    for index, (mine, oracle) in enumerate(zip(ours, theirs, strict=True)):
+        if mine != oracle:
+            return f"step {index + 1} ({steps[index]}): btmg {_show(mine)}, BT.CPP {_show(oracle)}"
+    return None
+
+
+def _outcome(run: Callable[..., list[Step]], xml: str, scripts: Mapping[str, Sequence[str]],
+             steps: Sequence[str]) -> list[Step] | str:  # fmt: skip
+    """The steps, or the refusal of the file when the tree is built (the message)."""
+    try:
+        tree_built = run(xml, scripts, [])
+    except (TreeFileError, RuntimeError) as error:
+        return f"refused: {str(error).splitlines()[0]}"
+    assert tree_built == []
+    return run(xml, scripts, steps)
+
+
+def _show(step: Step) -> str:
+    status, events = step
+    return f"{status} after {' '.join(f'{what}:{name}' for what, name in events) or 'no leaf event'}"
+
+
+def _valid(tree: Spec) -> bool:
+    try:
+        btmg_tree(tree.document(), _Script({}))
+    except (TreeFileError, ValueError):
+        return False
+    return True
+
+
+def _smaller_trees(tree: Spec) -> list[Spec]:
+    """Every tree one simplification away: a node replaced by one of its children or by a leaf, or
+    one child dropped."""
+    found: list[Spec] = []
+    for index, child in enumerate(tree.children):
+        found.append(child)
+        if len(tree.children) > 1:
+            found.append(Spec(tree.tag, dict(tree.attributes), tree.children[:index] + tree.children[index + 1 :]))
+        for smaller in _smaller_trees(child):
+            found.append(Spec(tree.tag, dict(tree.attributes), [*tree.children[:index], smaller,
+                                                                 *tree.children[index + 1 :]]))  # fmt: skip
+    if tree.children:
+        found.append(Spec("AlwaysSuccess"))
+        found.append(Spec("AlwaysFailure"))
+    return found
+
+
+def shrink(
+    tree: Spec, scripts: dict[str, list[str]], steps: list[str], diverges: Callable[..., str | None] = divergence
+) -> tuple[Spec, dict[str, list[str]], list[str]]:
+    """A minimal tree, scripts and steps that still diverge (greedy: the first smaller one that does)."""
+    progress = True
+    while progress:
+        progress = False
+        for shorter in [steps[:-1]] + [steps[:i] + steps[i + 1 :] for i in range(len(steps)) if steps[i] == HALT]:
+            if shorter and diverges(tree, scripts, shorter):
+                steps, progress = shorter, True
+                break
+        for smaller in _smaller_trees(tree):
+            if _valid(smaller) and diverges(smaller, scripts, steps):
+                tree, progress = smaller, True
+                break
+        for name, script in scripts.items():
+            if len(script) > 1 and diverges(tree, {**scripts, name: script[:-1]}, steps):
+                scripts, progress = {**scripts, name: script[:-1]}, True
+                break
+    used = {leaf.attributes["name"] for leaf in tree.leaves()}
+    return tree, {name: script for name, script in scripts.items() if name in used}, steps
+
+
+def _report(seed: int, tree: Spec, scripts: dict[str, list[str]], steps: list[str]) -> str:
+    small_tree, small_scripts, small_steps = shrink(tree, scripts, steps)
+    return (
+        f"seed {seed}: btmg and BT.CPP diverge; shrunk from {tree.size()} to {small_tree.size()} nodes:\n"
+        f"{small_tree.xml(0)}\nscripts {small_scripts}\nsteps {small_steps}\n"
+        f"{divergence(small_tree, small_scripts, small_steps)}"
+    )
+
+
+def _check(seeds: range) -> None:
+    divergent = []
+    for seed in seeds:
+        tree, scripts, steps = random_case(seed)
+        if divergence(tree, scripts, steps) is not None:
+            divergent.append(seed)
+    if divergent:
+        seed = divergent[0]
+        pytest.fail(f"{len(divergent)} of {len(seeds)} trees diverge (seeds {divergent[:20]}); the first, "
+                    f"{_report(seed, *random_case(seed))}")  # fmt: skip
+
+
+def test_random_trees_tick_as_in_btcpp():
+    _check(range(DEFAULT_TREES))
+
+
+@pytest.mark.slow
+def test_many_more_random_trees_tick_as_in_btcpp():
+    _check(range(DEFAULT_TREES, DEFAULT_TREES + SLOW_TREES))
+
+
+def test_the_generator_covers_every_shared_node_and_each_tick_mode():
+    tags: set[str] = set()
+    modes: set[str] = set()
+    for seed in range(DEFAULT_TREES):
+        tree, _, steps = random_case(seed)
+        tags |= {node.tag for node in tree.walk()}
+        modes |= set(steps)
+    assert tags >= {*CONTROLS, *DECORATORS, *SHARED_LEAVES, "Cond", "Act", "Sync"}
+    assert modes == {TICK, TICK_EXACTLY_ONCE, HALT}
+
+
+def test_a_divergence_is_shrunk_to_a_minimal_tree():
+    """The shrinker, on a made-up divergence: any tree with a Parallel "diverges"."""
+    cases = (random_case(seed) for seed in range(200))
+    tree, scripts, steps = next(case for case in cases if any(
+        node.tag == "Parallel" and node.size() > 3 for node in case[0].walk()) and case[0].size() > 8)  # fmt: skip
+
+    def has_parallel(candidate: Spec, scripts: Mapping[str, Sequence[str]], steps: Sequence[str]) -> str | None:
+        return "Parallel" if any(node.tag == "Parallel" for node in candidate.walk()) else None
+
+    small, small_scripts, small_steps = shrink(tree, scripts, steps, has_parallel)
+    assert small.tag == "Parallel" and small.size() < tree.size() and all(not c.children for c in small.children)
+    assert len(small_steps) == 1 and all(len(script) == 1 for script in small_scripts.values())
+
+
+# --------------------------------------------------------------------------- the motion rule
+
+
+def _motion_variant(tree: Spec, rng: random.Random) -> Spec:
+    """The same tree with about half of its stateful actions declaring that they command motion."""
+    tag = "Motion" if tree.tag == "Act" and rng.random() < 0.5 else tree.tag
+    return Spec(tag, dict(tree.attributes), [_motion_variant(child, rng) for child in tree.children])
+
+
+def _parallel_pairs(root: Node) -> set[tuple[int, int]]:
+    """Pairs of nodes (ids) whose lowest common ancestor is a Parallel: they may run side by side."""
+    pairs: set[tuple[int, int]] = set()
+    for node in walk(root):
+        if isinstance(node, Parallel | ParallelAll):
+            branches = [[id(n) for n in walk(child)] for child in node.children]
+            for i, first in enumerate(branches):
+                for second in branches[i + 1 :]:
+                    pairs |= {(a, b) for a in first for b in second} | {(b, a) for a in first for b in second}
+    return pairs
+
+
+def _watch(motion: Node, motions: list[Node], side_by_side: set[tuple[int, int]], overlaps: list[str],
+           label: str) -> None:  # fmt: skip
+    """Record, whenever `motion` commands (starts or runs: its on_tick), the other motions RUNNING
+    outside a Parallel shared with it."""
+    command = motion.on_tick  # type: ignore[attr-defined]
+
+    def guarded() -> Status:
+        others = [other.name for other in motions if other is not motion and other.status is Status.RUNNING
+                  and (id(motion), id(other)) not in side_by_side]  # fmt: skip
+        if others:
+            overlaps.append(f"{label}: {motion.name} commands while {others} run")
+        return command()
+
+    motion.on_tick = guarded  # type: ignore[attr-defined]
+
+
+def test_motions_never_overlap_where_btcpp_would_let_them():
+    """The same trees with motions: btmg never starts or ticks a motion while another one runs outside
+    a shared Parallel (in 1500 such trees 6 differ from BT.CPP, each by a halt moved before a motion's
+    tick; the plain trees, where nothing declares motion, never differ)."""
+    overlaps: list[str] = []
+    for seed in range(DEFAULT_TREES):
+        tree, scripts, steps = random_case(seed)
+        moving = _motion_variant(tree, random.Random(seed))
+        if moving.document() == tree.document():
+            continue
+        script = _Script(scripts)
+        built = btmg_tree(moving.document(), script)
+        motions = [node for node in walk(built.root) if node.commands_motion]
+        side_by_side = _parallel_pairs(built.root)
+        for motion in motions:
+            _watch(motion, motions, side_by_side, overlaps, f"seed {seed}")
+        for step in steps:
+            built.halt() if step == HALT else built.tick() if step == TICK else built.tick_exactly_once()
+    assert overlaps == []
