@@ -9,7 +9,9 @@ runs it instead of its skill's own tree.
 `check` reads a tree file and lists every problem, one line each (file, line, node, what was
 expected): the XML, the node types and ports; with `--scenario`, also the parameters its
 references read and the arms and targets that scenario's scene lacks. Exit 0 if the file is
-valid, 2 if not.
+valid, 2 if not. A valid file's notes (an old name read as BT.CPP's) go to standard error, and
+each node type it uses from an installed package (entry point group `btmg.nodes`) is named with
+its package.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from btmg_cli.catalog import tree_file_problems
 from btmg_cli.cli_common import BUNDLED_SCENARIOS, ScenariosOption, console, errors, fail, load_scenario
 from btmg_cli.episode import scenario_tree
 from skills.behavior_tree import walk
+from skills.node_types import NODES
 from skills.tree_dot import tree_to_dot
 from skills.tree_xml import MAX_FILE_BYTES, ExportError, TreeFileError, read_tree, tree_to_xml
 
@@ -143,4 +146,11 @@ def check_tree(
     else:
         nodes = "its parameter references resolved only with --scenario"
     message = f"{file}: valid (main tree {document.main_tree}, {nodes}{against})"
+    for note in document.notes:
+        errors.print(f"note: {note}", markup=False, highlight=False, soft_wrap=True)
     console.print(message, markup=False, highlight=False, soft_wrap=True)
+    nodes_read = walk(document.root) if document.root is not None else iter(())
+    used = {entry.id for node in nodes_read if (entry := NODES.of(node)) is not None}
+    for type_id in sorted(used & set(NODES.packages)):
+        console.print(f"node type {type_id}: from package {NODES.packages[type_id]}", markup=False, highlight=False,
+                      soft_wrap=True)  # fmt: skip
