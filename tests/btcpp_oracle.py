@@ -29,6 +29,7 @@ from typing import Any
 import behaviortreepy as btcpp
 
 from skills.behavior_tree import Action, BehaviorTree, Condition, Node, Status, SyncAction, walk
+from skills.motion_nodes import WaitUntil
 from skills.node_types import BUILTIN, NodeRegistry
 from skills.tree_xml import read_tree
 
@@ -112,7 +113,10 @@ class _Script:
 # --------------------------------------------------------------------------- BT.CPP
 
 
-def btcpp_factory(script: _Script) -> Any:
+def btcpp_factory(script: _Script, stand_ins: Mapping[str, str] | None = None) -> Any:
+    """A BT.CPP factory with the scripted leaves, and `stand_ins` (XML ID -> "Cond" or "Act"):
+    other IDs registered as scripted conditions or stateful actions, and WaitUntil, btmg's
+    decorator, as BT.CPP's simple decorator with its semantics."""
     factory = btcpp.BehaviorTreeFactory()
 
     def tick(node: Any) -> Any:
@@ -121,16 +125,27 @@ def btcpp_factory(script: _Script) -> Any:
     def halted(node: Any) -> None:
         script.halted(node.name())
 
+    def wait_until(child_status: Any, node: Any) -> Any:
+        return btcpp.NodeStatus.SUCCESS if child_status == btcpp.NodeStatus.SUCCESS else btcpp.NodeStatus.RUNNING
+
     factory.register_simple_condition("Cond", tick)
     factory.register_simple_action("Sync", tick)
     for tag in ("Act", "Motion"):
         factory.register_simple_stateful_action(tag, tick, tick, halted)
+    for tag, kind in (stand_ins or {}).items():
+        if kind == "Cond":
+            factory.register_simple_condition(tag, tick)
+        else:
+            factory.register_simple_stateful_action(tag, tick, tick, halted)
+    factory.register_simple_decorator("WaitUntil", wait_until)
     return factory
 
 
-def run_btcpp(xml: str, scripts: Mapping[str, Sequence[str]], steps: Sequence[str]) -> list[Step]:
+def run_btcpp(
+    xml: str, scripts: Mapping[str, Sequence[str]], steps: Sequence[str], stand_ins: Mapping[str, str] | None = None
+) -> list[Step]:
     script = _Script(scripts)
-    tree = btcpp_factory(script).create_tree_from_text(xml)
+    tree = btcpp_factory(script, stand_ins).create_tree_from_text(xml)
     return _run(script, lambda step: _btcpp_step(tree, step), steps)
 
 
@@ -207,28 +222,33 @@ class Motion(Act):
     commands_motion = True
 
 
-def registry() -> NodeRegistry:
-    """BT.CPP's node types and the scripted leaves: what the differential test's trees use."""
+def registry(stand_ins: Mapping[str, str] | None = None) -> NodeRegistry:
+    """BT.CPP's node types and the scripted leaves: what the differential test's trees use, and
+    `stand_ins` (XML ID -> "Cond" or "Act") as scripted leaves of those IDs, with btmg's WaitUntil."""
     found = NodeRegistry(BUILTIN)
-    for cls in (Cond, Act, Sync, Motion):
+    for cls in (Cond, Act, Sync, Motion, WaitUntil):
         found.register(cls)
+    for tag, kind in (stand_ins or {}).items():
+        found.register(Cond if kind == "Cond" else Act, id=tag)
     return found
 
 
 REGISTRY = registry()
 
 
-def btmg_tree(xml: str, script: _Script) -> BehaviorTree:
-    root = read_tree(xml, "differential.xml", registry=REGISTRY).root
+def btmg_tree(xml: str, script: _Script, registry: NodeRegistry = REGISTRY) -> BehaviorTree:
+    root = read_tree(xml, "differential.xml", registry=registry).root
     assert root is not None
     tree = BehaviorTree(root, now=lambda: 0.0)
     tree.setup(script=script)
     return tree
 
 
-def run_btmg(xml: str, scripts: Mapping[str, Sequence[str]], steps: Sequence[str]) -> list[Step]:
+def run_btmg(
+    xml: str, scripts: Mapping[str, Sequence[str]], steps: Sequence[str], stand_ins: Mapping[str, str] | None = None
+) -> list[Step]:
     script = _Script(scripts)
-    tree = btmg_tree(xml, script)
+    tree = btmg_tree(xml, script, registry(stand_ins) if stand_ins else REGISTRY)
     return _run(script, lambda step: _btmg_step(tree, step), steps)
 
 
