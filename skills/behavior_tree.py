@@ -105,6 +105,7 @@ __all__ = [
     "AsyncSequence",
     "BehaviorTree",
     "Blackboard",
+    "BlackboardRef",
     "Composite",
     "Condition",
     "ConditionFunction",
@@ -123,6 +124,7 @@ __all__ = [
     "KeepRunningUntilFailure",
     "Names",
     "Node",
+    "OutputPort",
     "Parallel",
     "ParallelAll",
     "PortInfo",
@@ -136,9 +138,15 @@ __all__ = [
     "RunOnce",
     "Sequence",
     "SequenceWithMemory",
+    "SetBlackboard",
     "Sleep",
     "Status",
     "StatusCallback",
+    "Switch2",
+    "Switch3",
+    "Switch4",
+    "Switch5",
+    "Switch6",
     "SyncAction",
     "Text",
     "Timeout",
@@ -468,6 +476,38 @@ class Text(PortType):
 
 
 @dataclass(frozen=True)
+class AnyText(PortType):
+    """Any text, the empty one too (BT.CPP's string ports: SetBlackboard's value, Switch's cases)."""
+
+    @property
+    def expected(self) -> str:
+        return "a text"
+
+    def convert(self, value: Any) -> str:
+        if isinstance(value, bool):
+            return "true" if value else "false"
+        if isinstance(value, int | float):
+            return repr(value)
+        if not isinstance(value, str):
+            raise ValueError(self.expected)
+        return value
+
+
+@dataclass(frozen=True)
+class Key(PortType):
+    """The name of a blackboard entry, without braces (SetBlackboard's ``output_key``)."""
+
+    @property
+    def expected(self) -> str:
+        return "a blackboard entry's name (letters, digits, _)"
+
+    def convert(self, value: Any) -> str:
+        if not isinstance(value, str) or not _BLACKBOARD_KEY.fullmatch(value):
+            raise ValueError(self.expected)
+        return value
+
+
+@dataclass(frozen=True)
 class Names(PortType):
     """Any number of non-empty strings without ``;``, in order (a tuple); in XML BT.CPP's
     vector text, ``a;b;c`` (the empty text: none)."""
@@ -530,17 +570,48 @@ class Reals(PortType):
 
 @dataclass(frozen=True)
 class PortInfo:
-    """One port of a node type (BT.CPP's PortInfo): its name, type, default and meaning."""
+    """One port of a node type (BT.CPP's PortInfo): its name, type, default, meaning and direction
+    ("input", or "output": its value names the blackboard entry the node writes)."""
 
     name: str
     type: PortType
     default: Any = REQUIRED
     description: str = ""
+    direction: str = "input"
 
 
 def InputPort(name: str, type: PortType, default: Any = REQUIRED, description: str = "") -> PortInfo:
     """Declare an input port, as BT.CPP's ``InputPort<T>(name, default, description)``."""
     return PortInfo(name, type, default, description)
+
+
+def OutputPort(name: str, type: PortType, description: str = "") -> PortInfo:
+    """Declare an output port, as BT.CPP's ``OutputPort<T>(name, description)``: given as ``{key}``,
+    the node writes values of `type` to that blackboard entry (``Node.output``)."""
+    return PortInfo(name, type, None, description, "output")
+
+
+@dataclass(frozen=True)
+class BlackboardRef:
+    """A port given as ``{key}`` (BT.CPP's blackboard pointer): read (``Node.input``) or written
+    (``Node.output``) at run time, converted by the port's type, instead of a value fixed when the
+    tree is built."""
+
+    key: str
+
+    def __str__(self) -> str:
+        return "{" + self.key + "}"
+
+
+_BLACKBOARD_KEY = re.compile(r"[A-Za-z_@][A-Za-z0-9_.]*")
+
+
+def blackboard_ref(text: str) -> BlackboardRef | None:
+    """The reference a port's text makes (``{key}``), or None if it is a value."""
+    text = text.strip()
+    if len(text) >= 3 and text[0] == "{" and text[-1] == "}" and _BLACKBOARD_KEY.fullmatch(text[1:-1].strip()):
+        return BlackboardRef(text[1:-1].strip())
+    return None
 
 
 def _checked_ports(node: Node, given: Mapping[str, Any]) -> tuple[dict[str, Any], list[str]]:
@@ -557,6 +628,16 @@ def _checked_ports(node: Node, given: Mapping[str, Any]) -> tuple[dict[str, Any]
             found.append(f"{node._label()}: port {name!r} is required ({port.type.expected})")
             continue
         value = given.get(name, port.default)
+        if isinstance(value, BlackboardRef) and port.direction == "input" and name not in type(node).runtime_ports:
+            found.append(f"{node._label()}: port {name!r} takes no blackboard entry ({value}): "
+                         f"{type(node).__name__} reads it when the tree is set up; expected {port.type.expected}")
+            continue
+        if isinstance(value, BlackboardRef) or (port.direction == "output" and value is None):
+            values[name] = value  # read or written at run time (an output not given: not written)
+            continue
+        if port.direction == "output":
+            found.append(f"{node._label()}: output port {name!r} must name a blackboard entry {{key}}, got {value!r}")
+            continue
         try:
             values[name] = port.type.convert(value)
         except ValueError:
@@ -595,6 +676,9 @@ class Node(ABC):
     #: True for a leaf that commands motion (a motion generator, a gripper): the motion rule
     #: (module docstring) halts the running motion of a reactive parent before it is ticked.
     commands_motion: bool = False
+    #: The input ports this node type reads when ticked (``Node.input``), so they may be given as a
+    #: blackboard entry ``{key}``; the others take values only. Output ports always name an entry.
+    runtime_ports: tuple[str, ...] = ()
     #: Told (node, previous, status) of every status change; set by ``BehaviorTree.subscribe``.
     _on_status: Callable[[Node, Status, Status], None] | None = None
 
@@ -642,6 +726,8 @@ class Node(ABC):
             domain, value = port.type.domain, self.ports.get(port.name)
             if domain is None or domain not in provided or port.name not in self.ports:
                 continue
+            if isinstance(value, BlackboardRef):
+                continue  # known only at run time
             reference = port.type.reference(value)
             if reference is not None and reference not in provided[domain]:
                 have = ", ".join(repr(name) for name in sorted(provided[domain], key=str)) or "none"
@@ -667,6 +753,39 @@ class Node(ABC):
                 f"node {self._label()} has no context; wrap the root in BehaviorTree before ticking"
             )
         return self.context
+
+    def input(self, name: str) -> Any:
+        """A port's value now (BT.CPP's ``getInput``): the value it was built with, or the blackboard
+        entry its ``{key}`` names, converted by the port's type (a text parsed, as BT.CPP's
+        ``convertFromString``); ValueError naming the node, port and entry if it does not fit."""
+        value = self.ports[name]
+        if not isinstance(value, BlackboardRef):
+            return value
+        port = next(port for port in type(self).provided_ports() if port.name == name)
+        raw = self.blackboard.get(value.key)
+        try:
+            return port.type.parse(raw) if isinstance(raw, str) else port.type.convert(raw)
+        except ValueError:
+            raise ValueError(f"{self._label()}: port {name!r} reads blackboard entry {value.key!r} = {raw!r}; "
+                             f"expected {port.type.text_expected if isinstance(raw, str) else port.type.expected}"
+                             ) from None  # fmt: skip
+
+    def output(self, name: str, value: Any) -> None:
+        """Write a value to the blackboard entry an output port names (BT.CPP's ``setOutput``);
+        nothing if the port was not given."""
+        ref = self.ports[name]
+        if ref is None:
+            return
+        port = next(port for port in type(self).provided_ports() if port.name == name)
+        self.blackboard.set(ref.key, port.type.convert(value))
+
+    def port_keys(self, direction: str) -> tuple[str, ...]:
+        """The blackboard entries this node's ports read ("input") or write ("output")."""
+        return tuple(
+            value.key
+            for port in type(self).provided_ports()
+            if port.direction == direction and isinstance(value := self.ports.get(port.name), BlackboardRef)
+        )
 
     def _set_status(self, status: Status) -> None:
         """Take a status and report the change (BT.CPP's ``setStatus``)."""
@@ -903,20 +1022,49 @@ class AlwaysFailure(SyncAction):
         return f"{self.name} always fails"
 
 
+class SetBlackboard(SyncAction):
+    """Writes ``value`` to the blackboard entry ``output_key`` and succeeds (BT.CPP's SetBlackboard):
+    a text as it is (a port reading the entry parses it), or, given as ``{key}``, a copy of that
+    entry's value."""
+
+    runtime_ports = ("value",)
+
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (
+            InputPort("value", AnyText(), description="the value, or {key}: that entry's value"),
+            InputPort("output_key", Key(), description="the entry it writes"),
+        )
+
+    @property
+    def blackboard_writes(self) -> tuple[str, ...]:  # type: ignore[override]
+        key = self.ports.get("output_key")
+        return (key,) if isinstance(key, str) else ()
+
+    def on_tick(self) -> Status:
+        value = self.ports["value"]
+        written = self.blackboard.get(value.key) if isinstance(value, BlackboardRef) else value
+        self.blackboard.set(self.ports["output_key"], written)
+        return Status.SUCCESS
+
+
 class Sleep(Action):
     """RUNNING until ``msec`` ms of the tree's clock have passed since it started, then SUCCESS;
     0: SUCCESS at once (BT.CPP's Sleep, on simulated time)."""
+
+    runtime_ports = ("msec",)
 
     @classmethod
     def provided_ports(cls) -> tuple[PortInfo, ...]:
         return (InputPort("msec", Integer(0, "ms"), description="how long to sleep"),)
 
     def on_start(self) -> None:
-        self._until = self._require_context().now() + self.ports["msec"] / 1000
+        self._msec = self.input("msec")
+        self._until = self._require_context().now() + self._msec / 1000
 
     def on_tick(self) -> Status:
         if self.status is not Status.RUNNING:
-            return Status.SUCCESS if self.ports["msec"] <= 0 else Status.RUNNING
+            return Status.SUCCESS if self._msec <= 0 else Status.RUNNING
         return Status.SUCCESS if self._require_context().now() >= self._until else Status.RUNNING
 
 
@@ -1170,6 +1318,8 @@ class Parallel(_CountingParallel):
     generator per arm in it.
     """
 
+    runtime_ports = ("success_threshold", "failure_threshold")
+
     def __init__(
         self,
         name: str,
@@ -1205,8 +1355,11 @@ class Parallel(_CountingParallel):
     def _evaluate(self) -> Status:
         children = self.children
         count = len(children)
-        required = _all_but(self.success_threshold, count)
-        allowed = _all_but(self.failure_threshold, count)
+        success, failure = self.input("success_threshold"), self.input("failure_threshold")
+        required, allowed = _all_but(success, count), _all_but(failure, count)
+        if required > count or allowed > count:  # only a blackboard entry can say so: built, it was checked
+            raise ValueError(f"{self._label()}: thresholds {success} and {failure} for {count} children; expected "
+                             "at most the number of children (BT.CPP: can never succeed or fail)")  # fmt: skip
         self._set_status(Status.RUNNING)
         skipped = 0
         for index, child in enumerate(children):
@@ -1220,7 +1373,7 @@ class Parallel(_CountingParallel):
                 elif status is Status.FAILURE:
                     self._completed.add(index)
                     self._failures += 1
-            if self._successes >= required or (self.success_threshold < 0 and self._successes + skipped >= required):
+            if self._successes >= required or (success < 0 and self._successes + skipped >= required):
                 self._clear_memory()
                 self._reset_children()
                 return Status.SUCCESS
@@ -1235,6 +1388,8 @@ class ParallelAll(_CountingParallel):
     """Ticks every unfinished child until all have finished (BT.CPP's ParallelAll): then FAILURE
     if at least ``max_failures`` failed (negative: counted from the number of children), else
     SUCCESS."""
+
+    runtime_ports = ("max_failures",)
 
     def __init__(self, name: str, children: Iterable[Node], max_failures: int = 1) -> None:
         super().__init__(name, children, {"max_failures": max_failures})
@@ -1271,7 +1426,7 @@ class ParallelAll(_CountingParallel):
         if skipped == count:
             return Status.SKIPPED
         if skipped + len(self._completed) >= count:
-            failed = self._failures >= _all_but(self.ports["max_failures"], count)
+            failed = self._failures >= _all_but(self.input("max_failures"), count)
             self._reset_children()
             self._clear_memory()
             return Status.FAILURE if failed else Status.SUCCESS
@@ -1352,6 +1507,107 @@ class WhileDoElse(Composite):
 
     def why_failed(self) -> str:
         return self._why_sequence_failed()
+
+
+_INT_PREFIX = re.compile(r"-?\d+")
+_REAL_PREFIX = re.compile(r"-?(?:\d+\.?\d*(?:[eE][+-]?\d+)?|\.\d+(?:[eE][+-]?\d+)?|inf(?:inity)?|nan)", re.IGNORECASE)
+_FLOAT_EPSILON = 1.1920928955078125e-07  # std::numeric_limits<float>::epsilon(), BT.CPP's tolerance
+
+
+def same_case(first: str, second: str) -> bool:
+    """BT.CPP 4.8.2's ``CheckStringEquality``: the same text, or the same integer (as its leading
+    digits read, std::from_chars), or numbers within a float's epsilon."""
+    if first == second:
+        return True
+    ints = [_INT_PREFIX.match(text) for text in (first, second)]
+    if all(ints) and all(-(2**31) <= int(m.group()) < 2**31 for m in ints) and int(ints[0].group()) == int(
+            ints[1].group()):  # fmt: skip
+        return True
+    reals = [_REAL_PREFIX.match(text) for text in (first, second)]
+    if all(reals):
+        a, b = (float(m.group()) for m in reals)
+        return abs(a - b) <= _FLOAT_EPSILON
+    return False
+
+
+class _Switch(Composite):
+    """BT.CPP's SwitchN: ticks the child of the first ``case_i`` equal to ``variable``
+    (``same_case``), else the last child (the default); a RUNNING child whose case no longer
+    matches is halted first."""
+
+    cases: int
+    runtime_ports = ("variable", "case_1", "case_2", "case_3", "case_4", "case_5", "case_6")
+
+    def __init__(self, name: str, children: Iterable[Node], **ports: Any) -> None:
+        super().__init__(name, children, ports)
+        self._running = -1
+
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        variable = InputPort("variable", AnyText(), "", "the value compared with the cases, usually {key}")
+        return (variable, *(InputPort(f"case_{i}", AnyText(), "", f"the value of case {i}")
+                            for i in range(1, cls.cases + 1)))  # fmt: skip
+
+    def _shape_problems(self) -> list[str]:
+        count = len(self.children)
+        expected = self.cases + 1
+        return [] if count == expected else [f"{self._label()} needs {expected} children (a case each and the "
+                                             f"default), has {count}"]  # fmt: skip
+
+    def _evaluate(self) -> Status:
+        match = self.cases
+        variable = self.input("variable")
+        given = {port for port, value in self.ports.items() if value != "" or isinstance(value, BlackboardRef)}
+        if "variable" in given:
+            for index in range(self.cases):
+                case = f"case_{index + 1}"
+                if case in given and same_case(variable, self.input(case)):
+                    match = index
+                    break
+        if self._running != -1 and self._running != match:
+            self._halt_child(self.children[self._running])
+        status = self.children[match].tick()
+        if status is Status.SKIPPED:
+            self._running = -1
+        elif status is Status.RUNNING:
+            self._running = match
+        else:
+            self._reset_children()
+            self._running = -1
+        return status
+
+    def _clear_memory(self) -> None:
+        self._running = -1
+
+
+class Switch2(_Switch):
+    """BT.CPP's Switch2: two cases and the default (see ``_Switch``)."""
+
+    cases = 2
+
+
+class Switch3(_Switch):
+    """BT.CPP's Switch3."""
+
+    cases = 3
+
+
+class Switch4(_Switch):
+    """BT.CPP's Switch4."""
+
+    cases = 4
+
+
+class Switch5(_Switch):
+    """BT.CPP's Switch5."""
+
+    cases = 5
+
+
+class Switch6(_Switch):
+    """BT.CPP's Switch6."""
+
+    cases = 6
 
 
 # --------------------------------------------------------------------------- decorators
@@ -1456,7 +1712,7 @@ class _Looping(Decorator):
         self._done = 0
 
     def _evaluate(self) -> Status:
-        limit = self.ports[self._count_port]
+        limit = self.input(self._count_port)
         again = self._done < limit or limit == -1
         self._set_status(Status.RUNNING)
         while again:
@@ -1472,6 +1728,7 @@ class _Looping(Decorator):
                 self._halt_child(self.child)
                 return status
             self._done += 1
+            limit = self.input(self._count_port)
             again = self._done < limit or limit == -1
             self._halt_child(self.child)
             if previous is Status.IDLE and again and self._wake_up():
@@ -1488,6 +1745,8 @@ class RetryUntilSuccessful(_Looping):
     succeeds): SUCCESS when it succeeds, FAILURE after the last failed attempt (BT.CPP's
     RetryUntilSuccessful; its wake-up re-ticks the root at once, so a retry around a condition
     still finishes within one tick of the tree)."""
+
+    runtime_ports = ("num_attempts",)
 
     _count_port = "num_attempts"
     _again_on = Status.FAILURE
@@ -1514,6 +1773,8 @@ class Repeat(_Looping):
     """Runs a succeeding child again, ``num_cycles`` times in total (-1: until it fails):
     SUCCESS after the last, FAILURE as soon as the child fails (BT.CPP's Repeat)."""
 
+    runtime_ports = ("num_cycles",)
+
     _count_port = "num_cycles"
     _again_on = Status.SUCCESS
 
@@ -1529,6 +1790,8 @@ class RunOnce(Decorator):
     """Ticks its child until it finishes once; after that SKIPPED (``then_skip``, the default) or
     the child's result again, without ticking it (BT.CPP's RunOnce). A new episode forgets."""
 
+    runtime_ports = ("then_skip",)
+
     def __init__(self, name: str, child: Node, then_skip: bool = True) -> None:
         super().__init__(name, child, {"then_skip": then_skip})
         self._clear_memory()
@@ -1539,7 +1802,7 @@ class RunOnce(Decorator):
 
     def _evaluate(self) -> Status:
         if self._returned is not None:
-            return Status.SKIPPED if self.ports["then_skip"] else self._returned
+            return Status.SKIPPED if self.input("then_skip") else self._returned
         self._set_status(Status.RUNNING)
         status = self.child.tick()
         if status is Status.SUCCESS or status is Status.FAILURE:
@@ -1594,6 +1857,8 @@ class Delay(Decorator):
     """RUNNING for ``delay_msec`` ms of the tree's clock after it starts, then ticks its child and
     passes its result through (BT.CPP's Delay, on simulated time)."""
 
+    runtime_ports = ("delay_msec",)
+
     def __init__(self, name: str, child: Node, delay_msec: int) -> None:
         super().__init__(name, child, {"delay_msec": delay_msec})
         self._clear_memory()
@@ -1605,7 +1870,7 @@ class Delay(Decorator):
     def _evaluate(self) -> Status:
         now = self._require_context().now()
         if self._until is None:
-            self._until = now + self.ports["delay_msec"] / 1000
+            self._until = now + self.input("delay_msec") / 1000
             self._set_status(Status.RUNNING)
         if now < self._until:
             return Status.RUNNING
@@ -1686,12 +1951,19 @@ def _distinct_nodes(root: Node) -> tuple[list[Node], list[str]]:
 def _structure_problems(root: Node, preset: Collection[str]) -> tuple[list[Node], list[str]]:
     """Nodes that appear twice, and declared blackboard reads that nothing sets or writes."""
     nodes, found = _distinct_nodes(root)
-    written = {key for node in nodes for key in _declared_keys(node, "blackboard_writes")}
+    written = {key for node in nodes for key in (*_declared_keys(node, "blackboard_writes"), *node.port_keys("output"))}
     found += [
         f"node {node._label()} reads blackboard key {key!r}, which is neither "
         "set in the blackboard nor declared in any node's blackboard_writes"
         for node in nodes
         for key in _declared_keys(node, "blackboard_reads")
+        if key not in preset and key not in written
+    ]
+    found += [
+        f"node {node._label()} reads blackboard entry {{{key}}}, which no node writes and the blackboard "
+        "does not hold; expected a node's output port (or SetBlackboard) to write it"
+        for node in nodes
+        for key in node.port_keys("input")
         if key not in preset and key not in written
     ]
     return nodes, found

@@ -28,6 +28,7 @@ from backends.robot_interface import RobotBackend, RobotState
 from backends.scene import SceneDescription
 from skills.behavior_tree import (
     Action,
+    BlackboardRef,
     Condition,
     Decision,
     Decorator,
@@ -320,9 +321,13 @@ class GoToLinear(_ArmAction):
     """Moves the TCP on a straight line to a target (plus an offset), keeping its orientation.
 
     The target (a named one, read from the episode's resolver, or a fixed point) is read when
-    the node starts. Succeeds when the motion generator has arrived and the TCP is within
-    `tolerance` of the goal; with `hold=True` it stays RUNNING at the goal instead.
+    the node starts; given as `{key}` it is the blackboard entry another node wrote (a target's
+    name or `x;y;z`), read then too, as the offset given so. Succeeds when the motion generator
+    has arrived and the TCP is within `tolerance` of the goal; with `hold=True` it stays RUNNING
+    at the goal instead.
     """
+
+    runtime_ports = ("target", "offset")  # read when the motion starts: {key} may name them
 
     def __init__(self, name: str, **ports: Any) -> None:
         super().__init__(name, **ports)
@@ -348,12 +353,20 @@ class GoToLinear(_ArmAction):
     ) -> None:
         super().setup(**kwargs)
         ports = self.ports
-        self.target = _source(self, ports["target"], robot, targets, ports["arm"])
-        self.offset = np.asarray(ports["offset"], dtype=float)
+        self._world = (robot, targets)
+        if not isinstance(ports["target"], BlackboardRef):  # else read from the blackboard when it starts
+            self.target = _source(self, ports["target"], robot, targets, ports["arm"])
+        if not isinstance(ports["offset"], BlackboardRef):
+            self.offset = np.asarray(ports["offset"], dtype=float)
         self.tolerance = ports["tolerance"]
         self.hold = ports["hold"]
 
     def on_start(self) -> None:
+        ports = self.ports
+        if isinstance(ports["target"], BlackboardRef):
+            self.target = _source(self, self.input("target"), *self._world, ports["arm"])
+        if isinstance(ports["offset"], BlackboardRef):
+            self.offset = np.asarray(self.input("offset"), dtype=float)
         self.goal = np.asarray(self.target(), dtype=float) + self.offset
         self.controller.set_goal(self.goal)
 

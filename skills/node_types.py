@@ -302,7 +302,8 @@ BUILTIN = tuple(
         (bt.Parallel, _PARALLEL_PORTS), (bt.ParallelAll, {}), (bt.IfThenElse, {}), (bt.WhileDoElse, {}),
         (bt.Inverter, {}), (bt.ForceSuccess, {}), (bt.ForceFailure, {}), (bt.RetryUntilSuccessful, {}),
         (bt.Repeat, {}), (bt.KeepRunningUntilFailure, {}), (bt.RunOnce, {}), (bt.Timeout, _TIMEOUT_PORTS),
-        (bt.Delay, {}), (bt.AlwaysSuccess, {}), (bt.AlwaysFailure, {}), (bt.Sleep, {}),
+        (bt.Delay, {}), (bt.AlwaysSuccess, {}), (bt.AlwaysFailure, {}), (bt.Sleep, {}), (bt.SetBlackboard, {}),
+        (bt.Switch2, {}), (bt.Switch3, {}), (bt.Switch4, {}), (bt.Switch5, {}), (bt.Switch6, {}),
     )
 )  # fmt: skip
 

@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 from typing import Any
 from xml.parsers import expat
 
-from skills.behavior_tree import REQUIRED, Node, PortType, Real, Vector, walk
+from skills.behavior_tree import REQUIRED, BlackboardRef, Node, PortType, Real, Vector, blackboard_ref, walk
 from skills.node_types import KINDS, LEGACY, NODES, Attribute, NodeRegistry, NodeType
 
 __all__ = ["ExportError", "TreeDocument", "TreeFileError", "read_tree", "scene_problems", "tree_to_xml"]
@@ -93,6 +93,9 @@ def _port_attributes(node: Node, entry: NodeType) -> list[tuple[str, str]]:
     pairs = []
     for attribute in entry.attributes():
         value = node.ports.get(attribute.port.name)
+        if isinstance(value, BlackboardRef):
+            pairs.append((attribute.name, str(value)))
+            continue
         if value is None:
             if attribute.port.default is not None:
                 raise ExportError(f"node {node.name!r} [{entry.id}]: port {attribute.port.name!r} is None")
@@ -285,7 +288,34 @@ class _Reader:
             node = self.behavior_tree(tree_id, ())
             if tree_id == main:
                 built = node
+        if built is not None:
+            self.check_entries(built)
         return main or "", built
+
+    def check_entries(self, root: Node) -> None:
+        """Every blackboard entry a port reads is written by some node of the tree (a number port's
+        `{name}` that is no parameter of the scenario is such an entry)."""
+        nodes = list(walk(root))
+        written = {key for node in nodes for key in (*node.blackboard_writes, *node.port_keys("output"))}
+        for node in nodes:
+            entry = self.registry.of(node)
+            attributes = {attribute.port.name: attribute for attribute in entry.attributes()} if entry else {}
+            for port in type(node).provided_ports():
+                value = node.ports.get(port.name)
+                if port.direction != "input" or not isinstance(value, BlackboardRef) or value.key in written:
+                    continue
+                attribute = attributes.get(port.name)
+                name = attribute.name if attribute else port.name
+                label = f"node {node.name!r} [{entry.id if entry else type(node).__name__}]"
+                if isinstance(port.type, Real | Vector):
+                    known = _names(sorted(self.parameters or ()))
+                    self.problem(self.lines.get(id(node), 0), f"{label}: port {name!r}: reads parameter {value.key!r}, "
+                                 f"which the scenario does not have, and no node writes a blackboard entry {value}; "
+                                 f"expected one of {known}")  # fmt: skip
+                else:
+                    self.problem(self.lines.get(id(node), 0), f"{label}: port {name!r} reads blackboard entry "
+                                 f"{value}, which no node of the tree writes; expected a node's output port (or "
+                                 "SetBlackboard) to write it")  # fmt: skip
 
     def main_tree(self, root: _Element) -> str | None:
         main = root.attributes.get("main_tree_to_execute")
@@ -414,11 +444,19 @@ class _Reader:
                                  f"({attribute.type.text_expected})")  # fmt: skip
                 continue
             try:
-                text = self.resolve(element, label, name, attribute.type, given[name])
+                runtime = attribute.port.name in entry.cls.runtime_ports or attribute.port.direction == "output"
+                text = self.resolve(element, label, name, attribute.type, given[name], runtime)
             except _Reported:
                 continue
             if text is None:
                 resolved = False
+                continue
+            if isinstance(text, BlackboardRef):
+                values[attribute.port.name] = text  # read or written at run time
+                continue
+            if attribute.port.direction == "output":
+                self.problem(element.line, f"{label}: output port {name!r}: expected a blackboard entry {{key}}, got "
+                             f"{_quoted(given[name])}")  # fmt: skip
                 continue
             try:
                 values[attribute.port.name] = attribute.from_xml(attribute.type.parse(text))
@@ -429,18 +467,28 @@ class _Reader:
                              f"{_quoted(given[name])}{reason}")  # fmt: skip
         return values if resolved else None
 
-    def resolve(self, element: _Element, label: str, name: str, port_type: PortType, text: str) -> str | None:
-        """The text with its parameter references replaced by their values; None if left unresolved."""
+    def resolve(
+        self, element: _Element, label: str, name: str, port_type: PortType, text: str, runtime: bool = False
+    ) -> str | BlackboardRef | None:
+        """The text with its parameter references replaced by their values; a blackboard entry
+        `{key}`, read or written at run time, where the whole text is one and the node type reads
+        the port at run time (`runtime`), unless a number port names a parameter; None if left
+        unresolved (parameters not given)."""
         if "{" not in text:
             return text
+        ref = blackboard_ref(text)
+        number = isinstance(port_type, Real | Vector)
+        if ref is not None and (runtime or not number) and not (number and (
+                self.parameters is None or ref.key in self.parameters)):  # fmt: skip
+            return ref
 
         def report(problem: str) -> _Reported:
             self.problem(element.line, f"{label}: port {name!r}: {problem}")
             return _Reported()
 
         if not isinstance(port_type, Real | Vector):
-            raise report(f"a parameter reference {_quoted(text)}; expected a value (references are read in number "
-                         "and vector ports only)")  # fmt: skip
+            raise report(f"{_quoted(text)}; expected a value or a whole blackboard entry {{key}} (parameter "
+                         "references are read in number and vector ports only)")  # fmt: skip
         parts = [part.strip() for part in text.split(";")] if isinstance(port_type, Vector) else [text.strip()]
         unresolved = False
         for index, part in enumerate(parts):
@@ -456,8 +504,9 @@ class _Reader:
                 unresolved = True
                 continue
             if parameter not in self.parameters:
-                raise report(f"reads parameter {parameter!r}, which the scenario does not have; expected one of "
-                             f"{_names(sorted(self.parameters))}")  # fmt: skip
+                entry = "" if runtime else " (and this port is read when the tree is set up: no blackboard entry)"
+                raise report(f"reads parameter {parameter!r}, which the scenario does not have{entry}; expected one "
+                             f"of {_names(sorted(self.parameters))}")  # fmt: skip
             value = float(self.parameters[parameter])
             parts[index] = repr(-value if match.group(1) else value)
         if unresolved:

@@ -145,7 +145,8 @@ def run_btcpp(
     xml: str, scripts: Mapping[str, Sequence[str]], steps: Sequence[str], stand_ins: Mapping[str, str] | None = None
 ) -> list[Step]:
     script = _Script(scripts)
-    tree = btcpp_factory(script, stand_ins).create_tree_from_text(xml)
+    factory = btcpp_factory(script, stand_ins)  # alive as long as its tree: the tree calls what it registered
+    tree = factory.create_tree_from_text(xml)
     return _run(script, lambda step: _btcpp_step(tree, step), steps)
 
 
@@ -160,7 +161,8 @@ def _btcpp_step(tree: Any, step: str) -> str:
 def btcpp_transitions(xml: str, scripts: Mapping[str, Sequence[str]], steps: Sequence[str]) -> list[tuple[int, str]]:
     """Every status change BT.CPP's FileLogger2 records, as (node UID, new status), in order."""
     script = _Script(scripts)
-    tree = btcpp_factory(script).create_tree_from_text(xml)
+    factory = btcpp_factory(script)  # alive as long as its tree
+    tree = factory.create_tree_from_text(xml)
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "run.btlog"
         logger = btcpp.FileLogger(tree, str(path))

@@ -45,7 +45,8 @@ from tests.btcpp_oracle import (
 )
 
 CONTROLS = ("Sequence", "Fallback", "ReactiveSequence", "ReactiveFallback", "SequenceWithMemory", "AsyncSequence",
-            "AsyncFallback", "Parallel", "ParallelAll", "IfThenElse", "WhileDoElse")  # fmt: skip
+            "AsyncFallback", "Parallel", "ParallelAll", "IfThenElse", "WhileDoElse", "Switch2", "Switch3")  # fmt: skip
+CASES = ("1", "2", "2.0", "x", "-1", "3abc")  # Switch cases and values: texts, numbers, BT.CPP 4.8.2's prefix parsing
 DECORATORS = ("Inverter", "ForceSuccess", "ForceFailure", "RetryUntilSuccessful", "Repeat", "KeepRunningUntilFailure",
               "RunOnce")  # fmt: skip
 SHARED_LEAVES = ("AlwaysSuccess", "AlwaysFailure")
@@ -65,9 +66,11 @@ class _Generator:
 
     def leaf(self) -> Spec:
         rng = self.rng
-        kind = rng.choice(("Cond", "Cond", "Act", "Act", "Act", "Sync", *SHARED_LEAVES))
+        kind = rng.choice(("Cond", "Cond", "Act", "Act", "Act", "Sync", "Set", *SHARED_LEAVES))
         if kind in SHARED_LEAVES:
             return Spec(kind)
+        if kind == "Set":  # a blackboard entry changed on the way: the ports reading it see it
+            return self.set_entry()
         self.count += 1
         name = f"{kind[0].lower()}{self.count}"
         outcomes = ("SUCCESS", "FAILURE", "RUNNING") if kind == "Act" else ("SUCCESS", "FAILURE")
@@ -92,13 +95,24 @@ class _Generator:
         kind = rng.choice([kind for kind in CONTROLS if kind in allowed])
         branching = kind in ("IfThenElse", "WhileDoElse")
         count = rng.randint(2, 3) if branching else rng.randint(1, 4)
+        if kind.startswith("Switch"):
+            count = int(kind[-1]) + 1  # a case each, and the default
         halts = halted or kind in ("ReactiveSequence", "ReactiveFallback", "WhileDoElse")
         children = [self.node(depth + 1, skippable and not (branching and i == 0), halts) for i in range(count)]
         return Spec(kind, self.control_ports(kind, count), children)
 
     def loop_count(self) -> str:
-        choices = [0, 1, 2, 3] + ([-1] if self.exactly_once else [])
-        return str(self.rng.choice(choices))
+        if self.rng.random() < 0.3:
+            return "{n}"  # read from the blackboard at run time
+        return str(self.rng.choice(self.counts()))
+
+    def counts(self) -> list[int]:
+        return [0, 1, 2, 3] + ([-1] if self.exactly_once else [])
+
+    def set_entry(self) -> Spec:
+        if self.rng.random() < 0.5:
+            return Spec("SetBlackboard", {"value": str(self.rng.choice(self.counts())), "output_key": "n"})
+        return Spec("SetBlackboard", {"value": self.rng.choice(CASES), "output_key": "s"})
 
     def decorator_ports(self, kind: str) -> dict[str, str]:
         if kind == "RetryUntilSuccessful":
@@ -120,6 +134,9 @@ class _Generator:
             return ports
         if kind == "ParallelAll" and rng.random() < 0.8:
             return {"max_failures": str(rng.randint(-count - 1, count))}
+        if kind.startswith("Switch"):
+            cases = {f"case_{i}": rng.choice(CASES) for i in range(1, int(kind[-1]) + 1) if rng.random() < 0.9}
+            return {"variable": "{s}", **cases} if rng.random() < 0.9 else cases
         return {}
 
     def steps(self) -> list[str]:
@@ -131,8 +148,15 @@ class _Generator:
 
 
 def random_case(seed: int) -> tuple[Spec, dict[str, list[str]], list[str]]:
+    """The tree (behind two SetBlackboard that give the entries its ports read, {n} and {s}, a
+    first value), its leaves' scripts and the steps."""
     generator = _Generator(seed)
     tree = generator.node(0)
+    if any("{" in value for node in tree.walk() for value in node.attributes.values()):
+        tree = Spec("Sequence", {}, [Spec("SetBlackboard", {"value": str(generator.rng.choice(generator.counts())),
+                                                            "output_key": "n"}),
+                                     Spec("SetBlackboard", {"value": generator.rng.choice(CASES), "output_key": "s"}),
+                                     tree])  # fmt: skip
     return tree, generator.scripts, generator.steps()
 
 
@@ -254,7 +278,7 @@ def test_the_generator_covers_every_shared_node_and_each_tick_mode():
         tree, _, steps = random_case(seed)
         tags |= {node.tag for node in tree.walk()}
         modes |= set(steps)
-    assert tags >= {*CONTROLS, *DECORATORS, *SHARED_LEAVES, "Cond", "Act", "Sync"}
+    assert tags >= {*CONTROLS, *DECORATORS, *SHARED_LEAVES, "Cond", "Act", "Sync", "SetBlackboard"}
     assert modes == {TICK, TICK_EXACTLY_ONCE, HALT}
 
 
