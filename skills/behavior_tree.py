@@ -20,6 +20,7 @@ Parallel                   every unfinished child; children finished in earlier 
                            counts from the number of children) checked after each child
 ParallelAll                every unfinished child until all finished; max_failures decides
 IfThenElse, WhileDoElse    the condition once per run / every tick
+SetBlackboard, Switch2-6   as in BT.CPP (Switch compares as BT.CPP 4.8.2's CheckStringEquality)
 Inverter, ForceSuccess,    as in BT.CPP; RetryUntilSuccessful and Repeat yield between runs
 ForceFailure, Repeat,      of a child that finished at once; Timeout, Delay and Sleep count
 RetryUntilSuccessful,      the tree's (simulated) clock
@@ -70,8 +71,10 @@ So a tree can be built, printed (``skills/tree_display.py``), compared and check
 needs from the world (a controller, the robot, the resolver of named targets) it takes in
 ``setup(**kwargs)``, which ``BehaviorTree.setup`` calls on every node once before the first
 tick, as py_trees' ``BehaviourTree.setup`` does; ticking then looks nothing up by name.
-Ports here are inputs with literal values; data flowing between nodes at run time goes
-through the blackboard (``blackboard_reads`` / ``blackboard_writes``). Each port type has a
+A port's value is fixed when the tree is built, or, given as ``BlackboardRef("key")`` (XML
+``{key}``) to a port its node type reads at run time (``runtime_ports``), the blackboard entry
+read when ticked (``Node.input``) or, an ``OutputPort``, written (``Node.output``); nodes also
+declare the entries they read and write otherwise (``blackboard_reads`` / ``blackboard_writes``). Each port type has a
 canonical text (``PortType.text`` / ``parse``, BT.CPP's ``convertFromString``), which is how a
 tree is written to and read from BT.CPP XML (``skills/tree_xml.py``).
 
@@ -1556,12 +1559,11 @@ class _Switch(Composite):
 
     def _evaluate(self) -> Status:
         match = self.cases
-        variable = self.input("variable")
-        given = {port for port, value in self.ports.items() if value != "" or isinstance(value, BlackboardRef)}
-        if "variable" in given:
+        variable = self._given("variable")
+        if variable is not None:
             for index in range(self.cases):
-                case = f"case_{index + 1}"
-                if case in given and same_case(variable, self.input(case)):
+                case = self._given(f"case_{index + 1}")
+                if case is not None and same_case(variable, case):
                     match = index
                     break
         if self._running != -1 and self._running != match:
@@ -1575,6 +1577,14 @@ class _Switch(Composite):
             self._reset_children()
             self._running = -1
         return status
+
+    def _given(self, name: str) -> str | None:
+        """A port's text, None if it was not given or names an entry not written yet (BT.CPP's
+        getInput failing: the variable, or that case, does not take part)."""
+        value = self.ports[name]
+        if isinstance(value, BlackboardRef):
+            return self.input(name) if value.key in self.blackboard else None
+        return value if value != "" else None
 
     def _clear_memory(self) -> None:
         self._running = -1
@@ -1706,6 +1716,7 @@ class _Looping(Decorator):
 
     _count_port: str
     _again_on: Status  # the child result that runs it again
+    _rereads = False  # whether the count is read again after each run (BT.CPP: Retry does, Repeat not)
 
     def __init__(self, name: str, child: Node, ports: Mapping[str, Any]) -> None:
         super().__init__(name, child, ports)
@@ -1728,7 +1739,8 @@ class _Looping(Decorator):
                 self._halt_child(self.child)
                 return status
             self._done += 1
-            limit = self.input(self._count_port)
+            if self._rereads:  # RetryUntilSuccessful reads num_attempts again after a failure, Repeat does not
+                limit = self.input(self._count_port)
             again = self._done < limit or limit == -1
             self._halt_child(self.child)
             if previous is Status.IDLE and again and self._wake_up():
@@ -1750,6 +1762,7 @@ class RetryUntilSuccessful(_Looping):
 
     _count_port = "num_attempts"
     _again_on = Status.FAILURE
+    _rereads = True
 
     def __init__(self, name: str, child: Node, num_attempts: int) -> None:
         super().__init__(name, child, {"num_attempts": num_attempts})

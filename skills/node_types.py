@@ -20,7 +20,8 @@ BT.CPP 4.8.2 itself by `tests/test_btcpp_differential.py` and BT.CPP's own gtest
   ReactiveFallback, Parallel (`success_count` / `failure_count`, our `success_threshold` /
   `failure_threshold`, defaults -1 and 1), ParallelAll, IfThenElse, WhileDoElse, Inverter,
   ForceSuccess, ForceFailure, RetryUntilSuccessful, Repeat, KeepRunningUntilFailure, RunOnce,
-  AlwaysSuccess, AlwaysFailure. The one difference is the motion rule (`skills/behavior_tree.py`).
+  AlwaysSuccess, AlwaysFailure, SetBlackboard, Switch2-6 (SequenceStar: SequenceWithMemory's old
+  name, read). The one difference is the motion rule (`skills/behavior_tree.py`).
 - Timeout (`msec`, our `seconds` times 1000: a duration that is not a whole number of
   milliseconds cannot be written), Delay (`delay_msec`) and Sleep (`msec`): BT.CPP's, on the
   episode's simulated clock instead of wall-clock timers.

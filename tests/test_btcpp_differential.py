@@ -10,8 +10,8 @@ with `tick_exactly_once`, which is also the only mode given a loop without end (
 of the runs halt the tree once on the way. A step that never ends (wake-ups re-ticking the root
 without end: a reactive parent resetting a child that yields again, which BT.CPP allows too) ends
 the run as LIVELOCK; both engines must reach it at the same step. BT.CPP's callbacks cannot stop
-it, so with `tick_once` the generator keeps Retry, Repeat and Async* from under a node that halts
-other children (they forget their progress when halted and yield again).
+it, so with `tick_once` the generator keeps Retry, Repeat and Async* from under a node that may
+halt a child that just yielded (they forget their progress when halted and yield again).
 
 Allowed divergences: none. A divergent tree is shrunk (subtrees replaced by a child or a leaf,
 children dropped, scripts and steps shortened, while it still diverges) and the failure message
@@ -19,7 +19,8 @@ shows the minimal tree, its scripts and both engines' steps. The motion rule is 
 difference: the same trees with some actions declaring `commands_motion` may diverge, and there
 btmg must never tick a motion while another one outside a shared Parallel is RUNNING.
 
-200 trees by default; `-m slow` runs 1000 more (`BTMG_DIFFERENTIAL_TREES` sets that number).
+1000 trees by default (about 3 s); `-m slow` runs 10000 more (`BTMG_DIFFERENTIAL_TREES` sets that
+number).
 """
 
 from __future__ import annotations
@@ -51,8 +52,12 @@ DECORATORS = ("Inverter", "ForceSuccess", "ForceFailure", "RetryUntilSuccessful"
               "RunOnce")  # fmt: skip
 SHARED_LEAVES = ("AlwaysSuccess", "AlwaysFailure")
 FORGETTING_YIELDERS = ("RetryUntilSuccessful", "Repeat", "AsyncSequence", "AsyncFallback")
-DEFAULT_TREES = 200
-SLOW_TREES = int(os.environ.get("BTMG_DIFFERENTIAL_TREES", "1000"))
+# nodes that halt a RUNNING child in the same tick in which it may have yielded: the other
+# children of Reactive*, WhileDoElse's other branch, a Parallel's unfinished ones, a Switch's old case
+HALTING = ("ReactiveSequence", "ReactiveFallback", "WhileDoElse", "Parallel", "Switch2", "Switch3")
+DEFAULT_TREES = 1000  # about 3 s on this machine
+SLOW_TREES = int(os.environ.get("BTMG_DIFFERENTIAL_TREES", "10000"))
+MOTION_TREES = 200
 
 
 class _Generator:
@@ -81,7 +86,7 @@ class _Generator:
     def node(self, depth: int, skippable: bool = True, halted: bool = False) -> Spec:
         """A random subtree. Not `skippable`: without RunOnce, whose SKIPPED BT.CPP's IfThenElse and
         WhileDoElse have no branch for (a condition skipped is a logic error there). `halted` (under
-        a node that halts other children: Reactive*, WhileDoElse) with `tick_once`: without the nodes
+        a node that may halt a child that just yielded: HALTING) with `tick_once`: without the nodes
         that forget their progress on a halt and yield (Retry, Repeat, Async*), which can livelock."""
         rng = self.rng
         if depth >= 4 or (depth > 0 and rng.random() < 0.15 + 0.15 * depth):
@@ -97,7 +102,7 @@ class _Generator:
         count = rng.randint(2, 3) if branching else rng.randint(1, 4)
         if kind.startswith("Switch"):
             count = int(kind[-1]) + 1  # a case each, and the default
-        halts = halted or kind in ("ReactiveSequence", "ReactiveFallback", "WhileDoElse")
+        halts = halted or kind in HALTING
         children = [self.node(depth + 1, skippable and not (branching and i == 0), halts) for i in range(count)]
         return Spec(kind, self.control_ports(kind, count), children)
 
@@ -179,13 +184,17 @@ def divergence(tree: Spec, scripts: Mapping[str, Sequence[str]], steps: Sequence
 
 def _outcome(run: Callable[..., list[Step]], xml: str, scripts: Mapping[str, Sequence[str]],
              steps: Sequence[str]) -> list[Step] | str:  # fmt: skip
-    """The steps, or the refusal of the file when the tree is built (the message)."""
+    """The steps, or the refusal of the file when the tree is built, or the error a step raised
+    (a port reading an entry not written yet: BT.CPP throws too), as a message."""
     try:
         tree_built = run(xml, scripts, [])
     except (TreeFileError, RuntimeError) as error:
         return f"refused: {str(error).splitlines()[0]}"
     assert tree_built == []
-    return run(xml, scripts, steps)
+    try:
+        return run(xml, scripts, steps)
+    except (KeyError, ValueError, RuntimeError) as error:
+        return f"error: {str(error).splitlines()[0]}"
 
 
 def _show(step: Step) -> str:
@@ -335,10 +344,10 @@ def _watch(motion: Node, motions: list[Node], side_by_side: set[tuple[int, int]]
 
 def test_motions_never_overlap_where_btcpp_would_let_them():
     """The same trees with motions: btmg never starts or ticks a motion while another one runs outside
-    a shared Parallel (in 1500 such trees 6 differ from BT.CPP, each by a halt moved before a motion's
-    tick; the plain trees, where nothing declares motion, never differ)."""
+    a shared Parallel (of 756 trees with motions among seeds 0-1199, 18 differ from BT.CPP, each by a
+    halt moved before a motion's tick; the plain trees, where nothing declares motion, never differ)."""
     overlaps: list[str] = []
-    for seed in range(DEFAULT_TREES):
+    for seed in range(MOTION_TREES):
         tree, scripts, steps = random_case(seed)
         moving = _motion_variant(tree, random.Random(seed))
         if moving.document() == tree.document():
