@@ -69,8 +69,8 @@ from skills.motion_nodes import (
     WaitUntil,
 )
 
-__all__ = ["ENTRY_POINT_GROUP", "KINDS", "LEGACY", "NODES", "Attribute", "LegacyName", "NodeRegistry", "NodeType",
-           "XmlPort", "node_type", "register_node"]  # fmt: skip
+__all__ = ["ENTRY_POINT_GROUP", "KINDS", "LEGACY", "NODES", "NOT_YET", "Attribute", "LegacyName", "NodeRegistry",
+           "NodeType", "XmlPort", "node_type", "register_node"]  # fmt: skip
 
 KINDS = ("Action", "Condition", "Control", "Decorator")  # BT.CPP's NodeType names, as its XML writes them
 ENTRY_POINT_GROUP = "btmg.nodes"  # where an installed package declares its node types
@@ -320,6 +320,13 @@ OWN = tuple(
 
 #: BT.CPP's deprecated name of SequenceWithMemory, which it still registers (read; written as SequenceWithMemory)
 BUILTIN = (*BUILTIN, NodeType("SequenceStar", bt.SequenceWithMemory, builtin=True))
+
+_SCRIPTS = "it needs BT.CPP's script language, not written yet"
+_ENTRIES = "it needs blackboard entries that are removed, counted or queued, which btmg's blackboard does not keep"
+#: BT.CPP 4.8.2's own node types btmg does not have yet, and why (a file naming one is told so)
+NOT_YET = {"Script": _SCRIPTS, "ScriptCondition": _SCRIPTS, "Precondition": _SCRIPTS, "UnsetBlackboard": _ENTRIES,
+           "WasEntryUpdated": _ENTRIES, "SkipUnlessUpdated": _ENTRIES, "WaitValueUpdate": _ENTRIES,
+           "LoopInt": _ENTRIES, "LoopBool": _ENTRIES, "LoopDouble": _ENTRIES, "LoopString": _ENTRIES}  # fmt: skip
 
 #: names btmg wrote before that BT.CPP calls otherwise
 LEGACY = {"Retry": LegacyName("Retry", "RetryUntilSuccessful", {"attempts": "num_attempts"})}

@@ -44,7 +44,7 @@ from typing import Any
 from xml.parsers import expat
 
 from skills.behavior_tree import REQUIRED, BlackboardRef, Node, PortType, Real, Vector, blackboard_ref, walk
-from skills.node_types import KINDS, LEGACY, NODES, Attribute, NodeRegistry, NodeType
+from skills.node_types import KINDS, LEGACY, NODES, NOT_YET, Attribute, NodeRegistry, NodeType
 
 __all__ = ["ExportError", "TreeDocument", "TreeFileError", "read_tree", "scene_problems", "tree_to_xml"]
 
@@ -394,6 +394,8 @@ class _Reader:
                 known = self.registry.ids()
                 close = difflib.get_close_matches(type_id, known, n=3)
                 expected = f"did you mean {' or '.join(close)}?" if close else f"expected one of {_names(known)}"
+                if type_id in NOT_YET:
+                    expected = f"a BT.CPP node type btmg does not have yet: {NOT_YET[type_id]}"
                 self.problem(element.line, f"{label}: unknown node type {type_id!r}; {expected}")
         else:
             if explicit and entry.kind != element.tag:

@@ -84,6 +84,14 @@ def test_a_file_with_the_old_retry_still_loads_as_retry_until_successful_with_a_
     assert document.notes == ["old.xml:3: <Retry> is read as BT.CPP's RetryUntilSuccessful (attempts as num_attempts)"]
 
 
+def test_a_btcpp_node_btmg_does_not_have_yet_is_named_as_such():
+    text = '<root BTCPP_format="4"><BehaviorTree><Script code="x := 1"/></BehaviorTree></root>'
+    with pytest.raises(TreeFileError) as raised:
+        read_tree(text, "script.xml")
+    assert raised.value.problems == ["script.xml:1: node 'Script' [Script]: unknown node type 'Script'; a BT.CPP node "
+                                     "type btmg does not have yet: it needs BT.CPP's script language, not written yet"]
+
+
 def test_a_lone_behavior_tree_without_id_is_the_main_tree_as_in_bt_cpp():
     lone = '<root BTCPP_format="4"><BehaviorTree><HoleClear name="Clear"/></BehaviorTree></root>'
     document = read_tree(lone, "lone.xml")
