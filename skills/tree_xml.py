@@ -2,7 +2,8 @@
 
 Contract. `tree_to_xml(root, tree_id)` writes `<root BTCPP_format="4" main_tree_to_execute=ID>`
 holding one `<BehaviorTree ID=ID>` (each node an element named by its registered type,
-`skills/node_types.py`, with `name` and then its ports as attributes in declaration order) and a
+`skills/node_types.py`'s `NODES` unless another registry is given, with `name` and then its ports
+as attributes in declaration order) and a
 `<TreeNodesModel>` declaring every registered node type BT.CPP does not know, with its ports
 (`<input_port name= type= default=>` and the port's meaning and expected values as text), as
 Groot2 needs to edit and display them. A port's value is the canonical text of its PortType
@@ -22,7 +23,10 @@ number), children a node's kind cannot have. `TreeFileError.problems` holds the 
 What a file may hold beyond what `tree_to_xml` writes (BT.CPP v4 features that mean something
 here): the explicit form `<Action ID="GoToLinear" .../>` (Condition, Control, Decorator too);
 `<SubTree ID="X"/>`, tree X of the same file inlined (without port remapping: our ports are
-values, not blackboard entries); a node without `name` (named by its type, as BT.CPP does);
+values, not blackboard entries); a lone `<BehaviorTree>` without ID (BT.CPP calls it
+`BehaviorTree_0`); `<Retry attempts=N>`, which btmg wrote before, read as BT.CPP's
+`<RetryUntilSuccessful num_attempts=N>` with a note (`TreeDocument.notes`); a node without
+`name` (named by its type, as BT.CPP does);
 `_uid` and `_fullpath`, ignored; and parameter references in BT.CPP's blackboard syntax: a
 number port `"{force}"`, or a vector element `{name}` / `-{name}` (`"0;0;-{force};0;0;0"`), is the
 episode's parameter of that name, read when the tree is built (without `parameters` the names
@@ -32,14 +36,15 @@ registry is what a node type is.
 
 from __future__ import annotations
 
+import difflib
 import re
 from collections.abc import Collection, Hashable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 from xml.parsers import expat
 
-from skills.behavior_tree import REQUIRED, Node, PortType, Real, Vector, walk
-from skills.node_types import KINDS, NODE_TYPES, Attribute, NodeType, node_type
+from skills.behavior_tree import REQUIRED, BlackboardRef, Node, PortType, Real, Vector, blackboard_ref, walk
+from skills.node_types import KINDS, LEGACY, NODES, NOT_YET, Attribute, NodeRegistry, NodeType
 
 __all__ = ["ExportError", "TreeDocument", "TreeFileError", "read_tree", "scene_problems", "tree_to_xml"]
 
@@ -81,12 +86,12 @@ def _text(value: str) -> str:
     return value.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
 
 
-def _entry(node: Node) -> NodeType:
-    entry = node_type(node)
+def _entry(node: Node, registry: NodeRegistry) -> NodeType:
+    entry = registry.of(node)
     if entry is None:
         raise ExportError(
             f"node {node.name!r} [{type(node).__name__}]: no registered node type "
-            "(skills/node_types.py NODE_TYPES), so no file can name it"
+            "(skills/node_types.py: NODES.register), so no file can name it"
         )
     return entry
 
@@ -95,6 +100,9 @@ def _port_attributes(node: Node, entry: NodeType) -> list[tuple[str, str]]:
     pairs = []
     for attribute in entry.attributes():
         value = node.ports.get(attribute.port.name)
+        if isinstance(value, BlackboardRef):
+            pairs.append((attribute.name, str(value)))
+            continue
         if value is None:
             if attribute.port.default is not None:
                 raise ExportError(f"node {node.name!r} [{entry.id}]: port {attribute.port.name!r} is None")
@@ -106,13 +114,13 @@ def _port_attributes(node: Node, entry: NodeType) -> list[tuple[str, str]]:
     return pairs
 
 
-def _node_lines(root: Node, metadata: bool, depth: int) -> Iterator[str]:
+def _node_lines(root: Node, metadata: bool, depth: int, registry: NodeRegistry) -> Iterator[str]:
     """The elements of the subtree, one line each, in pre-order (explicit stack: any depth)."""
     uids = {id(node): uid for uid, node in enumerate(walk(root), start=1)}
     stack: list[tuple[Node, int, bool]] = [(root, depth, False)]
     while stack:
         node, level, closing = stack.pop()
-        entry = _entry(node)
+        entry = _entry(node, registry)
         indent = "  " * level
         if closing:
             yield f"{indent}</{entry.id}>"
@@ -152,17 +160,19 @@ def _model_port(attribute: Attribute) -> str:
     return f"<input_port {text}>{_text(meaning + attribute.type.text_expected)}</input_port>"
 
 
-def tree_to_xml(root: Node, tree_id: str, metadata: bool = False) -> str:
-    """The tree as a BT.CPP v4 XML document (see the module docstring); ExportError if it cannot be."""
+def tree_to_xml(root: Node, tree_id: str, metadata: bool = False, registry: NodeRegistry | None = None) -> str:
+    """The tree as a BT.CPP v4 XML document (see the module docstring); ExportError if it cannot be.
+
+    `registry`: the node types (default `NODES`, btmg's and the installed packages')."""
+    registry = NODES if registry is None else registry
     lines = ['<?xml version="1.0" encoding="UTF-8"?>']
     lines.append(f"<root BTCPP_format={_attribute(FORMAT)} main_tree_to_execute={_attribute(tree_id)}>")
     fullpath = ' _fullpath=""' if metadata else ""
     lines.append(f"  <BehaviorTree ID={_attribute(tree_id)}{fullpath}>")
-    lines += _node_lines(root, metadata, 2)
+    lines += _node_lines(root, metadata, 2, registry)
     lines.append("  </BehaviorTree>")
     lines.append("  <TreeNodesModel>")
-    for type_id in sorted(NODE_TYPES):
-        entry = NODE_TYPES[type_id]
+    for entry in registry:
         if metadata or not entry.builtin:
             lines += _model_lines(entry)
     lines.append("  </TreeNodesModel>")
@@ -241,11 +251,13 @@ def _own_shape(tree: _Element) -> tuple[int, int, list[tuple[str, int]]]:
 @dataclass
 class TreeDocument:
     """A tree file read: the main tree's ID, its root (None if parameter references were left
-    unresolved) and the line each node was read from (by `id(node)`), for messages."""
+    unresolved), the line each node was read from (by `id(node)`), for messages, and notes on
+    what was read differently from how it is written (a legacy name), one line each."""
 
     main_tree: str
     root: Node | None
     lines: dict[int, int]
+    notes: list[str] = field(default_factory=list)
 
 
 def _names(names: list[str]) -> str:
@@ -253,11 +265,14 @@ def _names(names: list[str]) -> str:
 
 
 class _Reader:
-    def __init__(self, source: str, parameters: Mapping[str, float] | None) -> None:
+    def __init__(self, source: str, parameters: Mapping[str, float] | None, registry: NodeRegistry) -> None:
         self.source = source
         self.parameters = parameters
+        self.registry = registry
         self.problems: list[str] = []  # the first MAX_PROBLEMS
         self.found = 0  # problems found, listed or not
+        self.notes: list[str] = []
+        self.unknown_types = False
         self.lines: dict[int, int] = {}
         self.unresolved = False
         self.trees: dict[str, _Element] = {}
@@ -290,8 +305,12 @@ class _Reader:
         for element in root.children:
             if element.tag == "BehaviorTree":
                 tree_id = element.attributes.get("ID")
+                lone = sum(1 for other in root.children if other.tag == "BehaviorTree") == 1
+                if tree_id is None and lone:
+                    tree_id = "BehaviorTree_0"  # BT.CPP's name for a tree without ID; only a lone tree may have none
                 if not tree_id:
-                    self.problem(element.line, "<BehaviorTree> without ID; expected ID=\"a name\"")
+                    self.problem(element.line, "<BehaviorTree> without ID in a file of several trees; expected "
+                                 "ID=\"a name\"")  # fmt: skip
                 elif tree_id in self.trees:
                     self.problem(element.line, f"a second <BehaviorTree ID={tree_id!r}>; expected distinct IDs")
                 else:
@@ -307,6 +326,8 @@ class _Reader:
             node = self.behavior_tree(tree_id, ())
             if tree_id == main:
                 built = node
+        if built is not None:
+            self.check_entries(built)
         return main or "", built
 
     def within_bounds(self, root: _Element) -> bool:
@@ -349,6 +370,31 @@ class _Reader:
                          f" {MAX_TREE_NODES}")  # fmt: skip
             return False
         return True
+
+    def check_entries(self, root: Node) -> None:
+        """Every blackboard entry a port reads is written by some node of the tree (a number port's
+        `{name}` that is no parameter of the scenario is such an entry)."""
+        nodes = list(walk(root))
+        written = {key for node in nodes for key in (*node.blackboard_writes, *node.port_keys("output"))}
+        for node in nodes:
+            entry = self.registry.of(node)
+            attributes = {attribute.port.name: attribute for attribute in entry.attributes()} if entry else {}
+            for port in type(node).provided_ports():
+                value = node.ports.get(port.name)
+                if port.direction != "input" or not isinstance(value, BlackboardRef) or value.key in written:
+                    continue
+                attribute = attributes.get(port.name)
+                name = attribute.name if attribute else port.name
+                label = f"node {node.name!r} [{entry.id if entry else type(node).__name__}]"
+                if isinstance(port.type, Real | Vector):
+                    known = _names(sorted(self.parameters or ()))
+                    self.problem(self.lines.get(id(node), 0), f"{label}: port {name!r}: reads parameter {value.key!r}, "
+                                 f"which the scenario does not have, and no node writes a blackboard entry {value}; "
+                                 f"expected one of {known}")  # fmt: skip
+                else:
+                    self.problem(self.lines.get(id(node), 0), f"{label}: port {name!r} reads blackboard entry "
+                                 f"{value}, which no node of the tree writes; expected a node's output port (or "
+                                 "SetBlackboard) to write it")  # fmt: skip
 
     def main_tree(self, root: _Element) -> str | None:
         main = root.attributes.get("main_tree_to_execute")
@@ -410,14 +456,26 @@ class _Reader:
                              f"form <Action ID=...> (Condition, Control, Decorator)")  # fmt: skip
                 attributes.pop("ID")
         name = attributes.pop("name", type_id)
+        legacy = LEGACY.get(type_id)
+        if legacy is not None and legacy.now in self.registry:
+            self.notes.append(f"{self.source}:{element.line}: <{type_id}> is read as BT.CPP's {legacy.now}"
+                              + "".join(f" ({old} as {new})" for old, new in legacy.ports.items()
+                                        if old in attributes))  # fmt: skip
+            attributes = {legacy.ports.get(key, key): value for key, value in attributes.items()}
+            type_id = legacy.now
         label = f"node {name!r} [{type_id}]"
-        entry = NODE_TYPES.get(type_id)
+        entry = self.registry.get(type_id)
         count = self.found
         values = None
         if entry is None:
+            self.unknown_types = True
             if type_id:
-                self.problem(element.line, f"{label}: unknown node type {type_id!r}; expected one of "
-                             f"{_names(sorted(NODE_TYPES))}")  # fmt: skip
+                known = self.registry.ids()
+                close = difflib.get_close_matches(type_id, known, n=3)
+                expected = f"did you mean {' or '.join(close)}?" if close else f"expected one of {_names(known)}"
+                if type_id in NOT_YET:
+                    expected = f"a BT.CPP node type btmg does not have yet: {NOT_YET[type_id]}"
+                self.problem(element.line, f"{label}: unknown node type {type_id!r}; {expected}")
         else:
             if explicit and entry.kind != element.tag:
                 self.problem(element.line, f"{label}: {type_id} is a {entry.kind}, not a {element.tag}")
@@ -467,11 +525,19 @@ class _Reader:
                                  f"({attribute.type.text_expected})")  # fmt: skip
                 continue
             try:
-                text = self.resolve(element, label, name, attribute.type, given[name])
+                runtime = attribute.port.name in entry.cls.runtime_ports or attribute.port.direction == "output"
+                text = self.resolve(element, label, name, attribute.type, given[name], runtime)
             except _Reported:
                 continue
             if text is None:
                 resolved = False
+                continue
+            if isinstance(text, BlackboardRef):
+                values[attribute.port.name] = text  # read or written at run time
+                continue
+            if attribute.port.direction == "output":
+                self.problem(element.line, f"{label}: output port {name!r}: expected a blackboard entry {{key}}, got "
+                             f"{_quoted(given[name])}")  # fmt: skip
                 continue
             try:
                 values[attribute.port.name] = attribute.from_xml(attribute.type.parse(text))
@@ -482,18 +548,28 @@ class _Reader:
                              f"{_quoted(given[name])}{reason}")  # fmt: skip
         return values if resolved else None
 
-    def resolve(self, element: _Element, label: str, name: str, port_type: PortType, text: str) -> str | None:
-        """The text with its parameter references replaced by their values; None if left unresolved."""
+    def resolve(
+        self, element: _Element, label: str, name: str, port_type: PortType, text: str, runtime: bool = False
+    ) -> str | BlackboardRef | None:
+        """The text with its parameter references replaced by their values; a blackboard entry
+        `{key}`, read or written at run time, where the whole text is one and the node type reads
+        the port at run time (`runtime`), unless a number port names a parameter; None if left
+        unresolved (parameters not given)."""
         if "{" not in text:
             return text
+        ref = blackboard_ref(text)
+        number = isinstance(port_type, Real | Vector)
+        if ref is not None and (runtime or not number) and not (number and (
+                self.parameters is None or ref.key in self.parameters)):  # fmt: skip
+            return ref
 
         def report(problem: str) -> _Reported:
             self.problem(element.line, f"{label}: port {name!r}: {problem}")
             return _Reported()
 
         if not isinstance(port_type, Real | Vector):
-            raise report(f"a parameter reference {_quoted(text)}; expected a value (references are read in number "
-                         "and vector ports only)")  # fmt: skip
+            raise report(f"{_quoted(text)}; expected a value or a whole blackboard entry {{key}} (parameter "
+                         "references are read in number and vector ports only)")  # fmt: skip
         parts = [part.strip() for part in text.split(";")] if isinstance(port_type, Vector) else [text.strip()]
         unresolved = False
         for index, part in enumerate(parts):
@@ -509,8 +585,9 @@ class _Reader:
                 unresolved = True
                 continue
             if parameter not in self.parameters:
-                raise report(f"reads parameter {parameter!r}, which the scenario does not have; expected one of "
-                             f"{_names(sorted(self.parameters))}")  # fmt: skip
+                entry = "" if runtime else " (and this port is read when the tree is set up: no blackboard entry)"
+                raise report(f"reads parameter {parameter!r}, which the scenario does not have{entry}; expected one "
+                             f"of {_names(sorted(self.parameters))}")  # fmt: skip
             value = float(self.parameters[parameter])
             parts[index] = repr(-value if match.group(1) else value)
         if unresolved:
@@ -543,17 +620,26 @@ def scene_problems(document: TreeDocument, source: str, provided: Mapping[str, C
     return found
 
 
-def read_tree(data: bytes | str, source: str, parameters: Mapping[str, float] | None = None) -> TreeDocument:
+def read_tree(
+    data: bytes | str,
+    source: str,
+    parameters: Mapping[str, float] | None = None,
+    registry: NodeRegistry | None = None,
+) -> TreeDocument:
     """The main tree of a BT.CPP v4 XML document, or TreeFileError listing every problem.
 
     `parameters` resolve `{name}` references; without them references are checked for syntax
-    only, and the document's `root` is None if it has any.
+    only, and the document's `root` is None if it has any. `registry`: the node types (default
+    `NODES`); a package whose node types failed to load is reported as a problem.
     """
+    registry = NODES if registry is None else registry
     raw = data.encode("utf-8") if isinstance(data, str) else data
     if len(raw) > MAX_FILE_BYTES:
         raise TreeFileError([f"{source}: {len(raw)} bytes; expected a tree file of at most {MAX_FILE_BYTES} bytes"])
-    reader = _Reader(source, parameters)
+    reader = _Reader(source, parameters, registry)
     main, root = reader.document(_parse_xml(raw, source))
-    if reader.found:
-        raise TreeFileError(reader.listed())
-    return TreeDocument(main, None if reader.unresolved else root, reader.lines)
+    loading = registry.load_problems if reader.unknown_types else []  # what may explain an unknown type
+    problems = [f"{source}: node types not loaded: {problem}" for problem in loading]
+    if reader.found or problems:
+        raise TreeFileError(problems + reader.listed())
+    return TreeDocument(main, None if reader.unresolved else root, reader.lines, reader.notes)
