@@ -181,11 +181,12 @@ def load_study(path: Path, overrides: dict[str, Any] | None = None) -> Study:
         from btmg_cli.cli_common import BUNDLED_SCENARIOS
 
         scenarios_path = BUNDLED_SCENARIOS
-    elif isinstance(scenarios_file, str):
+    elif isinstance(scenarios_file, str) and scenarios_file.isprintable():
         scenarios_path = (here / scenarios_file).resolve()
     else:
         raise ExperimentError(
-            f"{path}: experiment.scenarios_file: expected a path (string), got {_short(scenarios_file)}"
+            f"{path}: experiment.scenarios_file: expected a path (a string of printable characters),"
+            f" got {_short(scenarios_file)}"
         )
     try:
         catalogue = load_catalogued_scenarios(scenarios_path)
