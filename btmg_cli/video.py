@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 import os
 import re
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -152,9 +153,38 @@ class VideoWriter:
     def close(self) -> None:
         if self._mp4 is not None:
             self._mp4.close()
+            # imageio does not look at ffmpeg's exit status: an encoder that could not write (a full
+            # disk) leaves a file without its index, which no player opens
+            if not complete_mp4(self.path):
+                raise OSError("the video encoder stopped before the file was complete (no space left?)")
             return
         first, *rest = self._gif_frames
         first.save(self.path, save_all=True, append_images=rest, duration=1000.0 / self.fps, loop=0)
+
+
+def complete_mp4(path: Path) -> bool:
+    """Whether the file's top-level MP4 boxes cover it exactly and include the index (`moov`) and
+    the media data (`mdat`): what ffmpeg writes last, so a file cut short lacks it."""
+    size, position, kinds = path.stat().st_size, 0, set()
+    with path.open("rb") as stream:
+        while position < size:
+            stream.seek(position)
+            header = stream.read(8)
+            if len(header) < 8:
+                return False
+            length, kind = struct.unpack(">I4s", header)
+            if length == 1:  # a 64-bit length follows
+                wide = stream.read(8)
+                if len(wide) < 8:
+                    return False
+                length = struct.unpack(">Q", wide)[0]
+            elif length == 0:  # to the end of the file
+                length = size - position
+            if length < 8 or position + length > size:
+                return False
+            kinds.add(kind)
+            position += length
+    return {b"moov", b"mdat"} <= kinds
 
 
 def write_video(

@@ -173,7 +173,11 @@ FULL_DISK = {
     "compare-backends --out": ("compare-backends", "baseline", "--backends", "mujoco", "--episodes", "3", "--out",
                                "{w}/compare"),
     "tree export --out": ("tree", "export", "baseline", "--out", "{w}/tree.xml"),
+    "run --video": ("run", "baseline", "--video", "{w}/run.mp4", "--size", "160x120", "--fps", "5"),
 }  # fmt: skip
+# ffmpeg writes the video in a process of its own, which only says that it failed
+CUT_SHORT = "the video encoder stopped before the file was complete \\(no space left\\?\\)"
+
 
 
 @pytest.mark.parametrize("command", list(FULL_DISK))
@@ -182,7 +186,8 @@ def test_a_full_disk_ends_each_writing_command_in_one_line_keeping_what_was_comp
     if args[0] in ("learn", "run", "compare-backends"):
         args += ["--scenarios", str(work / "scenarios.toml")]
     message = one_line_error(btmg(*args, fsize=1000))
-    assert re.fullmatch(r"error: \S+: cannot write it: File too large \(EFBIG\)", message), message
+    assert re.fullmatch(rf"error: \S+: cannot write it: (File too large \(EFBIG\)|{CUT_SHORT})", message), message
+    assert not (work / "run.mp4").exists()
     written = [path for path in work.rglob("*") if path.is_file() and path.name.startswith(".")]
     assert written == []  # no temporary file left behind
     for path in work.rglob("*.json"):
