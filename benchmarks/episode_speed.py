@@ -41,8 +41,8 @@ import numpy as np
 
 from backends import BACKENDS, backend_info
 from backends.robot_interface import RobotBackend
-from btmg_cli.catalog import load_catalogued_scenarios
-from btmg_cli.episode import EpisodeRunner, draw_setup
+from btmg_cli.scenarios.catalog import load_catalogued_scenarios
+from btmg_cli.scenarios.episode import EpisodeRunner, draw_setup
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios.toml"
 DEFAULT_SCENARIOS = ("baseline", "static-recovery", "dynamic-recovery", "static-recovery-behavior-change")

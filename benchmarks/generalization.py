@@ -35,10 +35,10 @@ from typing import Any
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from btmg_cli.catalog import load_catalogued_scenarios  # noqa: E402
-from btmg_cli.executors import EpisodeJob, make_executor  # noqa: E402
-from btmg_cli.learning import fresh_seeds  # noqa: E402
-from btmg_cli.success_rates import format_rate, wilson_interval  # noqa: E402
+from btmg_cli.execution.executors import EpisodeJob, make_executor  # noqa: E402
+from btmg_cli.learning.learner import fresh_seeds  # noqa: E402
+from btmg_cli.learning.success_rates import format_rate, wilson_interval  # noqa: E402
+from btmg_cli.scenarios.catalog import load_catalogued_scenarios  # noqa: E402
 
 SCENARIOS = ROOT / "scenarios.toml"
 DEFAULT_SCENARIOS = ("baseline", "tight-clearance", "uncertain-box", "static-recovery-behavior-change")
@@ -49,7 +49,7 @@ def learn(args: argparse.Namespace, scenario: str, optimizer: str, seed: int, it
     out = args.out / scenario / f"{optimizer}-seed{seed}"
     if (out / "pareto.json").exists():
         return out
-    command = [sys.executable, "-m", "btmg_cli.main", "learn", scenario, "--backend", args.backend, "--seed", str(seed)]
+    command = [sys.executable, "-m", "btmg_cli", "learn", scenario, "--backend", args.backend, "--seed", str(seed)]
     command += ["--optimizer", optimizer.removesuffix("-5x"), "--out", str(out), *args.learn_options]
     command += ["--iterations", str(iterations * BUDGET_FACTORS[optimizer])]
     command += ["--fresh-seeds"] if args.fresh_seeds else []

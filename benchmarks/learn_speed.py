@@ -29,7 +29,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def learn(out: Path, workers: int, args: argparse.Namespace) -> float:
-    command = [sys.executable, "-m", "btmg_cli.main", "learn", "baseline", "--out", str(out)]
+    command = [sys.executable, "-m", "btmg_cli", "learn", "baseline", "--out", str(out)]
     command += ["--iterations", str(args.iterations), "--initial", str(args.initial), "--evals", str(args.evals)]
     command += ["--repetitions", str(args.repetitions), "--held-out", "0", "--workers", str(workers)]
     command += ["--seed", str(args.seed)]

@@ -1,7 +1,7 @@
 """What an episode is for: its randomization, its measurements, its objectives and its result fields.
 
 Contract (the models are dm_control's composer Task and robosuite's reward / _check_success):
-the episode loop (`btmg_cli/episode.py`) builds the tree, ticks it, steps the controllers and
+the episode loop (`btmg_cli/scenarios/episode.py`) builds the tree, ticks it, steps the controllers and
 the physics, and asks the task everything else, in this order:
 
 - `draw_setup(seed)`: the episode's randomization, from its own numpy Generator, so the same

@@ -182,7 +182,7 @@ def btcpp_transitions(xml: str, scripts: Mapping[str, Sequence[str]], steps: Seq
 
 
 def btlog_transitions(data: bytes) -> list[tuple[int, str]]:
-    """The (UID, status) records of a FileLogger2 file (its layout: `btmg_cli/tick_log.py`)."""
+    """The (UID, status) records of a FileLogger2 file (its layout: `btmg_cli/observation/tick_log.py`)."""
     names = ["IDLE", "RUNNING", "SUCCESS", "FAILURE", "SKIPPED"]
     if len(data) < 23:
         return []

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from btmg_cli.catalog import load_catalogued_scenarios
-from btmg_cli.scenarios import Scenario
+from btmg_cli.scenarios.catalog import load_catalogued_scenarios
+from btmg_cli.scenarios.loader import Scenario
 
 SCENARIOS_FILE = Path(__file__).resolve().parent.parent / "scenarios.toml"
 
@@ -27,6 +27,6 @@ def baseline() -> Scenario:
 
 @pytest.fixture(scope="session")
 def mujoco_runner(baseline):
-    from btmg_cli.episode import EpisodeRunner
+    from btmg_cli.scenarios.episode import EpisodeRunner
 
     return EpisodeRunner(baseline, "mujoco")

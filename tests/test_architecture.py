@@ -9,8 +9,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 GENERIC = [
-    "episode.py", "executors.py", "ray_executor.py", "learning.py", "held_out.py", "optimizers.py", "pareto.py",
-    "compare.py", "success_rates.py", "trace.py", "trace_plot.py",
+    "scenarios/episode.py", "execution/executors.py", "execution/ray_cluster.py", "learning/learner.py",
+    "learning/race.py", "learning/optimizers.py", "learning/pareto.py", "observation/engine_comparison.py",
+    "learning/success_rates.py", "observation/trace.py", "observation/trace_plot.py",
 ]  # fmt: skip
 SKILL_WORDS = re.compile(r"peg|hole|insert|box_offset|contact_force", re.IGNORECASE)
 

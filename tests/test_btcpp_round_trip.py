@@ -18,8 +18,8 @@ import re
 
 import pytest
 
-from btmg_cli.catalog import load_catalogued_scenarios
-from btmg_cli.episode import scenario_tree
+from btmg_cli.scenarios.catalog import load_catalogued_scenarios
+from btmg_cli.scenarios.episode import scenario_tree
 from skills.behavior_tree import Condition, walk
 from skills.node_types import NODES
 from skills.tree_xml import tree_to_xml

@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 
 from backends import backend_info
-from btmg_cli.catalog import load_catalogued_scenarios, scenario_specs
-from btmg_cli.episode import EpisodeRunner
+from btmg_cli.scenarios.catalog import load_catalogued_scenarios, scenario_specs
+from btmg_cli.scenarios.episode import EpisodeRunner
 from tests.conftest import SCENARIOS_FILE
 
 RECORDED = json.loads((Path(__file__).parent / "data" / "bundled_episodes.json").read_text())

@@ -14,7 +14,7 @@ from tests.conftest import SCENARIOS_FILE
 
 def btmg(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "btmg_cli.main", *args],
+        [sys.executable, "-m", "btmg_cli", *args],
         capture_output=True,
         text=True,
         timeout=300,
@@ -55,7 +55,7 @@ def test_run_does_not_load_what_only_learning_needs(tmp_path):
     import is left to the code that uses it."""
     script = (
         "import atexit, sys; atexit.register(lambda: print('scipy.stats' in sys.modules)); "
-        "from btmg_cli.main import main; main()"
+        "from btmg_cli.commands.app import main; main()"
     )
     args = ("run", "baseline", "--scenarios", str(short_scenarios(tmp_path, duration=0.5)))
     result = subprocess.run([sys.executable, "-c", script, *args], capture_output=True, text=True, timeout=300)
@@ -160,7 +160,7 @@ def test_version_is_the_installed_package_version() -> None:
 
 
 def test_the_bundled_scenarios_ship_inside_the_package() -> None:
-    from btmg_cli.cli_common import BUNDLED_SCENARIOS
+    from btmg_cli.commands.common import BUNDLED_SCENARIOS
 
     packaged = Path(__file__).resolve().parent.parent / "btmg_cli" / "scenarios.toml"
     assert packaged.read_text() == SCENARIOS_FILE.read_text() and BUNDLED_SCENARIOS.read_text() == packaged.read_text()

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from btmg_cli.compare import Comparison, EngineSummary
+from btmg_cli.observation.engine_comparison import Comparison, EngineSummary
 from skills.peg_insertion_task import PegInsertionTask
 
 
@@ -42,7 +42,7 @@ def test_an_engine_that_cannot_be_imported_is_reported_and_the_others_still_run(
     import dataclasses
 
     import backends
-    from btmg_cli.compare import compare
+    from btmg_cli.observation.engine_comparison import compare
 
     monkeypatch.setitem(backends.BACKENDS, "ode", "backends.ode_backend:OdeBackend")  # no such module
     short = dataclasses.replace(baseline, episode_duration=1.0)
@@ -55,7 +55,7 @@ def test_an_engine_that_cannot_be_imported_is_reported_and_the_others_still_run(
 def test_two_workers_give_every_engine_the_same_episodes_as_one(baseline):
     import dataclasses
 
-    from btmg_cli.compare import compare
+    from btmg_cli.observation.engine_comparison import compare
 
     short = dataclasses.replace(baseline, episode_duration=2.0)
     one, two = (compare(short, ["mujoco", "pybullet"], [0, 1, 2], workers) for workers in (1, 2))

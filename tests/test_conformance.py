@@ -276,7 +276,7 @@ def test_a_scene_no_engine_can_build_is_refused_with_the_reason(robot, scene, me
 
 
 def test_the_same_seed_gives_bit_identical_episodes(robot, baseline):
-    from btmg_cli.episode import EpisodeRunner
+    from btmg_cli.scenarios.episode import EpisodeRunner
 
     short = dataclasses.replace(baseline, episode_duration=2.0)
     runner = EpisodeRunner(short, robot.name)
@@ -286,7 +286,7 @@ def test_the_same_seed_gives_bit_identical_episodes(robot, baseline):
 
 
 def test_a_baseline_episode_with_default_parameters_inserts(robot, baseline):
-    from btmg_cli.episode import EpisodeRunner
+    from btmg_cli.scenarios.episode import EpisodeRunner
 
     result = EpisodeRunner(baseline, robot.name).run(seed=2)
     assert result.success, result.failure_reason
@@ -312,8 +312,8 @@ peg_diameter = 0.0485
 def test_a_scene_table_that_extends_baseline_builds_its_peg_and_runs_an_episode(robot, tmp_path):
     """The peg's side-to-side play in the hole, pushed against the wall each way, is the scene's
     1.5 mm clearance: the engine built the scenario file's peg, not the preset's 47 mm one."""
-    from btmg_cli.catalog import load_catalogued_scenarios
-    from btmg_cli.episode import EpisodeRunner
+    from btmg_cli.scenarios.catalog import load_catalogued_scenarios
+    from btmg_cli.scenarios.episode import EpisodeRunner
     from skills.motion_nodes import peg_tip
     from tests.conftest import SCENARIOS_FILE
 
@@ -352,8 +352,8 @@ def test_switch_off_contacts_holds_until_the_next_reset(robot):
     """`benchmarks/episode_speed.py --without-contacts` measures an engine with no contact: while it
     holds, the peg a baseline episode pressed on the box feels nothing, and the next reset brings
     every contact back (the same episode as before, bit for bit)."""
-    from btmg_cli.catalog import load_catalogued_scenarios
-    from btmg_cli.episode import EpisodeRunner, draw_setup
+    from btmg_cli.scenarios.catalog import load_catalogued_scenarios
+    from btmg_cli.scenarios.episode import EpisodeRunner, draw_setup
     from tests.conftest import SCENARIOS_FILE
 
     scenario = load_catalogued_scenarios(SCENARIOS_FILE)["baseline"]
@@ -375,8 +375,8 @@ def test_the_tilted_search_inserts_the_tight_peg_where_the_upright_spiral_misses
     """tight-clearance, seed 105 (the box 10 mm off): the hand-set upright spiral never passes the
     tip within the 0.75 mm radial clearance of the hole's axis; leaning the leading edge down
     0.05 rad, the edge drops into the hole as it crosses it and the peg goes in, on every engine."""
-    from btmg_cli.catalog import load_catalogued_scenarios
-    from btmg_cli.episode import EpisodeRunner
+    from btmg_cli.scenarios.catalog import load_catalogued_scenarios
+    from btmg_cli.scenarios.episode import EpisodeRunner
     from tests.conftest import SCENARIOS_FILE
 
     scenario = load_catalogued_scenarios(SCENARIOS_FILE)["tight-clearance"]

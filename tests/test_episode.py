@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from backends import BACKENDS
-from btmg_cli.catalog import load_catalogued_scenarios
-from btmg_cli.episode import EpisodeRunner, draw_setup
+from btmg_cli.scenarios.catalog import load_catalogued_scenarios
+from btmg_cli.scenarios.episode import EpisodeRunner, draw_setup
 from tests.conftest import SCENARIOS_FILE
 
 
@@ -50,7 +50,7 @@ def test_without_force_the_peg_is_not_inserted(mujoco_runner, baseline):
 
 def test_same_seed_gives_bit_identical_episodes(mujoco_runner, baseline):
     short = dataclasses.replace(baseline, episode_duration=2.0)
-    from btmg_cli.episode import EpisodeRunner
+    from btmg_cli.scenarios.episode import EpisodeRunner
 
     runner = EpisodeRunner(short, "mujoco")
     first = runner.run(seed=7).to_json()
@@ -121,8 +121,8 @@ COMPILED_IN_A_NEW_PROCESS = """
 import dataclasses, json
 import mujoco
 from backends import mujoco_contact_filter, mujoco_loop
-from btmg_cli.catalog import load_catalogued_scenarios
-from btmg_cli.episode import EpisodeRunner
+from btmg_cli.scenarios.catalog import load_catalogued_scenarios
+from btmg_cli.scenarios.episode import EpisodeRunner
 from skills import impedance_kernel
 scenario = load_catalogued_scenarios({file!r})["baseline"]
 EpisodeRunner(dataclasses.replace(scenario, episode_duration=0.5), "mujoco").run(0)

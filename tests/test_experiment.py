@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from btmg_cli.experiment import ExperimentError, load_study
+from btmg_cli.learning.experiment import ExperimentError, load_study
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS_FILE = ROOT / "scenarios.toml"
@@ -47,7 +47,7 @@ def small_study(tmp_path: Path, text: str = SMALL) -> Path:
 
 
 def experiment(*args: str, background: bool = False):
-    command = [sys.executable, "-m", "btmg_cli.main", "experiment", *args]
+    command = [sys.executable, "-m", "btmg_cli", "experiment", *args]
     if background:
         return subprocess.Popen(command, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     return subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=900)

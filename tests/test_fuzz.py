@@ -24,12 +24,19 @@ from pathlib import Path
 
 import pytest
 
-from btmg_cli.catalog import load_catalogued_scenarios, scenario_specs, tree_file_problems
-from btmg_cli.episode import draw_setup
-from btmg_cli.experiment import ExperimentError, load_study
-from btmg_cli.learn_command import read_learned_parameters
-from btmg_cli.learning import CheckpointError, LearnConfig, RunFolder, evaluation_check, held_out_check, read_checkpoint
-from btmg_cli.scenarios import ScenarioError
+from btmg_cli.commands.learn import read_learned_parameters
+from btmg_cli.learning.experiment import ExperimentError, load_study
+from btmg_cli.learning.learner import (
+    CheckpointError,
+    LearnConfig,
+    RunFolder,
+    evaluation_check,
+    held_out_check,
+    read_checkpoint,
+)
+from btmg_cli.scenarios.catalog import load_catalogued_scenarios, scenario_specs, tree_file_problems
+from btmg_cli.scenarios.episode import draw_setup
+from btmg_cli.scenarios.loader import ScenarioError
 from skills.behavior_tree import walk
 from skills.peg_insertion_task import PegInsertionTask
 from skills.tree_display import render_text
@@ -103,7 +110,7 @@ def learned_files(tmp_path_factory):
 
     tmp = tmp_path_factory.mktemp("fuzz-run")
     scenarios = short_scenarios(tmp)
-    args = [sys.executable, "-m", "btmg_cli.main", "learn", "baseline", "--scenarios", str(scenarios)]
+    args = [sys.executable, "-m", "btmg_cli", "learn", "baseline", "--scenarios", str(scenarios)]
     args += ["--iterations", "5", "--initial", "3", "--evals", "2", "--seed", "1", "--out", str(tmp / "run")]
     done = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
@@ -228,7 +235,7 @@ def mutate_tree(rng: random.Random, text: str) -> bytes:
 def tree_scenario():
     scenarios = load_catalogued_scenarios(SCENARIOS_FILE)
     scenario = scenarios["dropped-peg-heavy-block"]  # Backchains, both arms, recoveries: much to break
-    from btmg_cli.episode import scenario_tree
+    from btmg_cli.scenarios.episode import scenario_tree
 
     return scenario, tree_to_xml(scenario_tree(scenario, scenario.parameters)[0], scenario.name)
 

@@ -17,12 +17,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from btmg_cli.catalog import scenario_specs
-from btmg_cli.cli_common import load_scenario
-from btmg_cli.executors import Executor, SerialExecutor
-from btmg_cli.held_out import race
-from btmg_cli.learn_command import new_learn_config
-from btmg_cli.learning import (
+from btmg_cli.commands.common import load_scenario
+from btmg_cli.commands.learn import new_learn_config
+from btmg_cli.execution.executors import Executor, SerialExecutor
+from btmg_cli.learning.learner import (
     SEED_EPISODE,
     SEED_HELD_OUT,
     Learner,
@@ -31,7 +29,7 @@ from btmg_cli.learning import (
     episode_seed,
     fresh_seeds,
 )
-from btmg_cli.optimizers import (
+from btmg_cli.learning.optimizers import (
     ExpectedHypervolumeImprovement,
     Observation,
     ParEgoGaussianProcess,
@@ -42,8 +40,10 @@ from btmg_cli.optimizers import (
     scalarize,
     tchebyshev,
 )
-from btmg_cli.pareto import hypervolume, pareto_mask
-from btmg_cli.success_rates import wilson_interval
+from btmg_cli.learning.pareto import hypervolume, pareto_mask
+from btmg_cli.learning.race import race
+from btmg_cli.learning.success_rates import wilson_interval
+from btmg_cli.scenarios.catalog import scenario_specs
 from skills.peg_insertion import PARAMETERS
 from tests.conftest import SCENARIOS_FILE
 
@@ -286,7 +286,7 @@ def short_scenarios(tmp_path: Path) -> Path:
 
 
 def learn(scenarios: Path, out: Path, *extra: str, background: bool = False):
-    args = [sys.executable, "-m", "btmg_cli.main", "learn", "baseline", "--scenarios", str(scenarios)]
+    args = [sys.executable, "-m", "btmg_cli", "learn", "baseline", "--scenarios", str(scenarios)]
     args += ["--iterations", "5", "--initial", "3", "--evals", "2", "--seed", "1", "--out", str(out), *extra]
     if background:
         return subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -390,7 +390,7 @@ def test_without_a_race_the_hand_set_parameters_are_the_best_when_nothing_learne
     assert pareto["best_selection"]["kept_hand_set"] == "no learned policy was successful"
     assert "nothing learned beat the hand-set parameters (no learned policy was successful)" in done.stdout
     replay = subprocess.run(
-        [sys.executable, "-m", "btmg_cli.main", "run", "baseline", "--scenarios", str(scenarios), "--params",
+        [sys.executable, "-m", "btmg_cli", "run", "baseline", "--scenarios", str(scenarios), "--params",
          str(out / "pareto.json"), "--json"], cwd=ROOT, capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert replay.returncode == 0, replay.stderr
@@ -413,7 +413,7 @@ def test_sigkill_then_resume_ends_with_the_uninterrupted_results(reference_run, 
     kept = len(checkpoint.read_text().splitlines())
     assert 2 <= kept < 5
     resumed = subprocess.run(
-        [sys.executable, "-m", "btmg_cli.main", "learn", "baseline", "--out", str(out), "--resume"],
+        [sys.executable, "-m", "btmg_cli", "learn", "baseline", "--out", str(out), "--resume"],
         cwd=ROOT,
         capture_output=True,
         text=True,
@@ -441,7 +441,7 @@ def test_learned_policy_replays_with_run_params(reference_run):
     learned = next(r for r in records if (r["repetition"], r["iteration"]) == key)
     episode = learned["episodes"][0]
     replay = subprocess.run(
-        [sys.executable, "-m", "btmg_cli.main", "run", "baseline", "--scenarios", str(scenarios),
+        [sys.executable, "-m", "btmg_cli", "run", "baseline", "--scenarios", str(scenarios),
          "--params", str(out / "pareto.json"), "--pick", str(index), "--seed", str(episode["seed"]), "--json"],
         cwd=ROOT, capture_output=True, text=True, timeout=300,
     )  # fmt: skip
@@ -462,7 +462,7 @@ def test_learned_policy_replays_with_run_params(reference_run):
 def test_bad_pick_fails_in_one_line(reference_run, args, fragment):
     scenarios, out = reference_run
     result = subprocess.run(
-        [sys.executable, "-m", "btmg_cli.main", "run", "baseline", "--params", str(out / "pareto.json"),
+        [sys.executable, "-m", "btmg_cli", "run", "baseline", "--params", str(out / "pareto.json"),
          *args],
         cwd=ROOT, capture_output=True, text=True, timeout=300,
     )  # fmt: skip
@@ -479,14 +479,14 @@ def test_learn_refuses_to_overwrite_an_earlier_run(reference_run):
 
 
 def resume(out: Path, *extra: str):
-    args = [sys.executable, "-m", "btmg_cli.main", "learn", "baseline", "--out", str(out), "--resume", *extra]
+    args = [sys.executable, "-m", "btmg_cli", "learn", "baseline", "--out", str(out), "--resume", *extra]
     return subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=600)
 
 
 def test_resume_with_a_larger_budget_gives_the_run_started_with_it(reference_run, tmp_path):
     scenarios, reference = reference_run
     out = tmp_path / "short"
-    args = [sys.executable, "-m", "btmg_cli.main", "learn", "baseline", "--scenarios", str(scenarios)]
+    args = [sys.executable, "-m", "btmg_cli", "learn", "baseline", "--scenarios", str(scenarios)]
     args += ["--iterations", "4", "--initial", "3", "--evals", "2", "--seed", "1", "--out", str(out)]
     first = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert first.returncode == 0, first.stderr
@@ -561,7 +561,7 @@ def test_a_pareto_file_whose_best_is_not_a_policy_fails_in_one_line(reference_ru
     edited = tmp_path / "pareto.json"
     edited.write_text(json.dumps(pareto))
     result = subprocess.run(
-        [sys.executable, "-m", "btmg_cli.main", "run", "baseline", "--params", str(edited)],
+        [sys.executable, "-m", "btmg_cli", "run", "baseline", "--params", str(edited)],
         cwd=ROOT, capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert result.returncode == 2 and "Traceback" not in result.stderr
@@ -684,7 +684,7 @@ def folder_bytes(out: Path) -> dict[str, bytes | None]:
 def test_replaying_on_another_engine_warns_that_the_policy_was_learned_elsewhere(reference_run):
     scenarios, out = reference_run
     result = subprocess.run(
-        [sys.executable, "-m", "btmg_cli.main", "run", "baseline", "--scenarios", str(scenarios),
+        [sys.executable, "-m", "btmg_cli", "run", "baseline", "--scenarios", str(scenarios),
          "--params", str(out / "pareto.json"), "--backend", "pybullet", "--json"],
         cwd=ROOT, capture_output=True, text=True, timeout=300,
     )  # fmt: skip
@@ -695,7 +695,7 @@ def test_replaying_on_another_engine_warns_that_the_policy_was_learned_elsewhere
 
 def test_a_batch_of_proposals_fills_the_workers_and_resumes_exactly(reference_run, tmp_path):
     scenarios, reference = reference_run
-    args = [sys.executable, "-m", "btmg_cli.main", "learn", "baseline", "--scenarios", str(scenarios), "--batch", "2"]
+    args = [sys.executable, "-m", "btmg_cli", "learn", "baseline", "--scenarios", str(scenarios), "--batch", "2"]
     args += ["--iterations", "7", "--initial", "3", "--evals", "2", "--seed", "1"]
     one, two = tmp_path / "one", tmp_path / "two"
     for out, workers in ((one, "1"), (two, "2")):
@@ -723,7 +723,7 @@ class CompletingOutOfOrder(Executor):
     up to `in_flight` at a time: what a pool of unevenly loaded workers may do."""
 
     def __init__(self, scenario, backend: str, in_flight: int, seed: int) -> None:
-        from btmg_cli.episode import EpisodeRunner
+        from btmg_cli.scenarios.episode import EpisodeRunner
 
         self.runner = EpisodeRunner(scenario, backend)
         self.in_flight, self.rng = in_flight, random.Random(seed)
@@ -776,7 +776,7 @@ def test_a_run_with_no_successful_policy_races_nothing_and_writes_strict_json(tm
     for them, and pareto.json says so with null (it was a mean over no episodes, NaN, and a traceback)."""
     scenarios = tmp_path / "scenarios.toml"
     scenarios.write_text(SCENARIOS_FILE.read_text().replace("episode_duration = 18.0", "episode_duration = 1.0"))
-    args = [sys.executable, "-m", "btmg_cli.main", "learn", "baseline", "--scenarios", str(scenarios)]
+    args = [sys.executable, "-m", "btmg_cli", "learn", "baseline", "--scenarios", str(scenarios)]
     args += ["--iterations", "2", "--initial", "2", "--evals", "1", "--held-out", "5", "--out", str(tmp_path / "run")]
     done = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0 and "Traceback" not in done.stderr, done.stderr

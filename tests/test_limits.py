@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from btmg_cli import limits
-from btmg_cli.bounded_input import InputError, parse_json, parse_toml
-from btmg_cli.experiment import ExperimentError, load_study
+from btmg_cli.files import limits
+from btmg_cli.files.bounded_input import InputError, parse_json, parse_toml
+from btmg_cli.learning.experiment import ExperimentError, load_study
 from skills import tree_xml
 from tests.conftest import SCENARIOS_FILE
 
@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def btmg(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "btmg_cli.main", *args], cwd=ROOT, capture_output=True, text=True, timeout=300
+        [sys.executable, "-m", "btmg_cli", *args], cwd=ROOT, capture_output=True, text=True, timeout=300
     )
 
 

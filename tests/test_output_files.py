@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from btmg_cli.output_files import OutputError, append_line, inside, name_problem, write_text
+from btmg_cli.files.output_files import OutputError, append_line, inside, name_problem, write_text
 from tests.conftest import SCENARIOS_FILE
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -27,7 +27,7 @@ def btmg(*args: str, fsize: int | None = None, stdout=subprocess.PIPE) -> subpro
         resource.setrlimit(resource.RLIMIT_FSIZE, (fsize, fsize))
 
     return subprocess.run(
-        [sys.executable, "-m", "btmg_cli.main", *args], cwd=ROOT, stdout=stdout, stderr=subprocess.PIPE,
+        [sys.executable, "-m", "btmg_cli", *args], cwd=ROOT, stdout=stdout, stderr=subprocess.PIPE,
         text=True, timeout=600, preexec_fn=None if fsize is None else limit,
     )  # fmt: skip
 
@@ -112,7 +112,7 @@ def test_a_failed_write_leaves_the_old_file_and_no_temporary_one(tmp_path):
     path = tmp_path / "report.md"
     write_text(path, "the old report\n")
     printed = under_a_full_disk(
-        "from btmg_cli.output_files import write_text, OutputError\n"
+        "from btmg_cli.files.output_files import write_text, OutputError\n"
         f"try: write_text({str(path)!r}, 'a new report, longer than the disk takes' * 10)\n"
         "except OutputError as error: print(error)\n"
     )
@@ -127,7 +127,7 @@ def test_an_append_drops_a_line_a_kill_cut_and_a_failed_one_leaves_the_file_as_i
     append_line(path, '{"b": 3}')
     assert path.read_bytes() == b'{"a": 1}\n{"b": 3}\n'
     printed = under_a_full_disk(
-        "from btmg_cli.output_files import append_line, OutputError\n"
+        "from btmg_cli.files.output_files import append_line, OutputError\n"
         f"try: append_line({str(path)!r}, 'x' * 100)\n"
         "except OutputError as error: print(error)\n"
     )

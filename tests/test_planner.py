@@ -15,9 +15,9 @@ from pathlib import Path
 
 import pytest
 
-from btmg_cli.catalog import load_catalogued_scenarios, with_recoveries
-from btmg_cli.episode import EpisodeRunner, scenario_tree
-from btmg_cli.scenarios import ScenarioError
+from btmg_cli.scenarios.catalog import load_catalogued_scenarios, with_recoveries
+from btmg_cli.scenarios.episode import EpisodeRunner, scenario_tree
+from btmg_cli.scenarios.loader import ScenarioError
 from recovery.behavior import RecoveryBehavior
 from recovery.planner import MAX_DEPTH, backchain
 from skills.backchain import Backchain
@@ -441,7 +441,7 @@ def test_a_scenario_file_may_say_auto_and_bad_values_are_one_line(tmp_path: Path
 
 def btmg(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "btmg_cli.main", *args],
+        [sys.executable, "-m", "btmg_cli", *args],
         capture_output=True, text=True, timeout=300, cwd=Path(__file__).resolve().parent.parent,
     )  # fmt: skip
 

@@ -20,8 +20,8 @@ from pathlib import Path
 
 import pytest
 
-from btmg_cli.executors import ExecutorUnavailable
-from btmg_cli.ray_executor import check_address
+from btmg_cli.execution.executors import ExecutorUnavailable
+from btmg_cli.execution.ray_cluster import check_address
 from tests.test_cli import assert_one_line_error, btmg
 from tests.test_learning import ROOT, learn, results, short_scenarios
 
@@ -186,7 +186,7 @@ def test_bad_executor_values_fail_in_one_line(tmp_path):
 
 def test_without_ray_installed_the_error_says_how_to_install_it(tmp_path):
     # as if ray were not installed: an import of ray fails, as it does without the package
-    script = "import sys; sys.modules['ray'] = None; from btmg_cli.main import main; main()"
+    script = "import sys; sys.modules['ray'] = None; from btmg_cli.commands.app import main; main()"
     for command in ("learn", "compare-backends"):
         result = subprocess.run(
             [sys.executable, "-c", script, command, "baseline", "--executor", "ray", "--out", str(tmp_path / command)],

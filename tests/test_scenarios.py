@@ -1,4 +1,4 @@
-"""Tests for btmg_cli.scenarios: loading, validating and overriding scenarios."""
+"""Tests for btmg_cli.scenarios.loader: loading, validating and overriding scenarios."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from backends.scene import SCENES, Obstacle
-from btmg_cli.scenarios import (
+from btmg_cli.scenarios.loader import (
     ObjectiveWeights,
     Randomization,
     Scenario,

@@ -86,8 +86,8 @@ def test_a_scenario_file_scene_reaches_spawned_workers(tmp_path):
     """Executors send the scenario to spawned processes: its scene (here a moved box) goes with it."""
     import dataclasses
 
-    from btmg_cli.catalog import load_catalogued_scenarios
-    from btmg_cli.executors import EpisodeJob, make_executor
+    from btmg_cli.execution.executors import EpisodeJob, make_executor
+    from btmg_cli.scenarios.catalog import load_catalogued_scenarios
     from tests.conftest import SCENARIOS_FILE
 
     path = tmp_path / "scenarios.toml"

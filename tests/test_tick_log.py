@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from btmg_cli.episode import EpisodeRunner
-from btmg_cli.tick_log import TickLog
+from btmg_cli.observation.tick_log import TickLog
+from btmg_cli.scenarios.episode import EpisodeRunner
 from skills.behavior_tree import ActionFunction, BehaviorTree, ConditionFunction, Node, ReactiveSequence, Status, walk
 from skills.tree_xml import read_tree
 from tests.btcpp_oracle import Spec, btcpp_transitions, btmg_transitions
@@ -136,7 +136,7 @@ def test_run_writes_the_log_as_jsonl_and_btlog_the_same_transitions_the_same_eve
     scenarios.write_text(SCENARIOS_FILE.read_text() + '\n[quick]\nextends = "baseline"\nepisode_duration = 5.0\n')
     jsonl, btlog = tmp_path / "logs" / "quick.jsonl", tmp_path / "logs" / "quick.btlog"
     result = subprocess.run(
-        [sys.executable, "-m", "btmg_cli.main", "run", "quick", "--scenarios", str(scenarios),
+        [sys.executable, "-m", "btmg_cli", "run", "quick", "--scenarios", str(scenarios),
          "--tick-log", str(jsonl), "--btlog", str(btlog)],
         capture_output=True, text=True, timeout=300, cwd=ROOT,
     )  # fmt: skip
@@ -171,7 +171,7 @@ def test_run_writes_the_log_as_jsonl_and_btlog_the_same_transitions_the_same_eve
 def test_bad_log_options_fail_in_one_line_before_any_episode(tmp_path, args, fragment):
     args = tuple(str(tmp_path / arg) if arg.endswith((".txt", ".jsonl")) else arg for arg in args)
     result = subprocess.run(
-        [sys.executable, "-m", "btmg_cli.main", "run", "baseline", *args],
+        [sys.executable, "-m", "btmg_cli", "run", "baseline", *args],
         capture_output=True, text=True, timeout=300, cwd=ROOT,
     )  # fmt: skip
     assert result.returncode == 2 and result.stderr.splitlines() == [f"error: {fragment.format(tmp=tmp_path)}"]

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from btmg_cli.episode import EpisodeRunner
-from btmg_cli.trace import trace_episode, write_trace
+from btmg_cli.observation.trace import trace_episode, write_trace
+from btmg_cli.scenarios.episode import EpisodeRunner
 from tests.test_cli import assert_one_line_error, btmg, short_scenarios
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -96,7 +96,7 @@ def test_a_short_trace_on_the_other_engines_leaves_the_result_unchanged(baseline
 
 
 def test_a_dual_arm_trace_has_the_helper_arms_tcp_and_each_arms_running_node(tmp_path):
-    from btmg_cli.catalog import load_catalogued_scenarios
+    from btmg_cli.scenarios.catalog import load_catalogued_scenarios
     from tests.conftest import SCENARIOS_FILE
 
     scenario = load_catalogued_scenarios(SCENARIOS_FILE)["static-recovery"]

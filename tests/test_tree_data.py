@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from backends.scene import SCENES
-from btmg_cli.episode import scenario_tree
+from btmg_cli.scenarios.episode import scenario_tree
 from skills import peg_insertion
 from skills.behavior_tree import BehaviorTree, Sequence, problems, walk
 from skills.motion_nodes import (
@@ -37,8 +37,8 @@ ENGINE_MODULES = ("mujoco", "dartpy", "pybullet")
 
 BUILD_EVERY_SCENARIO = f"""
 import json, sys
-from btmg_cli.catalog import load_catalogued_scenarios
-from btmg_cli.episode import scenario_tree
+from btmg_cli.scenarios.catalog import load_catalogued_scenarios
+from btmg_cli.scenarios.episode import scenario_tree
 from skills.behavior_tree import problems, walk
 from skills.motion_nodes import provided_by
 from skills.tree_display import render_text
@@ -91,7 +91,7 @@ def test_printed_ports_show_what_each_node_was_built_with(baseline) -> None:
 
 def test_a_scene_that_lacks_what_a_tree_names_is_reported_line_by_line() -> None:
     """The pick-place tree checked against the single-arm scene: every free-arm node and target is named."""
-    from btmg_cli.catalog import load_catalogued_scenarios
+    from btmg_cli.scenarios.catalog import load_catalogued_scenarios
 
     scenario = load_catalogued_scenarios(SCENARIOS_FILE)["static-recovery"]
     root, targets = scenario_tree(scenario, scenario.parameters)

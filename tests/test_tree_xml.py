@@ -19,9 +19,9 @@ import skills.backchain as backchain
 import skills.behavior_tree as behavior_tree
 import skills.conditions as conditions
 import skills.motion_nodes as motion_nodes
-from btmg_cli.catalog import load_catalogued_scenarios, tree_file_problems
-from btmg_cli.episode import EpisodeRunner, parameters_the_file_fixes, scenario_tree
-from btmg_cli.scenarios import ScenarioError
+from btmg_cli.scenarios.catalog import load_catalogued_scenarios, tree_file_problems
+from btmg_cli.scenarios.episode import EpisodeRunner, parameters_the_file_fixes, scenario_tree
+from btmg_cli.scenarios.loader import ScenarioError
 from skills.behavior_tree import ActionFunction, Node, RetryUntilSuccessful, Sequence, Status, Timeout, Vector, walk
 from skills.motion_nodes import HoleClear, Place
 from skills.node_types import NODES
@@ -35,7 +35,7 @@ SCENARIOS = load_catalogued_scenarios(SCENARIOS_FILE)
 
 def btmg(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "btmg_cli.main", *args], capture_output=True, text=True, timeout=300, cwd=ROOT
+        [sys.executable, "-m", "btmg_cli", *args], capture_output=True, text=True, timeout=300, cwd=ROOT
     )
 
 

@@ -134,7 +134,7 @@ def installed(tmp_path_factory) -> dict[str, str]:
 
 
 def btmg(env: dict[str, str], *args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "btmg_cli.main", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "btmg_cli", *args], capture_output=True, text=True,
                           timeout=600, cwd=ROOT, env=env)  # fmt: skip
 
 

@@ -28,7 +28,7 @@ SMALL = ("--size", f"{WIDTH}x{HEIGHT}", "--fps", str(FPS))
 
 def btmg(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "btmg_cli.main", *args],
+        [sys.executable, "-m", "btmg_cli", *args],
         capture_output=True,
         text=True,
         timeout=600,
@@ -70,8 +70,8 @@ SLOW = pytest.mark.slow  # compare-backends' video below draws all three engines
 @pytest.mark.parametrize("backend", ["mujoco", pytest.param("pybullet", marks=SLOW), pytest.param("dart", marks=SLOW)])
 def test_videos_on_every_engine_show_the_episode_and_leave_its_results_unchanged(backend, scenarios, tmp_path):
     """mp4 and gif of the same episodes; their results are those of the episodes run without a video."""
-    from btmg_cli.catalog import load_catalogued_scenarios
-    from btmg_cli.episode import EpisodeRunner
+    from btmg_cli.scenarios.catalog import load_catalogued_scenarios
+    from btmg_cli.scenarios.episode import EpisodeRunner
 
     seeds = [2, 3] if backend == "mujoco" else [0]  # two episodes: one file each
     runner = EpisodeRunner(load_catalogued_scenarios(scenarios)["short-static"], backend)
@@ -114,7 +114,7 @@ def test_compare_backends_writes_one_side_by_side_video_per_seed(scenarios, tmp_
 )
 def test_bad_video_options_fail_in_one_line(args, fragments, tmp_path):
     result = subprocess.run(
-        [sys.executable, "-m", "btmg_cli.main", "run", "baseline", *args],
+        [sys.executable, "-m", "btmg_cli", "run", "baseline", *args],
         capture_output=True, text=True, timeout=120, cwd=tmp_path,
         env=os.environ | {"PYTHONPATH": str(ROOT)},
     )  # fmt: skip

@@ -11,14 +11,14 @@ import typer
 from rich.console import Console
 
 from backends import BACKENDS, backend_info
-from btmg_cli import executors
-from btmg_cli.catalog import load_catalogued_scenarios, scenario_specs
-from btmg_cli.executors import EXECUTORS, Executor, ExecutorUnavailable
-from btmg_cli.limits import MAX_SEED, MAX_WORKERS
-from btmg_cli.scenarios import Scenario, ScenarioError, get_scenario, parse_param_overrides
+from btmg_cli.execution import executors
+from btmg_cli.execution.executors import EXECUTORS, Executor, ExecutorUnavailable
+from btmg_cli.files.limits import MAX_SEED, MAX_WORKERS
+from btmg_cli.scenarios.catalog import load_catalogued_scenarios, scenario_specs
+from btmg_cli.scenarios.loader import Scenario, ScenarioError, get_scenario, parse_param_overrides
 
 # the top-level scenarios.toml, shipped inside the package (btmg_cli/scenarios.toml links to it)
-BUNDLED_SCENARIOS = (Path(__file__).resolve().parent / "scenarios.toml").resolve()
+BUNDLED_SCENARIOS = (Path(__file__).resolve().parent.parent / "scenarios.toml").resolve()
 
 # piped output (files, CI logs) gets a width that fits the results table
 console = Console() if sys.stdout.isatty() else Console(width=130)

@@ -42,12 +42,10 @@ from typing import Any
 import numpy as np
 
 from backends import BACKENDS
-from btmg_cli import output_files
-from btmg_cli.bounded_input import InputError, parse_json, read_bytes, read_json
-from btmg_cli.catalog import scenario_task
-from btmg_cli.executors import EpisodeJob, Executor
-from btmg_cli.held_out import RaceResult, race
-from btmg_cli.limits import (
+from btmg_cli.execution.executors import EpisodeJob, Executor
+from btmg_cli.files import output_files
+from btmg_cli.files.bounded_input import InputError, parse_json, read_bytes, read_json
+from btmg_cli.files.limits import (
     MAX_COUNT,
     MAX_EPISODES_PER_RUN,
     MAX_REPETITIONS,
@@ -56,10 +54,12 @@ from btmg_cli.limits import (
     check_count,
     run_episodes,
 )
-from btmg_cli.optimizers import PROPOSERS, Observation, Proposer, random_parameters
-from btmg_cli.pareto import hypervolume, pareto_mask
-from btmg_cli.scenarios import Scenario
-from btmg_cli.success_rates import rate_json, wilson_interval
+from btmg_cli.learning.optimizers import PROPOSERS, Observation, Proposer, random_parameters
+from btmg_cli.learning.pareto import hypervolume, pareto_mask
+from btmg_cli.learning.race import RaceResult, race
+from btmg_cli.learning.success_rates import rate_json, wilson_interval
+from btmg_cli.scenarios.catalog import scenario_task
+from btmg_cli.scenarios.loader import Scenario
 from skills.parameters import ParameterSpec
 from skills.task import Objectives
 
@@ -945,7 +945,7 @@ class Learner:
     def write_results(
         self, selection: RaceResult | None, hand_set: list[dict[str, Any]], seconds: float
     ) -> dict[str, Any]:
-        from btmg_cli.plots import plot_pareto
+        from btmg_cli.observation.pareto_plot import plot_pareto
 
         reference, o = self.reference, self.objectives
         front = self.front_keys()

@@ -26,11 +26,11 @@ import platform
 import statistics
 from typing import Any
 
-from btmg_cli.catalog import scenario_task
-from btmg_cli.experiment import RunSpec, StudyRunner
-from btmg_cli.learning import RunFolder, write_json
-from btmg_cli.output_files import inside, write_text, writing
-from btmg_cli.success_rates import format_rate, wilson_interval
+from btmg_cli.files.output_files import inside, write_text, writing
+from btmg_cli.learning.experiment import RunSpec, StudyRunner
+from btmg_cli.learning.learner import RunFolder, write_json
+from btmg_cli.learning.success_rates import format_rate, wilson_interval
+from btmg_cli.scenarios.catalog import scenario_task
 
 
 def rate(successes: int, episodes: int) -> dict[str, Any]:
@@ -152,7 +152,7 @@ def versions(backends: tuple[str, ...]) -> dict[str, str]:
 
 
 def figures(runner: StudyRunner) -> dict[str, str]:
-    from btmg_cli.plots import plot_pareto
+    from btmg_cli.observation.pareto_plot import plot_pareto
 
     with writing(runner.out / "figures"):
         (runner.out / "figures").mkdir(exist_ok=True)

@@ -42,7 +42,7 @@ from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from btmg_cli.success_rates import wilson_interval
+from btmg_cli.learning.success_rates import wilson_interval
 
 FIRST_BATCH = 5  # held-out episodes every entrant gets before any is dropped
 CONFIDENCE = 0.95  # of the reliability intervals and the paired test

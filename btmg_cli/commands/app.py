@@ -24,9 +24,7 @@ from backends.cameras import CAMERAS, DEFAULT_CAMERA
 from backends.offscreen_gl import OffscreenGLUnavailable, choose_offscreen_gl
 from backends.robot_interface import RobotBackend
 from backends.scene import SceneDescription
-from btmg_cli.bounded_input import InputError, read_json
-from btmg_cli.catalog import load_catalogued_scenarios, scenario_specs, tree_file_problems, with_recoveries
-from btmg_cli.cli_common import (
+from btmg_cli.commands.common import (
     BUNDLED_SCENARIOS,
     AddressOption,
     ExecutorOption,
@@ -43,13 +41,13 @@ from btmg_cli.cli_common import (
     fail,
     load_scenario,
 )
-from btmg_cli.compare import Comparison, compare, write
-from btmg_cli.episode import EpisodeResult, EpisodeRunner, parameters_the_file_fixes
-from btmg_cli.executors import ExecutorUnavailable
-from btmg_cli.experiment_command import experiment_command
-from btmg_cli.learn_command import OBJECTIVES_HELP, learn_command, read_learned_parameters, warning
-from btmg_cli.limits import MAX_COUNT, MAX_SEED
-from btmg_cli.output_files import (
+from btmg_cli.commands.experiment import experiment_command
+from btmg_cli.commands.learn import OBJECTIVES_HELP, learn_command, read_learned_parameters, warning
+from btmg_cli.commands.tree import tree_app
+from btmg_cli.execution.executors import ExecutorUnavailable
+from btmg_cli.files.bounded_input import InputError, read_json
+from btmg_cli.files.limits import MAX_COUNT, MAX_SEED
+from btmg_cli.files.output_files import (
     STANDARD_OUTPUT,
     OutputError,
     guard_stdout,
@@ -59,12 +57,14 @@ from btmg_cli.output_files import (
     write_json,
     write_stdout,
 )
-from btmg_cli.scenarios import Scenario, ScenarioError, parse_param_overrides
-from btmg_cli.tick_log import TickLog
-from btmg_cli.trace import FIGURE_SUFFIXES, trace_episode, write_trace
-from btmg_cli.tree_command import tree_app
-from btmg_cli.video import FrameRecorder, VideoError, check_video_path, parse_size, video_paths, write_video
-from btmg_cli.viewer import VIEWER_FPS, EpisodeViewer, ViewerUnavailable, check_display
+from btmg_cli.observation.engine_comparison import Comparison, compare, write
+from btmg_cli.observation.tick_log import TickLog
+from btmg_cli.observation.trace import FIGURE_SUFFIXES, trace_episode, write_trace
+from btmg_cli.observation.video import FrameRecorder, VideoError, check_video_path, parse_size, video_paths, write_video
+from btmg_cli.observation.viewer import VIEWER_FPS, EpisodeViewer, ViewerUnavailable, check_display
+from btmg_cli.scenarios.catalog import load_catalogued_scenarios, scenario_specs, tree_file_problems, with_recoveries
+from btmg_cli.scenarios.episode import EpisodeResult, EpisodeRunner, parameters_the_file_fixes
+from btmg_cli.scenarios.loader import Scenario, ScenarioError, parse_param_overrides
 from recovery import RECOVERIES
 from skills.conditions import CONDITIONS
 from skills.recovery_history import HistoryError, RecoveryHistory
@@ -274,7 +274,7 @@ def run(
             if trace is not None:
                 written += write_trace(recorded, trace)
             if plot is not None:
-                from btmg_cli.trace_plot import plot_trace  # matplotlib only when a figure is asked for
+                from btmg_cli.observation.trace_plot import plot_trace  # matplotlib only when a figure is asked for
 
                 figure = plot if episodes == 1 else inside(plot.parent, f"{plot.stem}-seed{episode_seed}{plot.suffix}")
                 plot_trace(recorded, figure)

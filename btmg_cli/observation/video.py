@@ -31,13 +31,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from btmg_cli.output_files import write_with
+from btmg_cli.files.output_files import write_with
 from skills.behavior_tree import running_actions
 
 if TYPE_CHECKING:  # the renderer imports mujoco: only after backends.offscreen_gl chose its OpenGL
     from backends.robot_interface import RobotBackend
     from backends.scene_renderer import FrameRenderer, ScenePoses
-    from btmg_cli.episode import EpisodeRunner
+    from btmg_cli.scenarios.episode import EpisodeRunner
 
 FORMATS = (".mp4", ".gif")
 MAX_SIDE = 4096  # pixels

@@ -11,7 +11,7 @@ from typing import Annotated, Any
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from btmg_cli.cli_common import (
+from btmg_cli.commands.common import (
     AddressOption,
     ExecutorOption,
     WorkersOption,
@@ -22,12 +22,12 @@ from btmg_cli.cli_common import (
     errors,
     fail,
 )
-from btmg_cli.executors import ExecutorFailed, ExecutorUnavailable, executor_session, make_executor
-from btmg_cli.experiment import ExperimentError, RunSpec, StudyRunner, load_study
-from btmg_cli.learn_command import warning
-from btmg_cli.learning import CheckpointError, RunFolder
-from btmg_cli.limits import MAX_COUNT, MAX_REPETITIONS
-from btmg_cli.scenarios import Scenario
+from btmg_cli.commands.learn import warning
+from btmg_cli.execution.executors import ExecutorFailed, ExecutorUnavailable, executor_session, make_executor
+from btmg_cli.files.limits import MAX_COUNT, MAX_REPETITIONS
+from btmg_cli.learning.experiment import ExperimentError, RunSpec, StudyRunner, load_study
+from btmg_cli.learning.learner import CheckpointError, RunFolder
+from btmg_cli.scenarios.loader import Scenario
 
 
 def experiment_command(
@@ -143,7 +143,7 @@ def experiment_command(
             started = session_start(out)
             runner.run()
             progress.update(task, description=describe("transfer matrix and report"))
-            from btmg_cli.experiment_report import write_report
+            from btmg_cli.learning.experiment_report import write_report
 
             session_end(out, started)
             report = write_report(runner, read_sessions(out))

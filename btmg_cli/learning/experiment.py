@@ -32,10 +32,11 @@ from pathlib import Path
 from typing import Any
 
 from backends import BACKENDS
-from btmg_cli.bounded_input import InputError, parse_toml, read_json, read_text
-from btmg_cli.catalog import load_catalogued_scenarios, scenario_specs, scenario_task
-from btmg_cli.executors import EpisodeJob, Executor
-from btmg_cli.learning import (
+from btmg_cli.execution.executors import EpisodeJob, Executor
+from btmg_cli.files.bounded_input import InputError, parse_toml, read_json, read_text
+from btmg_cli.files.limits import MAX_COUNT, MAX_REPETITIONS, MAX_SEED, MAX_TRANSFER_EPISODES, LimitError
+from btmg_cli.files.output_files import inside
+from btmg_cli.learning.learner import (
     CheckpointError,
     LearnConfig,
     Learner,
@@ -45,9 +46,8 @@ from btmg_cli.learning import (
     read_checkpoint,
     write_json,
 )
-from btmg_cli.limits import MAX_COUNT, MAX_REPETITIONS, MAX_SEED, MAX_TRANSFER_EPISODES, LimitError
-from btmg_cli.output_files import inside
-from btmg_cli.scenarios import OPTIMIZERS, Scenario, ScenarioError
+from btmg_cli.scenarios.catalog import load_catalogued_scenarios, scenario_specs, scenario_task
+from btmg_cli.scenarios.loader import OPTIMIZERS, Scenario, ScenarioError
 
 ExecutorFactory = Callable[[Scenario, str], Executor]
 
@@ -178,7 +178,7 @@ def load_study(path: Path, overrides: dict[str, Any] | None = None) -> Study:
     here = Path(path).resolve().parent
     scenarios_file = table.get("scenarios_file")
     if scenarios_file is None:
-        from btmg_cli.cli_common import BUNDLED_SCENARIOS
+        from btmg_cli.commands.common import BUNDLED_SCENARIOS
 
         scenarios_path = BUNDLED_SCENARIOS
     elif isinstance(scenarios_file, str) and scenarios_file.isprintable():
@@ -239,7 +239,7 @@ def load_study(path: Path, overrides: dict[str, Any] | None = None) -> Study:
         optimizers=optimizers, repetitions=repetitions, seed=seed, transfer_episodes=transfer,
         scenarios_file=str(scenarios_path), learning=learning,
     )  # fmt: skip
-    from btmg_cli.learn_command import new_learn_config
+    from btmg_cli.commands.learn import new_learn_config
 
     for run in study.runs():  # before any work: every run's size, with its scenario's defaults
         config = new_learn_config(catalogue[run.scenario], scenarios_path, study.learn_settings(run))
@@ -308,7 +308,7 @@ class StudyRunner:
         return self.catalogue[name]
 
     def config(self, run: RunSpec) -> LearnConfig:
-        from btmg_cli.learn_command import new_learn_config
+        from btmg_cli.commands.learn import new_learn_config
 
         scenario = self.scenario(run.scenario)
         return new_learn_config(scenario, Path(self.study.scenarios_file), self.study.learn_settings(run))

@@ -25,8 +25,8 @@ from backends.offscreen_gl import has_display
 if TYPE_CHECKING:
     from backends.robot_interface import RobotBackend
     from backends.scene_renderer import Camera, SceneModel, ScenePoses
-    from btmg_cli.episode import EpisodeRunner
-    from btmg_cli.video import Recording
+    from btmg_cli.observation.video import Recording
+    from btmg_cli.scenarios.episode import EpisodeRunner
 
 VIEWER_FPS = 60.0  # poses shown per simulated second
 OPEN_TIMEOUT = 20.0  # s to wait for the window

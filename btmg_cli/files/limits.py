@@ -19,7 +19,7 @@ MAX_SEED = 2**63 - 1  # every seed, and every episode's seed (run's seed + i)
 MAX_EPISODES_PER_RUN = 1_000_000  # a learning run's repetitions x (iterations x evals + held-out)
 MAX_TRANSFER_EPISODES = 1_000_000  # a study's transfer matrix: policies x engines x transfer episodes
 
-# what a file btmg reads may hold (btmg_cli/bounded_input.py)
+# what a file btmg reads may hold (btmg_cli/files/bounded_input.py)
 MAX_FILE_BYTES = 1 << 20  # a scenario, experiment, pareto.json, config.json or recovery-history file
 MAX_NESTING = 32  # arrays and tables (objects) inside each other
 MAX_ELEMENTS = 200_000  # values in one document (or one checkpoint line)

@@ -13,7 +13,7 @@ recoveries or engines. A scenario's scene is resolved here, into the engine-neut
 the hole, the hole in the box, the box on the table and within the arm's reach, ...). A
 `tree = "FILE.xml"` key names a BehaviorTree.CPP XML tree file (relative to the scenario file)
 that the scenario's episodes run instead of its skill's tree: read here, once, into
-`Scenario.tree_xml`; what it holds is checked by `btmg_cli/catalog.py`, which knows the node types.
+`Scenario.tree_xml`; what it holds is checked by `btmg_cli/scenarios/catalog.py`, which knows the node types.
 """
 
 from __future__ import annotations
@@ -31,9 +31,9 @@ from typing import Any
 
 from backends import BACKENDS
 from backends.scene import ARM_REACH, HoleBox, Obstacle, SceneDescription, single_arm_scene
-from btmg_cli import limits
-from btmg_cli.bounded_input import InputError, parse_toml, read_text
-from btmg_cli.output_files import name_problem
+from btmg_cli.files import limits
+from btmg_cli.files.bounded_input import InputError, parse_toml, read_text
+from btmg_cli.files.output_files import name_problem
 from skills.parameters import ParameterSpec
 from skills.peg_insertion_task import ObjectiveWeights, Randomization
 
@@ -507,7 +507,7 @@ def _parse_scenario(
 
 def _parse_tree_file(check: _Checker, name: str, table: dict[str, Any]) -> tuple[str | None, str | None]:
     """`tree = "FILE.xml"`: the file (relative to the scenario file) and its text; what it holds is
-    checked by the caller, who knows the node types (btmg_cli/catalog.py)."""
+    checked by the caller, who knows the node types (btmg_cli/scenarios/catalog.py)."""
     if "tree" not in table:
         return None, None
     dotted = _dotted(name, "tree")

@@ -16,7 +16,7 @@ from typing import Any
 
 import matplotlib
 
-from btmg_cli.output_files import write_figure
+from btmg_cli.files.output_files import write_figure
 from skills.task import Objectives
 
 matplotlib.use("Agg")

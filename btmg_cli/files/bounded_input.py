@@ -22,7 +22,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from btmg_cli.limits import MAX_ELEMENTS, MAX_FILE_BYTES, MAX_INTEGER_DIGITS, MAX_NESTING
+from btmg_cli.files.limits import MAX_ELEMENTS, MAX_FILE_BYTES, MAX_INTEGER_DIGITS, MAX_NESTING
 
 _LARGEST_INTEGER = 10**MAX_INTEGER_DIGITS
 _TOML_POSITION = re.compile(r"^(?P<msg>.*) \(at line (?P<line>\d+), column (?P<col>\d+)\)$")

@@ -34,7 +34,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from btmg_cli.limits import MAX_NAME_LENGTH
+from btmg_cli.files.limits import MAX_NAME_LENGTH
 
 _SAFE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_-]*")
 

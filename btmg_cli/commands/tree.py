@@ -24,10 +24,10 @@ from typing import Annotated
 
 import typer
 
-from btmg_cli.catalog import tree_file_problems
-from btmg_cli.cli_common import BUNDLED_SCENARIOS, ScenariosOption, console, errors, fail, load_scenario
-from btmg_cli.episode import scenario_tree
-from btmg_cli.output_files import write_stdout, write_text
+from btmg_cli.commands.common import BUNDLED_SCENARIOS, ScenariosOption, console, errors, fail, load_scenario
+from btmg_cli.files.output_files import write_stdout, write_text
+from btmg_cli.scenarios.catalog import tree_file_problems
+from btmg_cli.scenarios.episode import scenario_tree
 from skills.behavior_tree import walk
 from skills.conditions import provided_conditions
 from skills.node_types import NODES

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import matplotlib
 
-from btmg_cli.output_files import write_figure
-from btmg_cli.trace import ACTION_SEPARATOR, FIGURE_SUFFIXES, RUNNING_ACTIONS, Trace
+from btmg_cli.files.output_files import write_figure
+from btmg_cli.observation.trace import ACTION_SEPARATOR, FIGURE_SUFFIXES, RUNNING_ACTIONS, Trace
 from skills.task import TracePanel
 
 matplotlib.use("Agg")

@@ -31,8 +31,8 @@ from pathlib import Path
 from typing import Any
 
 from backends.robot_interface import RobotBackend
-from btmg_cli.episode import EpisodeResult, EpisodeRunner
-from btmg_cli.output_files import inside, write_json, write_text
+from btmg_cli.files.output_files import inside, write_json, write_text
+from btmg_cli.scenarios.episode import EpisodeResult, EpisodeRunner
 from skills.behavior_tree import BehaviorTree, running_actions
 from skills.task import TraceColumn, TracePanel
 

@@ -19,11 +19,18 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from backends import BackendUnavailable, backend_info
-from btmg_cli.catalog import scenario_task
-from btmg_cli.episode import EpisodeResult
-from btmg_cli.executors import EpisodeJob, ExecutorFailed, SerialExecutor, Watch, executor_session, make_executor
-from btmg_cli.output_files import write_json, write_text, writing
-from btmg_cli.scenarios import Scenario
+from btmg_cli.execution.executors import (
+    EpisodeJob,
+    ExecutorFailed,
+    SerialExecutor,
+    Watch,
+    executor_session,
+    make_executor,
+)
+from btmg_cli.files.output_files import write_json, write_text, writing
+from btmg_cli.scenarios.catalog import scenario_task
+from btmg_cli.scenarios.episode import EpisodeResult
+from btmg_cli.scenarios.loader import Scenario
 from skills.task import Metric
 
 

@@ -7,7 +7,7 @@ Contract: every executor gives the same results for the same jobs. Two ways in:
   result back as it arrives; it ends when no job is ready and none is running. A flow's results
   must not depend on the order its jobs finish in, only its speed may.
 An executor implements `steps(flow)` (one step per result handed back) and gets both from
-`Executor`; a cluster engine is one more such class (`ray_executor.RayEpisodeExecutor`,
+`Executor`; a cluster engine is one more such class (`ray_cluster.RayEpisodeExecutor`,
 `--executor ray`). A job is anything with `run(runner, watch)` and a `what` for messages; each
 worker builds its episode runner (engine model, compiled controller) once and reuses it.
 """
@@ -24,11 +24,11 @@ from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
-from btmg_cli.scenarios import Scenario
+from btmg_cli.scenarios.loader import Scenario
 
 if TYPE_CHECKING:
     from backends.robot_interface import RobotBackend
-    from btmg_cli.episode import EpisodeRunner
+    from btmg_cli.scenarios.episode import EpisodeRunner
 
 #: given the runner and an episode's seed, the `after_period` hook that watches that episode
 Watch = Callable[["EpisodeRunner", int], Callable[["RobotBackend"], None]]
@@ -123,7 +123,7 @@ class SerialExecutor(Executor):
     """Runs jobs in this process; `watch` (if given) watches each episode (a video's frames)."""
 
     def __init__(self, scenario: Scenario, backend: str, watch: Watch | None = None) -> None:
-        from btmg_cli.episode import EpisodeRunner
+        from btmg_cli.scenarios.episode import EpisodeRunner
 
         self.runner = EpisodeRunner(scenario, backend)
         self.watch = watch
@@ -142,7 +142,7 @@ def _start_worker(scenario: Scenario, backend: str) -> None:
     global _worker_runner
     from threadpoolctl import threadpool_limits
 
-    from btmg_cli.episode import EpisodeRunner
+    from btmg_cli.scenarios.episode import EpisodeRunner
 
     # one thread per worker in every thread pool: N workers on N cores, and a proposal's linear
     # algebra does not spin threads against the other workers' episodes (3x slower proposals
@@ -207,10 +207,11 @@ def check_executor(executor: str, address: str | None) -> None:
         if address is not None:
             raise ExecutorUnavailable(f"--address {address}: only with --executor ray")
         return
-    from btmg_cli import ray_executor
 
-    ray_executor.check_address(address)
-    ray_executor.import_ray(address)
+    from btmg_cli.execution import ray_cluster  # only --executor ray needs it
+
+    ray_cluster.check_address(address)
+    ray_cluster.import_ray(address)
 
 
 def make_executor(
@@ -226,7 +227,7 @@ def make_executor(
     `address` (auto, HOST:PORT, ray://HOST:PORT). `on_worker_lost` hears of each replaced worker."""
     check_executor(executor, address)
     if executor == "ray":
-        from btmg_cli.ray_executor import RayEpisodeExecutor
+        from btmg_cli.execution.ray_cluster import RayEpisodeExecutor
 
         return RayEpisodeExecutor(scenario, backend, workers, address, on_worker_lost)
     if workers is None or workers <= 1:
@@ -238,6 +239,6 @@ def executor_session(executor: str, address: str | None, workers: int | None) ->
     """Around several executors (one per engine): Ray is connected, or started, once for all of them."""
     if executor != "ray":
         return nullcontext()
-    from btmg_cli.ray_executor import connected
+    from btmg_cli.execution.ray_cluster import connected
 
     return connected(address, workers)

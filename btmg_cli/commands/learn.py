@@ -11,9 +11,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from backends import DEFAULT_BACKEND
-from btmg_cli.bounded_input import InputError, decode, parse_json, read_bytes
-from btmg_cli.catalog import learnable_names, scenario_specs, scenario_task
-from btmg_cli.cli_common import (
+from btmg_cli.commands.common import (
     BUNDLED_SCENARIOS,
     AddressOption,
     ExecutorOption,
@@ -29,9 +27,11 @@ from btmg_cli.cli_common import (
     load_scenario,
     open_executor,
 )
-from btmg_cli.episode import parameters_the_file_fixes
-from btmg_cli.executors import ExecutorFailed
-from btmg_cli.learning import (
+from btmg_cli.execution.executors import ExecutorFailed
+from btmg_cli.files.bounded_input import InputError, decode, parse_json, read_bytes
+from btmg_cli.files.limits import MAX_COUNT, MAX_REPETITIONS, MAX_SEED, LimitError
+from btmg_cli.files.output_files import OutputError, inside
+from btmg_cli.learning.learner import (
     CheckpointError,
     LearnConfig,
     Learner,
@@ -40,10 +40,10 @@ from btmg_cli.learning import (
     default_initial,
     read_checkpoint,
 )
-from btmg_cli.limits import MAX_COUNT, MAX_REPETITIONS, MAX_SEED, LimitError
-from btmg_cli.output_files import OutputError, inside
-from btmg_cli.scenarios import OPTIMIZERS, Scenario, ScenarioError
-from btmg_cli.success_rates import format_rate
+from btmg_cli.learning.success_rates import format_rate
+from btmg_cli.scenarios.catalog import learnable_names, scenario_specs, scenario_task
+from btmg_cli.scenarios.episode import parameters_the_file_fixes
+from btmg_cli.scenarios.loader import OPTIMIZERS, Scenario, ScenarioError
 from skills.parameters import ParameterSpec
 from skills.task import Objectives
 

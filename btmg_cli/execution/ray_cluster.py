@@ -47,8 +47,8 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-from btmg_cli.executors import PINNED_THREADS, Executor, ExecutorFailed, ExecutorUnavailable, Flow, Job
-from btmg_cli.scenarios import Scenario
+from btmg_cli.execution.executors import PINNED_THREADS, Executor, ExecutorFailed, ExecutorUnavailable, Flow, Job
+from btmg_cli.scenarios.loader import Scenario
 
 INSTALL_HINT = "pip install 'btmg[ray]'"
 # what ships to the workers: the packages of pyproject.toml's [tool.setuptools] packages
@@ -160,7 +160,7 @@ class EpisodeWorker:
     """One Ray actor: an episode runner built once, then one episode per call."""
 
     def __init__(self, scenario: Scenario, backend: str) -> None:
-        from btmg_cli.episode import EpisodeRunner
+        from btmg_cli.scenarios.episode import EpisodeRunner
 
         self.backend = backend
         self.runner = EpisodeRunner(scenario, backend)

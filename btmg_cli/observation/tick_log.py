@@ -44,7 +44,7 @@ import struct
 from dataclasses import dataclass
 from pathlib import Path
 
-from btmg_cli.output_files import write_bytes, write_text
+from btmg_cli.files.output_files import write_bytes, write_text
 from skills.behavior_tree import BehaviorTree, Node, Status, walk
 from skills.tree_xml import tree_to_xml
 

@@ -1,0 +1,5 @@
+"""`python -m btmg_cli`: the `btmg` command."""
+
+from btmg_cli.commands.app import main
+
+main()
