@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from btmg_cli.scenarios.catalog import load_catalogued_scenarios
-from btmg_cli.scenarios.loader import Scenario
+from btmg_cli.scenarios.model import Scenario
 
 SCENARIOS_FILE = Path(__file__).resolve().parent.parent / "scenarios.toml"
 

@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 
 from btmg_cli.scenarios.catalog import load_catalogued_scenarios, with_recoveries
+from btmg_cli.scenarios.checking import ScenarioError
 from btmg_cli.scenarios.episode import EpisodeRunner, draw_setup, scenario_tree
-from btmg_cli.scenarios.loader import ScenarioError
 from skills.behavior_tree import walk
 from tests.conftest import SCENARIOS_FILE
 

@@ -35,8 +35,8 @@ from btmg_cli.learning.learner import (
     read_checkpoint,
 )
 from btmg_cli.scenarios.catalog import load_catalogued_scenarios, scenario_specs, tree_file_problems
+from btmg_cli.scenarios.checking import ScenarioError
 from btmg_cli.scenarios.episode import draw_setup
-from btmg_cli.scenarios.loader import ScenarioError
 from skills.behavior_tree import walk
 from skills.peg_insertion_task import PegInsertionTask
 from skills.tree_display import render_text

@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 
 from btmg_cli.scenarios.catalog import load_catalogued_scenarios, with_recoveries
+from btmg_cli.scenarios.checking import ScenarioError
 from btmg_cli.scenarios.episode import EpisodeRunner, scenario_tree
-from btmg_cli.scenarios.loader import ScenarioError
 from recovery.behavior import RecoveryBehavior
 from recovery.planner import MAX_DEPTH, backchain
 from skills.backchain import Backchain

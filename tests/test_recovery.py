@@ -17,7 +17,7 @@ from backends.robot_interface import RobotBackend
 from backends.scene import SCENES, EpisodeSetup
 from btmg_cli.scenarios.catalog import load_catalogued_scenarios, scenario_specs
 from btmg_cli.scenarios.episode import EpisodeRunner
-from btmg_cli.scenarios.loader import Timing
+from btmg_cli.scenarios.model import Timing
 from recovery import RECOVERIES
 from recovery.production import build_production, production_targets
 from skills.behavior_tree import (

@@ -10,16 +10,15 @@ from pathlib import Path
 import pytest
 
 from backends.scene import SCENES, Obstacle
+from btmg_cli.scenarios.checking import ScenarioError
 from btmg_cli.scenarios.loader import (
     ObjectiveWeights,
     Randomization,
-    Scenario,
-    ScenarioError,
-    Timing,
     get_scenario,
     load_scenarios,
     parse_param_overrides,
 )
+from btmg_cli.scenarios.model import Scenario, Timing
 from skills.parameters import ParameterSpec
 
 FORCE = ParameterSpec("force", "N", 0.0, 20.0, 4.0, "pushing force")

@@ -20,8 +20,8 @@ import skills.behavior_tree as behavior_tree
 import skills.conditions as conditions
 import skills.motion_nodes as motion_nodes
 from btmg_cli.scenarios.catalog import load_catalogued_scenarios, tree_file_problems
+from btmg_cli.scenarios.checking import ScenarioError
 from btmg_cli.scenarios.episode import EpisodeRunner, parameters_the_file_fixes, scenario_tree
-from btmg_cli.scenarios.loader import ScenarioError
 from skills.behavior_tree import ActionFunction, Node, RetryUntilSuccessful, Sequence, Status, Timeout, Vector, walk
 from skills.motion_nodes import HoleClear, Place
 from skills.node_types import NODES

@@ -63,8 +63,10 @@ from btmg_cli.observation.trace import FIGURE_SUFFIXES, trace_episode, write_tra
 from btmg_cli.observation.video import FrameRecorder, VideoError, check_video_path, parse_size, video_paths, write_video
 from btmg_cli.observation.viewer import VIEWER_FPS, EpisodeViewer, ViewerUnavailable, check_display
 from btmg_cli.scenarios.catalog import load_catalogued_scenarios, scenario_specs, tree_file_problems, with_recoveries
+from btmg_cli.scenarios.checking import ScenarioError
 from btmg_cli.scenarios.episode import EpisodeResult, EpisodeRunner, parameters_the_file_fixes
-from btmg_cli.scenarios.loader import Scenario, ScenarioError, parse_param_overrides
+from btmg_cli.scenarios.loader import parse_param_overrides
+from btmg_cli.scenarios.model import Scenario
 from recovery import RECOVERIES
 from skills.conditions import CONDITIONS
 from skills.recovery_history import HistoryError, RecoveryHistory

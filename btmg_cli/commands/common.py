@@ -15,7 +15,9 @@ from btmg_cli.execution import executors
 from btmg_cli.execution.executors import EXECUTORS, Executor, ExecutorUnavailable
 from btmg_cli.files.limits import MAX_SEED, MAX_WORKERS
 from btmg_cli.scenarios.catalog import load_catalogued_scenarios, scenario_specs
-from btmg_cli.scenarios.loader import Scenario, ScenarioError, get_scenario, parse_param_overrides
+from btmg_cli.scenarios.checking import ScenarioError
+from btmg_cli.scenarios.loader import get_scenario, parse_param_overrides
+from btmg_cli.scenarios.model import Scenario
 
 # the top-level scenarios.toml, shipped inside the package (btmg_cli/scenarios.toml links to it)
 BUNDLED_SCENARIOS = (Path(__file__).resolve().parent.parent / "scenarios.toml").resolve()

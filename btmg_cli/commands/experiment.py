@@ -27,7 +27,7 @@ from btmg_cli.execution.executors import ExecutorFailed, ExecutorUnavailable, ex
 from btmg_cli.files.limits import MAX_COUNT, MAX_REPETITIONS
 from btmg_cli.learning.experiment import ExperimentError, RunSpec, StudyRunner, load_study
 from btmg_cli.learning.learner import CheckpointError, RunFolder
-from btmg_cli.scenarios.loader import Scenario
+from btmg_cli.scenarios.model import Scenario
 
 
 def experiment_command(

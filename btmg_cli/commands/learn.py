@@ -42,8 +42,9 @@ from btmg_cli.learning.learner import (
 )
 from btmg_cli.learning.success_rates import format_rate
 from btmg_cli.scenarios.catalog import learnable_names, scenario_specs, scenario_task
+from btmg_cli.scenarios.checking import ScenarioError
 from btmg_cli.scenarios.episode import parameters_the_file_fixes
-from btmg_cli.scenarios.loader import OPTIMIZERS, Scenario, ScenarioError
+from btmg_cli.scenarios.model import OPTIMIZERS, Scenario
 from skills.parameters import ParameterSpec
 from skills.task import Objectives
 

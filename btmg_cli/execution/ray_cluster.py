@@ -48,7 +48,7 @@ from types import ModuleType
 from typing import Any
 
 from btmg_cli.execution.executors import PINNED_THREADS, Executor, ExecutorFailed, ExecutorUnavailable, Flow, Job
-from btmg_cli.scenarios.loader import Scenario
+from btmg_cli.scenarios.model import Scenario
 
 INSTALL_HINT = "pip install 'btmg[ray]'"
 # what ships to the workers: the packages of pyproject.toml's [tool.setuptools] packages

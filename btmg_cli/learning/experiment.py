@@ -47,7 +47,8 @@ from btmg_cli.learning.learner import (
     write_json,
 )
 from btmg_cli.scenarios.catalog import load_catalogued_scenarios, scenario_specs, scenario_task
-from btmg_cli.scenarios.loader import OPTIMIZERS, Scenario, ScenarioError
+from btmg_cli.scenarios.checking import ScenarioError
+from btmg_cli.scenarios.model import OPTIMIZERS, Scenario
 
 ExecutorFactory = Callable[[Scenario, str], Executor]
 

@@ -59,7 +59,7 @@ from btmg_cli.learning.pareto import hypervolume, pareto_mask
 from btmg_cli.learning.race import RaceResult, race
 from btmg_cli.learning.success_rates import rate_json, wilson_interval
 from btmg_cli.scenarios.catalog import scenario_task
-from btmg_cli.scenarios.loader import Scenario
+from btmg_cli.scenarios.model import Scenario
 from skills.parameters import ParameterSpec
 from skills.task import Objectives
 

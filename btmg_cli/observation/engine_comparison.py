@@ -30,7 +30,7 @@ from btmg_cli.execution.executors import (
 from btmg_cli.files.output_files import write_json, write_text, writing
 from btmg_cli.scenarios.catalog import scenario_task
 from btmg_cli.scenarios.episode import EpisodeResult
-from btmg_cli.scenarios.loader import Scenario
+from btmg_cli.scenarios.model import Scenario
 from skills.task import Metric
 
 

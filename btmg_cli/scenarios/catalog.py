@@ -10,7 +10,9 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from backends.scene import SCENES
-from btmg_cli.scenarios.loader import AUTO, Scenario, ScenarioError, load_scenarios, resolve_recoveries
+from btmg_cli.scenarios.checking import ScenarioError
+from btmg_cli.scenarios.loader import AUTO, load_scenarios, resolve_recoveries
+from btmg_cli.scenarios.model import Scenario
 from recovery import RECOVERIES, recovery_applicability, recovery_parameters
 from recovery.production import production_targets
 from skills.conditions import provided_conditions

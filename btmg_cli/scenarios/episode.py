@@ -24,7 +24,7 @@ import numpy as np
 from backends import make_backend
 from backends.robot_interface import RobotBackend, SimulationDiverged
 from backends.scene import EpisodeSetup, SceneDescription
-from btmg_cli.scenarios.loader import Scenario
+from btmg_cli.scenarios.model import Scenario
 from recovery import RECOVERIES
 from recovery.production import build_production, production_targets
 from skills.behavior_tree import BehaviorTree, Node, Status, decisions, validate, walk
