@@ -5,8 +5,9 @@ Contract: `install()` sets MuJoCo's `mjcb_contactfilter` (global to the process,
 MuJoCo's callbacks are) to a compiled C function that rejects a candidate geom pair
 - exactly when MuJoCo's built-in filter would (the contype/conaffinity bitmask, which an
   installed filter replaces), or
-- when the pair is a cylinder and a box and no point of the cylinder lies inside the box grown
-  by the pair's margin (MuJoCo's: the larger geom margin, or the override margin) plus 1 um.
+- when the pair is a cylinder and a box, in either order, and no point of the cylinder lies
+  inside the box grown by the pair's margin (MuJoCo's: the larger geom margin, or the override
+  margin) plus 1 um.
   The test clips the cylinder's axis to each of the box's three slabs, each widened by how far
   the cylinder's disc reaches across it, and rejects when nothing of the axis is left.
 So it rejects only pairs in which MuJoCo's narrowphase finds no contact: contacts, and so
@@ -125,7 +126,13 @@ def _contact_filter(model, data, geom1, geom2):
     if (contype[geom1] & conaffinity[geom2]) == 0 and (contype[geom2] & conaffinity[geom1]) == 0:
         return 1
     kind = _array(model, _layout(GEOM_TYPE), types.int32)
-    if kind[geom1] != _layout(CYLINDER) or kind[geom2] != _layout(BOX):  # MuJoCo orders a pair by type
+    # either order: MuJoCo's midphase passes the pair in geom order, not by type (a box before a
+    # cylinder whose geom comes later: the dual-arm scene's free peg against the ring)
+    if kind[geom1] == _layout(CYLINDER) and kind[geom2] == _layout(BOX):
+        cylinder_geom, box_geom = geom1, geom2
+    elif kind[geom1] == _layout(BOX) and kind[geom2] == _layout(CYLINDER):
+        cylinder_geom, box_geom = geom2, geom1
+    else:
         return 0
     size = _array(model, _layout(GEOM_SIZE), types.float64)
     if _field(model, _layout(ENABLE_FLAGS), types.int32) & _layout(OVERRIDE_BIT):
@@ -135,8 +142,9 @@ def _contact_filter(model, data, geom1, geom2):
         margin = max(geom_margin[geom1], geom_margin[geom2])
     xpos = _array(data, _layout(GEOM_XPOS), types.float64)
     xmat = _array(data, _layout(GEOM_XMAT), types.float64)
-    radius, half_length = size[3 * geom1], size[3 * geom1 + 1]
-    cylinder, box, cylinder_rotation, box_rotation = 3 * geom1, 3 * geom2, 9 * geom1, 9 * geom2
+    radius, half_length = size[3 * cylinder_geom], size[3 * cylinder_geom + 1]
+    cylinder, box = 3 * cylinder_geom, 3 * box_geom
+    cylinder_rotation, box_rotation = 9 * cylinder_geom, 9 * box_geom
     # the cylinder's points are centre + t axis + a disc of the radius, t in [-half_length, half_length]
     lowest, highest = -half_length, half_length
     for k in range(3):  # the box's axes: column k of its rotation (row-major)

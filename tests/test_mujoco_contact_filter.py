@@ -37,13 +37,18 @@ def cylinder_and_box(margin: float) -> tuple[mujoco.MjModel, mujoco.MjData]:
     return model, mujoco.MjData(model)
 
 
+@pytest.mark.parametrize("cylinder_first", [True, False])
 @pytest.mark.parametrize("margin, override", [(0.0, False), (0.004, False), (0.004, True)])
-def test_a_cylinder_box_pair_is_dropped_only_when_the_two_are_farther_apart_than_the_margin(margin, override):
+def test_a_cylinder_box_pair_is_dropped_only_when_the_two_are_farther_apart_than_the_margin(
+    margin, override, cylinder_first
+):
     model, data = cylinder_and_box(0.0 if override else margin)
     if override:  # MuJoCo's margin override: every pair gets o_margin
         model.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_OVERRIDE
         model.opt.o_margin = margin
-    box, peg = model.geom("box").id, model.geom("peg").id  # MuJoCo passes the cylinder first
+    box, peg = model.geom("box").id, model.geom("peg").id
+    # MuJoCo's midphase passes a pair in geom order: the box first when its geom comes first
+    first, second = (peg, box) if cylinder_first else (box, peg)
     rng = np.random.default_rng(7)
     dropped = separated = 0
     for _ in range(3000):
@@ -52,7 +57,7 @@ def test_a_cylinder_box_pair_is_dropped_only_when_the_two_are_farther_apart_than
         data.qpos[3:] = quaternion / np.linalg.norm(quaternion)
         mujoco.mj_kinematics(model, data)
         distance = mujoco.mj_geomDistance(model, data, peg, box, 1.0, None)
-        if rejects(model, data, peg, box):
+        if rejects(model, data, first, second):
             assert distance > margin, (distance, data.qpos.tolist())
             dropped += 1
         separated += distance > margin + 1e-3
@@ -123,6 +128,27 @@ def test_an_episode_is_bit_identical_with_and_without_the_filter(mujoco_runner):
         assert mujoco_contact_filter.install()
     assert filtered == unfiltered
     assert np.array_equal(state, mujoco_runner.robot.data.qpos)
+
+
+def test_a_dual_arm_episode_is_bit_identical_with_and_without_the_filter():
+    """The free peg's geom comes after the box's: its ring pairs reach the filter box first."""
+    from btmg_cli.scenarios.catalog import load_catalogued_scenarios
+    from btmg_cli.scenarios.episode import EpisodeRunner
+    from tests.conftest import SCENARIOS_FILE
+
+    runner = EpisodeRunner(load_catalogued_scenarios(SCENARIOS_FILE)["static-recovery"], "mujoco")
+    model = runner.robot.model
+    peg = model.geom("peg").id
+    assert peg > max(g for g in range(model.ngeom) if model.geom_bodyid[g] == model.body("box").id)
+    filtered = runner.run(0)
+    state = runner.robot.data.qpos.copy()
+    mujoco.set_mjcb_contactfilter(None)
+    try:
+        unfiltered = runner.run(0)
+    finally:
+        assert mujoco_contact_filter.install()
+    assert filtered.success and filtered == unfiltered
+    assert np.array_equal(state, runner.robot.data.qpos)
 
 
 def test_it_keeps_a_filter_someone_else_installed(without_filter):
