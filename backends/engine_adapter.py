@@ -275,12 +275,18 @@ class EngineAdapter(RobotBackend, SceneBuilder):
         return self._body_pose(name)
 
     def peg_contact_wrench(self) -> np.ndarray:
-        wrench = np.zeros(6)
-        tip = self.state.tcp_position if self.peg_welded else self._free_peg_pose().position
+        # summed in Python floats, contact after contact: the same additions, in the same order,
+        # as into a numpy array, without an array operation per contact
+        wx = wy = wz = tx = ty = tz = 0.0
+        tip = None  # read at the first contact: many ticks have none
         for force, point in self._peg_contacts():
+            if tip is None:
+                tip = self.state.tcp_position if self.peg_welded else self._free_peg_position()
             (fx, fy, fz), (rx, ry, rz) = force.tolist(), (point - tip).tolist()
-            wrench += (fx, fy, fz, ry * fz - rz * fy, rz * fx - rx * fz, rx * fy - ry * fx)  # np.cross costs ~10x
-        return wrench
+            wx, wy, wz = wx + fx, wy + fy, wz + fz
+            # np.cross costs ~10x
+            tx, ty, tz = tx + (ry * fz - rz * fy), ty + (rz * fx - rx * fz), tz + (rx * fy - ry * fx)
+        return np.array((wx, wy, wz, tx, ty, tz))
 
     def _positions_set(self) -> None:
         """Positions were written (reset, set_arm_state): bring the states up to date."""
@@ -318,6 +324,10 @@ class EngineAdapter(RobotBackend, SceneBuilder):
     @abstractmethod
     def _free_peg_pose(self) -> Pose:
         """Pose of the free peg's tip face."""
+
+    def _free_peg_position(self) -> np.ndarray:
+        """The free peg's tip position (an engine may read it without the orientation)."""
+        return self._free_peg_pose().position
 
     @abstractmethod
     def _body_pose(self, name: str) -> Pose:

@@ -353,12 +353,14 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
         )  # fmt: skip
         # the palm is fused into the flange body: the hands' geoms, which are not the peg's environment
         self._hand_geom = np.isin(m.geom_bodyid, sorted(hand_bodies))
+        self._hand_geoms: list[bool] = self._hand_geom.tolist()  # the same, for Python's indexing
         if not self.peg_welded:
             self._peg_qpos = m.joint("peg_free").qposadr[0]
         self._obstacle_qpos = [m.joint(f"{o.name}_free").qposadr[0] for o in self.scene.obstacles]
         self._obstacle_dofs = [m.joint(f"{o.name}_free").dofadr[0] for o in self.scene.obstacles]
         # each obstacle's body, declared mass and the inertia MuJoCo computed from it (scaled for other masses)
         self._obstacle_bodies = [m.body(o.name).id for o in self.scene.obstacles]
+        self._body_ids: dict[str, int] = {}  # _body_pose's, by name
         self._declared_inertia = [(m.body_mass[b], m.body_inertia[b].copy()) for b in self._obstacle_bodies]
 
     @staticmethod
@@ -508,26 +510,38 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
         rotation = self.data.site_xmat[self._peg_tip].reshape(3, 3)
         return Pose(self.data.site_xpos[self._peg_tip].copy(), rotation_to_quaternion(rotation))
 
+    def _free_peg_position(self) -> np.ndarray:
+        return self.data.site_xpos[self._peg_tip].copy()
+
     def _body_pose(self, name: str) -> Pose:
-        body = self.model.body(name).id
+        body = self._body_ids.get(name)
+        if body is None:  # a name lookup builds a wrapper object (~2 us): once per name
+            body = self._body_ids[name] = self.model.body(name).id
         return Pose(self.data.xpos[body].copy(), self.data.xquat[body].copy())
 
     def _peg_contacts(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
         # After mj_step1 the contact list is the current one but constraint forces are not yet
         # solved: solve them now for the torques being held (mj_step2 repeats exactly this work,
-        # so the trajectory is unchanged).
+        # so the trajectory is unchanged), and only when the peg touches its environment. The
+        # contacts are picked from the list's arrays: one wrapper per contact cost ~1.5 us.
         m, d = self.model, self.data
+        if d.ncon == 0:
+            return
+        contacts = d.contact
+        peg, hand = self._peg_geom, self._hand_geoms
+        # the hand holding the peg is not the environment
+        touching = [
+            (i, first == peg) for i, (first, second) in enumerate(contacts.geom.tolist())
+            if (first == peg or second == peg) and not (hand[first] or hand[second])
+        ]  # fmt: skip
+        if not touching:
+            return
         mujoco.mj_fwdActuation(m, d)
         mujoco.mj_fwdAcceleration(m, d)
         mujoco.mj_fwdConstraint(m, d)
-        peg, hand = self._peg_geom, self._hand_geom
-        for i in range(d.ncon):
-            contact = d.contact[i]
-            if peg != contact.geom1 and peg != contact.geom2:
-                continue
-            if hand[contact.geom1] or hand[contact.geom2]:
-                continue  # the hand holding the peg is not the environment
+        frames, points = contacts.frame, contacts.pos
+        for i, peg_first in touching:
             mujoco.mj_contactForce(m, d, i, self._contact_force)
-            frame = contact.frame.reshape(3, 3)  # rows: normal, tangent 1, tangent 2
+            frame = frames[i].reshape(3, 3)  # rows: normal, tangent 1, tangent 2
             force = frame.T @ self._contact_force[:3]  # on geom2, from geom1
-            yield (-force if contact.geom1 == peg else force), contact.pos
+            yield (-force if peg_first else force), points[i]

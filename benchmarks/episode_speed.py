@@ -13,7 +13,12 @@ ratio. `--clock cpu` times with the process's CPU time instead of the wall clock
 machine it leaves out the time spent waiting for a core.
 
     python benchmarks/episode_speed.py [--backend all|dart|mujoco|pybullet] [--scenarios baseline ...]
-                                       [--seeds 0 1 2] [--repeats 3] [--clock wall|cpu] [--without-contacts]
+                                       [--seeds 0 1 2] [--repeats 3] [--alternations 1] [--clock wall|cpu]
+                                       [--without-contacts]
+
+`--alternations K` times, within each run, the closed loop and the physics alone K times each,
+alternating, and keeps the fastest of each: on a shared, loaded machine the load only adds
+time, and both sides of the ratio meet the same load. The load average is printed with the figures.
 
 `--without-contacts` adds the same replay with every collision pair of the world switched off
 (`switch_off_contacts`; MuJoCo: every geom's contype and conaffinity 0; PyBullet: every link's
@@ -32,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import time
 from collections.abc import Callable
@@ -70,18 +76,21 @@ def measure(
     parameters: dict[str, float] | None = None,
     scenarios: Path = SCENARIOS,
     without_contacts: bool = False,
+    alternations: int = 1,
 ) -> tuple[float, int, float, float, float | None]:
     """(simulated s, physics steps, closed-loop s, physics-alone s, physics alone without contacts s
-    or None) of one episode."""
+    or None) of one episode; with `alternations` > 1, closed loop and physics alone are timed that
+    many times, alternating, and the fastest of each is returned."""
     scenario = load_catalogued_scenarios(scenarios)[scenario_name]
     runner = EpisodeRunner(scenario, backend)
     periods = record_periods(runner, seed, parameters)  # also the warm-up: compiled code loaded, caches warm
     runner.run(seed, parameters)  # the compiled control loop's warm-up (MuJoCo)
-    start = clock()
-    result = runner.run(seed, parameters)
-    closed = clock() - start
-
     robot, substeps = runner.robot, runner.timing.physics_steps_per_control
+
+    def closed_loop() -> tuple[float, float]:
+        start = clock()
+        result = runner.run(seed, parameters)
+        return clock() - start, result.simulated_time
 
     def replay(contacts: bool) -> float:
         robot.reset(draw_setup(scenario, seed))
@@ -93,9 +102,17 @@ def measure(
             robot.replay(torques, substeps)
         return clock() - start
 
-    physics = replay(contacts=True)
-    free = replay(contacts=False) if without_contacts else None
-    return result.simulated_time, len(periods) * substeps, closed, physics, free
+    # alternating, the fastest of each: on a shared machine waiting and contention only add time,
+    # and both sides meet the same load
+    closed_runs, physics_runs, free_runs = [], [], []
+    for _ in range(alternations):
+        closed, simulated = closed_loop()
+        closed_runs.append(closed)
+        physics_runs.append(replay(contacts=True))
+        if without_contacts:
+            free_runs.append(replay(contacts=False))
+    free = min(free_runs) if without_contacts else None
+    return simulated, len(periods) * substeps, min(closed_runs), min(physics_runs), free
 
 
 def measure_run(folder: Path, sample: int, workers: int, clock: Callable[[], float]) -> None:
@@ -128,6 +145,10 @@ def main() -> None:
     parser.add_argument("--scenarios", nargs="+", default=list(DEFAULT_SCENARIOS), help="scenario names")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--repeats", type=int, default=3, help="runs per seed; the median is reported")
+    parser.add_argument(
+        "--alternations", type=int, default=1,
+        help="within a run, closed loop and physics alone timed this many times, alternating; the fastest of each",
+    )  # fmt: skip
     parser.add_argument("--clock", default="wall", choices=sorted(CLOCKS), help="wall clock or process CPU time")
     parser.add_argument(
         "--without-contacts", action="store_true", help="also replay with every collision pair switched off"
@@ -141,7 +162,8 @@ def main() -> None:
         measure_run(args.from_run, args.sample, args.workers, clock)
         return
     backends = sorted(BACKENDS) if args.backend == "all" else [args.backend]
-    print(f"scenarios {args.scenarios}, seeds {args.seeds}, {args.repeats} repeats each, {args.clock} clock")
+    print(f"scenarios {args.scenarios}, seeds {args.seeds}, {args.repeats} repeats each, {args.clock} clock,"
+          f" fastest of {args.alternations} alternations; load average {os.getloadavg()[0]:.2f}")  # fmt: skip
     print("speeds in simulated seconds per second; us/step = physics alone, per step of 'dt ms' (the scenario's")
     print("step on that engine); us/ms = the same per simulated ms; ratio = closed loop / physics alone")
     if args.without_contacts:
@@ -159,7 +181,8 @@ def main() -> None:
             ratios = []
             for seed in args.seeds:
                 runs = [
-                    measure(backend, scenario_name, seed, clock, without_contacts=args.without_contacts)
+                    measure(backend, scenario_name, seed, clock, without_contacts=args.without_contacts,
+                            alternations=args.alternations)
                     for _ in range(args.repeats)
                 ]
                 sim, steps = runs[0][0], runs[0][1]
@@ -176,7 +199,8 @@ def main() -> None:
                     free = statistics.median(r[4] for r in runs)
                     free_columns = f" {sim / free:>12.1f} {free / steps * 1e6:>8.1f}"
                 print(f"{backend:>8} {scenario_name:>32} {seed:>4} {sim:>6.1f} {speeds}{free_columns}", flush=True)
-            print(f"{backend:>8} {scenario_name:>32} median ratio {statistics.median(ratios):.2f}", flush=True)
+            print(f"{backend:>8} {scenario_name:>32} median ratio {statistics.median(ratios):.2f}"
+                  f" (load average {os.getloadavg()[0]:.2f})", flush=True)  # fmt: skip
 
 
 if __name__ == "__main__":
