@@ -9,15 +9,34 @@ and prints its wall time.
 
     python benchmarks/learn_speed.py [--repetitions 4] [--iterations 14] [--initial 4] [--evals 5]
     python benchmarks/learn_speed.py --paper [--keep FOLDER]
+    python benchmarks/learn_speed.py --study [--scenarios baseline ...] [--keep FOLDER]
+    python benchmarks/learn_speed.py --overhead [--scenarios baseline ...] [--workers 1]
 
 `--keep FOLDER` keeps the runs' output folders there (FOLDER/one, FOLDER/two), e.g. for
 `benchmarks/episode_speed.py --from-run FOLDER/two`, which measures the physics floor of its episodes.
+
+`--study` times the paper's study on MuJoCo: its five scenarios (`STUDY`), each with the paper's
+protocol (10 repetitions x 40 iterations, 10 of them the initial design, x 5 episodes), 2
+workers, held-out race off, one `btmg learn` run after the other; it prints each scenario's wall
+time, episodes per second and the load average before and after it, then the total. Its table
+has one column per protocol variant (`STUDY_VARIANTS`: the default, the paper's protocol).
+
+`--overhead` measures what a learning run spends beside its episodes' closed loops, per scenario:
+two `btmg learn` runs of the same seed (all-random designs of `OVERHEAD_SIZES` iterations x 5
+episodes, the smaller one's evaluations a prefix of the larger one's; `--workers`, default 1:
+in the command's own process), timed in CPU seconds of the command and its workers; then the
+larger run's episodes (same parameters, same seeds) in this process's closed loop, each timed
+alone as `episode_speed.py` does. The difference of the two runs gives the run's CPU per extra
+episode, against the closed loop of those same episodes: the per-episode overhead; the rest of a
+run (start, imports, the scene, results and figures) is its fixed cost.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -28,14 +47,91 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def learn(out: Path, workers: int, args: argparse.Namespace) -> float:
-    command = [sys.executable, "-m", "btmg_cli", "learn", "baseline", "--out", str(out)]
+# the paper's five scenarios (reference.md: baseline, the two recoveries, the two with behavior change)
+STUDY = (
+    "baseline", "static-recovery", "dynamic-recovery", "static-recovery-behavior-change",
+    "dynamic-recovery-behavior-change",
+)  # fmt: skip
+# (column, extra `btmg learn` options): the paper's protocol; a variant that skips a parameter
+# set's remaining episodes once it can no longer be successful goes here as a second column
+STUDY_VARIANTS: tuple[tuple[str, tuple[str, ...]], ...] = (("default", ()),)
+OVERHEAD_SIZES = (2, 8)  # iterations of the two --overhead runs (x 5 episodes)
+
+
+def learn(out: Path, workers: int, args: argparse.Namespace, scenario: str = "baseline",
+          extra: tuple[str, ...] = ()) -> float:  # fmt: skip
+    """Wall seconds of one `btmg learn` run (its output in `out`)."""
+    command = [sys.executable, "-m", "btmg_cli", "learn", scenario, "--out", str(out), "--backend", "mujoco"]
     command += ["--iterations", str(args.iterations), "--initial", str(args.initial), "--evals", str(args.evals)]
     command += ["--repetitions", str(args.repetitions), "--held-out", "0", "--workers", str(workers)]
-    command += ["--seed", str(args.seed)]
+    command += ["--seed", str(args.seed), *extra]
     start = time.perf_counter()
     subprocess.run(command, cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
     return time.perf_counter() - start
+
+
+def children_cpu() -> float:
+    """CPU seconds (user + system) of this process's finished children and theirs."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def study(args: argparse.Namespace, folder: Path) -> None:
+    args.repetitions, args.iterations, args.initial, args.evals = 10, 40, 10, 5
+    episodes = args.repetitions * args.iterations * args.evals
+    names = [name for name, _ in STUDY_VARIANTS]
+    print(f"the study on MuJoCo: {len(args.scenarios)} scenarios x {args.repetitions} repetitions x"
+          f" {args.iterations} iterations ({args.initial} initial) x {args.evals} episodes = {episodes} episodes"
+          f" each, 2 workers, no held-out race, seed {args.seed}; columns: {', '.join(names)}", flush=True)  # fmt: skip
+    print(f"{'scenario':>34} " + " ".join(f"{name + ' s':>12} {'episodes/s':>10}" for name in names)
+          + f" {'load before':>11} {'load after':>10}", flush=True)  # fmt: skip
+    totals = dict.fromkeys(names, 0.0)
+    for scenario in args.scenarios:
+        load_before, cells = os.getloadavg()[0], []
+        for name, extra in STUDY_VARIANTS:
+            wall = learn(folder / f"{scenario}-{name}", 2, args, scenario, extra)
+            totals[name] += wall
+            cells.append(f"{wall:>12.0f} {episodes / wall:>10.2f}")
+        print(f"{scenario:>34} {' '.join(cells)} {load_before:>11.2f} {os.getloadavg()[0]:>10.2f}", flush=True)
+    print(f"{'total':>34} " + " ".join(f"{totals[name]:>12.0f} {'':>10}" for name in names)
+          + f" ({' / '.join(f'{totals[name] / 60:.1f}' for name in names)} minutes)", flush=True)  # fmt: skip
+
+
+def overhead(args: argparse.Namespace, folder: Path) -> None:
+    """The per-episode and fixed CPU of a learning run beside its episodes' closed loops."""
+    from btmg_cli.scenarios.catalog import load_catalogued_scenarios
+    from btmg_cli.scenarios.episode import EpisodeRunner
+
+    small, large = OVERHEAD_SIZES
+    args.repetitions, args.evals = 1, 5
+    print(f"learning run against its episodes, CPU seconds; runs of {small} and {large} random parameter sets"
+          f" x {args.evals} episodes, {args.workers} worker(s), seed {args.seed}")  # fmt: skip
+    print(f"{'scenario':>34} {'run small':>9} {'run large':>9} {'per extra ep':>12} {'closed loop':>11}"
+          f" {'overhead/ep':>11} {'fixed':>6} {'load':>5}")  # fmt: skip
+    scenarios = load_catalogued_scenarios(ROOT / "scenarios.toml")
+    for scenario in args.scenarios:
+        cpu = {}
+        for iterations in (small, large):
+            args.iterations = args.initial = iterations
+            before = children_cpu()
+            learn(folder / f"overhead-{scenario}-{iterations}", args.workers, args, scenario)
+            cpu[iterations] = children_cpu() - before
+        lines = (folder / f"overhead-{scenario}-{large}" / "evaluations.jsonl").read_text().splitlines()
+        episodes = [e for line in lines for e in json.loads(line)["episodes"]]
+        runner = EpisodeRunner(scenarios[scenario], "mujoco")
+        runner.run(episodes[0]["seed"], episodes[0]["parameters"])  # warm-up: compiled code loaded
+        closed = []
+        for episode in episodes:
+            start = time.process_time()
+            result = runner.run(episode["seed"], episode["parameters"]).to_json()
+            closed.append(time.process_time() - start)
+            assert result == episode, f"{scenario}: seed {episode['seed']} differs from the run's episode"
+        extra = (large - small) * args.evals
+        per_extra = (cpu[large] - cpu[small]) / extra
+        per_closed = statistics.mean(closed[small * args.evals :])
+        fixed = cpu[large] - sum(closed) - (per_extra - per_closed) * len(episodes)
+        print(f"{scenario:>34} {cpu[small]:>9.2f} {cpu[large]:>9.2f} {per_extra:>12.3f} {per_closed:>11.3f}"
+              f" {per_extra - per_closed:>11.3f} {fixed:>6.2f} {os.getloadavg()[0]:>5.2f}", flush=True)  # fmt: skip
 
 
 def records(out: Path, timings: bool = False) -> list[dict]:
@@ -56,7 +152,15 @@ def main() -> None:
     parser.add_argument("--paper", action="store_true", help="10 x 40 x 5 with 2 workers: the paper's protocol")
     parser.add_argument("--repeats", type=int, default=1, help="pairs of runs, alternating; the fastest of each")
     parser.add_argument("--keep", type=Path, help="keep the runs' folders here (else a temporary folder)")
+    parser.add_argument("--study", action="store_true", help="the paper's five scenarios, each 10 x 40 x 5")
+    parser.add_argument("--overhead", action="store_true", help="a learning run's CPU beside its episodes")
+    parser.add_argument("--scenarios", nargs="+", default=list(STUDY), help="with --study or --overhead")
+    parser.add_argument("--workers", type=int, default=1, help="with --overhead")
     args = parser.parse_args()
+    if args.study or args.overhead:
+        with tempfile.TemporaryDirectory() as tmp:
+            (study if args.study else overhead)(args, Path(tmp) if args.keep is None else args.keep)
+        return
     if args.paper:
         args.repetitions, args.iterations, args.initial, args.evals = 10, 40, 10, 5
     episodes = args.repetitions * args.iterations * args.evals
