@@ -17,11 +17,14 @@ Building it needs only the parameters: the robot is bound at setup.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
 from backends.robot_interface import RobotBackend
+from backends.scene import START_CONFIGURATIONS, SceneDescription
 from skills.behavior_tree import Node, Parallel, Sequence
 from skills.motion_nodes import (
     ApplyForce,
@@ -35,6 +38,9 @@ from skills.motion_nodes import (
     fixed,
 )
 from skills.parameters import ParameterSpec
+from skills.peg_insertion_task import ObjectiveWeights, PegInsertionTask, Randomization
+from skills.settings import Number, NumberList, ScenarioSchema, Section, SettingProblem
+from skills.skill import Skill
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("force", "N", 0.0, 20.0, 8.0, "downward force pressing the peg into the box"),
@@ -89,3 +95,65 @@ def build(given: Mapping[str, float], insertion_depth: float) -> Node:
             ),
         ],
     )
+
+
+# ---------------------------------------------------------------------------------------
+# What a scenario says about PegInsertion, and the skill as the registry knows it
+
+
+def _finish(values: Mapping[str, Any], scene: SceneDescription, preset: str) -> SceneDescription:
+    """Obstacle masses drawn per episode need obstacles (and the robot is then not told them);
+    the required depth must be one the scene's peg can reach in its hole."""
+    if values["randomization"].obstacle_masses:
+        if not scene.obstacles:
+            problem = f"the scene has no obstacle to draw a mass for (scene {preset}); expected a scene with obstacles"
+            raise SettingProblem(("randomization", "obstacle_masses"), "", problem=problem)
+        unknown = tuple(dataclasses.replace(o, mass_known=False) for o in scene.obstacles)  # the robot is not told
+        scene = dataclasses.replace(scene, obstacles=unknown)
+    reach = scene.insertable_length
+    if values["insertion_depth"] > reach + 1e-12:
+        expected = f"a number <= {reach:g} m (as deep as the scene's peg goes into its hole)"
+        raise SettingProblem(("insertion_depth",), expected, values["insertion_depth"])
+    return scene
+
+
+def _placement_margin(values: Mapping[str, Any]) -> float:
+    randomization = values["randomization"]
+    return randomization.box_offset_sigma * randomization.box_offset_truncation
+
+
+WEIGHT = dict(low=0.0, high=1e6)  # large enough for any scaling, small enough that sums stay finite
+SCHEMA = ScenarioSchema(
+    PARAMETERS,
+    settings=(Number("insertion_depth", 0.0, 0.09, "m", low_open=True, required=True),),
+    sections=(
+        Section("randomization", Randomization, (
+            Number("box_offset_sigma", 0.0, 0.05, "m"),
+            Number("box_offset_truncation", 0.5, 10.0, "sigmas"),  # below half a sigma the rejection sampler crawls
+            NumberList("start_configurations", 0, len(START_CONFIGURATIONS) - 1, integer=True, distinct=True),
+            NumberList("obstacle_masses", 0.0, 20.0, "kg", low_open=True, what="masses"),
+        )),
+        Section("objectives", ObjectiveWeights, tuple(
+            Number(f.name, **WEIGHT) for f in dataclasses.fields(ObjectiveWeights)
+        )),
+    ),  # fmt: skip
+    success_key="min_inserts_for_success",
+    finish=_finish,
+    placement_margin=_placement_margin,
+)
+
+
+def _tree(parameters: Mapping[str, float], scenario: Any) -> Node:
+    return build(parameters, scenario.insertion_depth)
+
+
+SKILL = Skill(
+    "peg_insertion",
+    "approach the hole, then press down with z stiffness 0 while spiralling until inserted",
+    SCHEMA,
+    _tree,
+    PegInsertionTask,
+    TARGETS,
+    preconditions=("peg_in_hand", "hole_clear"),
+    postconditions=("peg_inserted",),
+)

@@ -28,7 +28,7 @@ draws depth, lateral error and contact force.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -38,7 +38,7 @@ from backends.robot_interface import RobotBackend
 from backends.scene import EpisodeSetup, SceneDescription
 from skills.controller import CartesianImpedanceController
 from skills.motion_nodes import insertion_depth, lateral_error, peg_tip
-from skills.task import Metric, Objectives, Task, TraceColumn, TracePanel
+from skills.task import Metric, Objectives, ResultColumn, Task, TraceColumn, TracePanel, shown
 
 # hypervolume reference: no reward, and the force cost of pressing this hard for the whole episode
 REFERENCE_FORCE = 20.0  # N
@@ -99,6 +99,31 @@ class PegInsertionTask(Task):
         measured_label="contact-force integral (N s)",
         success_verb="inserted",
     )
+    objectives_help = (
+        "Objectives (README, Objectives), with the scenario's weights (baseline's in brackets): insertion"
+        " reward, to maximize, a sum over the episode's 10 Hz samples of success_weight [10] once inserted +"
+        " goal_proximity_weight [50] x exp(-(d^2 + 0.25) / 0.32) + box_distance_weight [0.15] / (2 (d + 0.006)),"
+        " d (m) the distance of the peg tip to its fully inserted position in the real box; dimensionless, about"
+        " 23 per sample with the peg on the box top and 45 fully inserted, so ~4200 for an 18 s episode that"
+        " never inserts and ~6900 for one that inserts at 4 s. Force cost, to minimize: force_weight [10] x"
+        " the time integral of |Fx|+|Fy|+|Fz| measured on the peg (N s), plus that of the force a recovery"
+        " commands; 10 x 4.7 N s = 47 for a gentle insertion. The force objective of the paper is minus the"
+        " force cost."
+    )
+    result_columns = (
+        ResultColumn("start", lambda r: str(r["start_configuration"])),
+        ResultColumn("box mm", lambda r: f"{r['box_offset'][0] * 1000:+.1f},{r['box_offset'][1] * 1000:+.1f}"),
+        ResultColumn("depth mm", shown("insertion_depth", 1000.0)),
+        ResultColumn("F N s", shown("contact_force_integral")),
+        ResultColumn("cmd N s", shown("commanded_force_integral")),
+        ResultColumn("reward", shown("insertion_reward")),
+        ResultColumn("force", shown("force_objective")),
+    )
+    result_legend = (
+        "start: start configuration; box: its offset from the nominal position; depth: of the tip below the"
+        " box top at the end; F: measured contact force |Fx|+|Fy|+|Fz| integrated over time; cmd: the same of"
+        " the commanded wrench; reward and force: the two objectives."
+    )
     comparison_metrics = (
         Metric("mean_insertion_depth", "mean insertion depth", "insertion_depth", "mean_of_known", 1000.0, "mm"),
         Metric("mean_contact_force", "mean contact force (N)", "contact_force_integral", "per_simulated_second"),
@@ -135,6 +160,11 @@ class PegInsertionTask(Task):
         self.sample_dt = sample_dt
         self.begin_values(EpisodeSetup((0.0, 0.0), 0), np.zeros(3))
 
+    @classmethod
+    def for_scenario(cls, scene: SceneDescription, scenario: Any) -> PegInsertionTask:
+        values = scenario.randomization, scenario.objectives, scenario.insertion_depth
+        return cls(scene, *values, scenario.timing.tree_dt)
+
     def draw_setup(self, seed: int) -> EpisodeSetup:
         return draw_setup(self.randomization, seed, len(self.scene.obstacles))
 
@@ -152,7 +182,11 @@ class PegInsertionTask(Task):
         self.max_insertion_depth = -math.inf
 
     def begin(
-        self, robot: RobotBackend, controllers: Sequence[CartesianImpedanceController], setup: EpisodeSetup
+        self,
+        robot: RobotBackend,
+        controllers: Sequence[CartesianImpedanceController],
+        setup: EpisodeSetup,
+        parameters: Mapping[str, float],
     ) -> None:
         self.peg_arm = controllers[0]
         self.helpers = list(controllers[1:])  # a free arm's commanded force counts in the force objective
@@ -221,6 +255,9 @@ class PegInsertionTask(Task):
         fields.update(zip(self.WRENCH_COLUMNS, wrench.tolist(), strict=True))
         fields["contact_force_n"] = float(np.linalg.norm(wrench[:3]))
         return fields
+
+    def overlay_lines(self, robot: RobotBackend) -> list[str]:
+        return [f"peg contact force: {float(np.linalg.norm(robot.peg_contact_wrench()[:3])):.1f} N"]
 
     def failure(self, robot: RobotBackend, tree_failed: bool) -> str:
         if tree_failed:

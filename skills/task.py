@@ -6,7 +6,10 @@ the physics, and asks the task everything else, in this order:
 
 - `draw_setup(seed)`: the episode's randomization, from its own numpy Generator, so the same
   seed gives the same setup on every engine;
-- `begin(robot, controllers, setup)`: once, after the robot was reset to that setup;
+- `for_scenario(scene, scenario)`: a fresh task for one episode of a validated scenario (the
+  skill's declared values are attributes of it, `skills/settings.py`);
+- `begin(robot, controllers, setup, parameters)`: once, after the robot was reset to that setup,
+  with the parameter values the episode's tree runs with;
 - `measure(robot, succeeded)`: after every tree period's physics (at the tree rate);
 - `results(robot)`: the task's result fields, JSON-ready, merged into the episode's result;
 - `failure(robot, tree_failed)`: why an episode that did not succeed failed, in one line;
@@ -18,19 +21,22 @@ Success itself is the tree's: the task's skill ends in a condition that says it 
 What the generic layers read of a task's results is declared, not assumed: `objectives` says
 which two result fields the learner trades off and how to show them, `comparison_metrics`
 what `btmg compare-backends` puts side by side, and `hypervolume_reference` the worst point
-that still counts; `trace_panels` which trace columns an episode's figure draws against time.
+that still counts; `trace_panels` which trace columns an episode's figure draws against time;
+`result_columns` and `result_legend` the task's part of `btmg run`'s table; `overlay_lines`
+what a video frame says about the task; `objectives_help` the objectives in `btmg learn --help`.
+No layer outside the skill's own files names a field of its results.
 A task never imports an engine; it sees the robot interface only.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 from backends.robot_interface import RobotBackend
-from backends.scene import EpisodeSetup
+from backends.scene import EpisodeSetup, SceneDescription
 from skills.controller import CartesianImpedanceController
 
 
@@ -98,11 +104,43 @@ class TracePanel:
     limits: tuple[float | None, float | None] = (None, None)
 
 
+@dataclass(frozen=True)
+class ResultColumn:
+    """One column of `btmg run`'s table: its header and how one episode's results show in it
+    (`show` gets the episode's result fields by name; a field that does not exist is None)."""
+
+    header: str
+    show: Callable[[Mapping[str, Any]], str]
+
+
+def shown(field: str, scale: float = 1.0, digits: int = 1) -> Callable[[Mapping[str, Any]], str]:
+    """A result field x scale with `digits` decimals ("-" when it does not exist), no "-0.0"."""
+
+    zero = f"{0.0:.{digits}f}"
+
+    def show(values: Mapping[str, Any]) -> str:
+        value = values.get(field)
+        if value is None:
+            return "-"
+        text = f"{value * scale + 0.0:.{digits}f}"
+        return zero if text == f"-{zero}" else text
+
+    return show
+
+
 class Task(ABC):
-    objectives: Objectives
+    objectives: ClassVar[Objectives]
+    objectives_help: ClassVar[str]  # the objectives, with their terms, units and default weights
     comparison_metrics: tuple[Metric, ...]
     trace_columns: tuple[TraceColumn, ...]
     trace_panels: tuple[TracePanel, ...]
+    result_columns: ClassVar[tuple[ResultColumn, ...]]  # after the episode's seed, success and time
+    result_legend: ClassVar[str]  # what those columns mean, one sentence
+
+    @classmethod
+    @abstractmethod
+    def for_scenario(cls, scene: SceneDescription, scenario: Any) -> Task:
+        """A fresh task for one episode of `scenario` (a validated scenario) in `scene`."""
 
     @abstractmethod
     def hypervolume_reference(self, episode_duration: float) -> tuple[float, float]:
@@ -113,7 +151,11 @@ class Task(ABC):
 
     @abstractmethod
     def begin(
-        self, robot: RobotBackend, controllers: Sequence[CartesianImpedanceController], setup: EpisodeSetup
+        self,
+        robot: RobotBackend,
+        controllers: Sequence[CartesianImpedanceController],
+        setup: EpisodeSetup,
+        parameters: Mapping[str, float],
     ) -> None: ...
 
     @abstractmethod
@@ -128,3 +170,7 @@ class Task(ABC):
     @abstractmethod
     def trace_fields(self, robot: RobotBackend) -> dict[str, float]:
         """The values of `trace_columns` now, by name."""
+
+    def overlay_lines(self, robot: RobotBackend) -> list[str]:
+        """What a video frame says about the task now, a few short lines (after `measure`)."""
+        return []

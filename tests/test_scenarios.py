@@ -12,20 +12,26 @@ import pytest
 from backends.scene import SCENES, Obstacle
 from btmg_cli.scenarios.checking import ScenarioError
 from btmg_cli.scenarios.loader import (
-    ObjectiveWeights,
-    Randomization,
     get_scenario,
     load_scenarios,
     parse_param_overrides,
 )
 from btmg_cli.scenarios.model import Scenario, Timing
+from skills import peg_insertion
 from skills.parameters import ParameterSpec
+from skills.peg_insertion_task import ObjectiveWeights, Randomization
+from skills.settings import ScenarioSchema
 
 FORCE = ParameterSpec("force", "N", 0.0, 20.0, 4.0, "pushing force")
 RADIUS = ParameterSpec("radius", "m", 0.0, 0.07, 0.03, "spiral radius")
 VELOCITY = ParameterSpec("path_velocity", "m/s", 0.001, 0.1, 0.02, "path speed")
 SPECS = (FORCE, RADIUS, VELOCITY)
-REGISTRY = {"peg_insertion": SPECS}
+# skills whose scenarios say what PegInsertion's do (insertion_depth, randomization, ...), with these parameters
+def peg_like(specs: tuple[ParameterSpec, ...]) -> ScenarioSchema:
+    return peg_insertion.SCHEMA.with_parameters(specs)
+
+
+REGISTRY = {"peg_insertion": peg_like(SPECS)}
 
 FILE = "scenarios.toml"
 
@@ -98,8 +104,8 @@ def test_minimal_scenario_loads_with_all_defaults_filled(tmp_path: Path) -> None
     assert s.skill == "peg_insertion"
     assert s.episode_duration == 18.0
     assert s.insertion_depth == 0.02
-    assert s.min_inserts_for_success == 3
-    assert isinstance(s.min_inserts_for_success, int)
+    assert s.min_successes == 3
+    assert isinstance(s.min_successes, int)
     assert s.evaluations == 5
     assert isinstance(s.evaluations, int)
     assert s.parameters == {"force": 4.0, "radius": 0.03, "path_velocity": 0.02}
@@ -302,7 +308,7 @@ def test_unknown_skill(tmp_path: Path) -> None:
 
 def test_unknown_skill_lists_every_registered_skill(tmp_path: Path) -> None:
     path = write(tmp_path, replace_line(MINIMAL, "skill", 'skill = "nope"'))
-    registry = {"peg_insertion": SPECS, "spiral_search": (FORCE,)}
+    registry = {"peg_insertion": peg_like(SPECS), "spiral_search": peg_like((FORCE,))}
     with pytest.raises(ScenarioError, match="expected one of peg_insertion, spiral_search"):
         load_scenarios(path, registry)
 
@@ -313,7 +319,7 @@ def test_empty_description_rejected(tmp_path: Path) -> None:
 
 
 def test_parameters_validated_against_the_scenarios_own_skill(tmp_path: Path) -> None:
-    registry = {"peg_insertion": SPECS, "push": (FORCE,)}
+    registry = {"peg_insertion": peg_like(SPECS), "push": peg_like((FORCE,))}
     text = replace_line(MINIMAL, "skill", 'skill = "push"')
     path = write(tmp_path, with_line(text, "parameters", "radius = 0.01"))
     with pytest.raises(ScenarioError) as info:
@@ -402,7 +408,7 @@ def test_success_rule_scales_to_any_number_of_episodes(tmp_path, value, fraction
     text = replace_line(MINIMAL, "min_inserts_for_success", f"min_inserts_for_success = {value}")
     scenario = load_scenarios(write(tmp_path, text), REGISTRY)["baseline"]
     assert scenario.success_rule.fraction == pytest.approx(fraction)
-    assert scenario.min_inserts_for_success == of_five
+    assert scenario.min_successes == of_five
     assert scenario.success_rule.required(3) == of_three
     assert scenario.success_rule.describe(3).startswith(f"{of_three} of 3 episodes")
 
@@ -631,7 +637,7 @@ def test_learning_defaults_and_validation(tmp_path, monkeypatch):
         '[s]\ndescription = "d"\nskill = "peg"\nepisode_duration = 1.0\ninsertion_depth = 0.02\n'
         "min_inserts_for_success = 1\nevaluations = 1\n"
     )
-    registry = {"peg": (ParameterSpec("force", "N", 0.0, 20.0, 4.0, "push"),)}
+    registry = {"peg": peg_like((ParameterSpec("force", "N", 0.0, 20.0, 4.0, "push"),))}
     Path("scenarios.toml").write_text(base)
     learning = load_scenarios("scenarios.toml", registry)["s"].learning
     assert (learning.iterations, learning.initial_points, learning.optimizer) == (40, 10, "bo")

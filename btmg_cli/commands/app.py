@@ -42,7 +42,7 @@ from btmg_cli.commands.common import (
     load_scenario,
 )
 from btmg_cli.commands.experiment import experiment_command
-from btmg_cli.commands.learn import OBJECTIVES_HELP, learn_command, read_learned_parameters, warning
+from btmg_cli.commands.learn import learn_command, objectives_help, read_learned_parameters, warning
 from btmg_cli.commands.tree import tree_app
 from btmg_cli.execution.executors import ExecutorUnavailable
 from btmg_cli.files.bounded_input import InputError, read_json
@@ -71,6 +71,7 @@ from recovery import RECOVERIES
 from skills.conditions import CONDITIONS
 from skills.recovery_history import HistoryError, RecoveryHistory
 from skills.registry import SKILLS
+from skills.task import Task
 from skills.tree_display import render
 
 CameraOption = Annotated[
@@ -320,7 +321,7 @@ def print_run(chosen: Scenario, backend: str, runner: EpisodeRunner, results: li
         last = results[-1].seed
         console.print(f"tree of the last episode (seed {last}):" if len(results) > 1 else f"tree (seed {last}):")
         console.print(render(runner.tree.root, show_ticks=True))
-    print_results(results)
+    print_results(results, runner.task)
 
 
 def check_plot_path(path: Path) -> None:
@@ -405,36 +406,26 @@ def learned_elsewhere(path: Path, scenario: str, backend: str) -> list[str]:
     return found
 
 
-def results_table(results: list[EpisodeResult]) -> Table:
-    inserted = sum(r.success for r in results)
-    table = Table(title="episodes", caption=f"inserted in {inserted} of {len(results)}")
-    columns = ("seed", "start", "box mm", "in", "t s", "depth mm", "F N s", "cmd N s", "reward", "force")
-    for column in columns:
+def results_table(results: list[EpisodeResult], task: Task) -> Table:
+    verb = task.objectives.success_verb
+    done = sum(r.success for r in results)
+    table = Table(title="episodes", caption=f"{verb} in {done} of {len(results)}")
+    for column in ("seed", verb, "t s", *(c.header for c in task.result_columns)):
         table.add_column(column, justify="right")
     for r in results:
         table.add_row(
             str(r.seed),
-            str(r.start_configuration),
-            f"{r.box_offset[0] * 1000:+.1f},{r.box_offset[1] * 1000:+.1f}",
             "[green]yes[/]" if r.success else "[red]no[/]",
             "-" if r.time_to_success is None else f"{r.time_to_success:.1f}",
-            "-" if r.insertion_depth is None else f"{r.insertion_depth * 1000 + 0.0:.1f}".replace("-0.0", "0.0"),
-            f"{r.contact_force_integral:.1f}",
-            f"{r.commanded_force_integral:.1f}",
-            f"{r.insertion_reward:.1f}",
-            f"{r.force_objective:.1f}",
+            *(column.show(r.measurements) for column in task.result_columns),
         )
     return table
 
 
-def print_results(results: list[EpisodeResult]) -> None:
-    console.print(results_table(results))
-    console.print(
-        "start: start configuration; in: inserted; t: time to insertion; depth: of the tip below the"
-        " box top at the end; F: measured contact force |Fx|+|Fy|+|Fz| integrated over time; cmd: the"
-        " same of the commanded wrench; reward and force: the two objectives.",
-        style="dim",
-    )
+def print_results(results: list[EpisodeResult], task: Task) -> None:
+    console.print(results_table(results, task))
+    verb = task.objectives.success_verb
+    console.print(f"{verb}: the episode succeeded; t: when; {task.result_legend}", style="dim")
     for r in results:
         if r.decisions:
             console.print(f"seed {r.seed}, decisions:", markup=False, highlight=False)
@@ -444,7 +435,7 @@ def print_results(results: list[EpisodeResult]) -> None:
             console.print(f"seed {r.seed}: {r.failure_reason}", markup=False, highlight=False, soft_wrap=True)
 
 
-app.command("learn", epilog=OBJECTIVES_HELP)(learn_command)
+app.command("learn", epilog=objectives_help())(learn_command)
 app.command("experiment")(experiment_command)
 app.add_typer(tree_app, name="tree")
 

@@ -3,7 +3,7 @@
 Contract:
 - `FrameRecorder(runner, fps)` is an `EpisodeRunner.run(after_period=...)` hook. Frame k holds
   the poses (`backends.scene_renderer.read_poses`) and the overlay's facts (simulated time, the
-  running actions, the magnitude of the peg's contact force) at the end of the first control
+  running actions, the task's own lines, `Task.overlay_lines`) at the end of the first control
   period at or after k / fps, for k < duration x fps. It only reads the robot and the tree, so
   an episode's result is the same recorded or not.
 - `write_video(path, recordings, renderer, camera, fps)` draws every recorded frame with one
@@ -11,8 +11,9 @@ Contract:
   right, and writes it: `.mp4` as H.264 in yuv420p (imageio's ffmpeg plugin, which brings its own
   ffmpeg; width and height even) or `.gif` (Pillow; its frames are kept in memory until the end).
 - The overlay, the same font on every engine (Pillow's bundled one): the engine and the
-  simulated time, the running action nodes (`skills.behavior_tree.running_actions`), the peg's
-  contact force, and from the time of success on, that it succeeded.
+  simulated time, the running action nodes (`skills.behavior_tree.running_actions`), the task's
+  lines (PegInsertion: the peg's contact force), and from the time of success on, that it
+  succeeded, in the task's words (`Objectives.success_verb`).
 - `parse_size`, `check_video_path` and `video_paths` check what a user typed (VideoError, one line).
 """
 
@@ -86,7 +87,7 @@ class RecordedFrame:
     time: float  # s, simulated
     poses: ScenePoses
     actions: tuple[str, ...]  # the running action nodes' names
-    contact_force: float  # N, magnitude of the environment's force on the peg
+    task_lines: tuple[str, ...]  # what the task says about itself now (`Task.overlay_lines`)
 
 
 @dataclass
@@ -94,6 +95,7 @@ class Recording:
     """One episode's frames on one engine, and when it succeeded (None: it did not)."""
 
     engine: str
+    success_verb: str = "succeeded"  # what a successful episode did (`Objectives.success_verb`)
     frames: list[RecordedFrame] = field(default_factory=list)
     time_to_success: float | None = None
 
@@ -109,7 +111,7 @@ class FrameRecorder:
         self.fps = fps
         self.frame_count = math.ceil(runner.scenario.episode_duration * fps - 1e-9)
         self._early = runner.timing.controller_dt / 2  # a period's end counts for the frame time it rounds to
-        self.recording = Recording(runner.robot.name)
+        self.recording = Recording(runner.robot.name, runner.task.objectives.success_verb)
 
     def __call__(self, robot: RobotBackend) -> None:
         frames = self.recording.frames
@@ -120,8 +122,8 @@ class FrameRecorder:
             if frame is None:
                 tree = self.runner.tree
                 actions = tuple(node.name for node in running_actions(tree.root)) if tree is not None else ()
-                force = float(np.linalg.norm(robot.peg_contact_wrench()[:3]))
-                frame = RecordedFrame(t, self._read_poses(robot), actions, force)
+                task_lines = tuple(self.runner.task.overlay_lines(robot))
+                frame = RecordedFrame(t, self._read_poses(robot), actions, task_lines)
             frames.append(frame)
 
     def finish(self, time_to_success: float | None) -> Recording:
@@ -230,11 +232,11 @@ def overlay_lines(recording: Recording, frame: RecordedFrame) -> list[tuple[str,
     lines = [
         (f"{recording.engine}   t = {frame.time:.2f} s", TEXT_WHITE),
         ("running: " + (", ".join(frame.actions) or "-"), TEXT_WHITE),
-        (f"peg contact force: {frame.contact_force:.1f} N", TEXT_WHITE),
+        *((line, TEXT_WHITE) for line in frame.task_lines),
     ]
     success = recording.time_to_success
     if success is not None and frame.time >= success - 1e-9:
-        lines.append((f"inserted at {success:.1f} s: success", SUCCESS_GREEN))
+        lines.append((f"{recording.success_verb} at {success:.1f} s: success", SUCCESS_GREEN))
     return lines
 
 

@@ -18,14 +18,14 @@ from recovery.production import production_targets
 from skills.conditions import provided_conditions
 from skills.motion_nodes import provided_by
 from skills.parameters import ParameterSpec
-from skills.registry import SKILLS, skill_parameters
+from skills.registry import SKILLS, skill_schemas
 from skills.task import Task
 from skills.tree_xml import TreeFileError, read_tree, scene_problems
 
 
 def load_catalogued_scenarios(path: str | Path) -> dict[str, Scenario]:
     """Every scenario of the file, validated; a scenario's tree file too, against the node types and its scene."""
-    scenarios = load_scenarios(path, skill_parameters(), recovery_parameters(), SCENES, recovery_applicability())
+    scenarios = load_scenarios(path, skill_schemas(), recovery_parameters(), SCENES, recovery_applicability())
     for name, scenario in scenarios.items():
         found = tree_file_problems(scenario, scenario.parameters)
         if found:
@@ -63,7 +63,7 @@ def learnable_names(scenario: Scenario) -> list[str]:
 
 def scenario_task(scenario: Scenario) -> Task:
     """The scenario's task, built without an engine: what its results mean and how to judge them."""
-    return SKILLS[scenario.skill].task(scenario.scene_description, scenario)
+    return SKILLS[scenario.skill].task.for_scenario(scenario.scene_description, scenario)
 
 
 def with_recoveries(scenario: Scenario, option: str) -> Scenario:

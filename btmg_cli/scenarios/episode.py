@@ -87,7 +87,7 @@ def parameters_the_file_fixes(scenario: Scenario, names: Iterable[str]) -> list[
 
 def draw_setup(scenario: Scenario, seed: int) -> EpisodeSetup:
     """The randomization of episode `seed`, as the scenario's task draws it."""
-    return SKILLS[scenario.skill].task(scenario.scene_description, scenario).draw_setup(seed)
+    return SKILLS[scenario.skill].task.for_scenario(scenario.scene_description, scenario).draw_setup(seed)
 
 
 @dataclass
@@ -180,7 +180,7 @@ class EpisodeRunner:
         ]
         self.controller = self.controllers[0]  # arm 0's, the one the skill moves
         self.skill = SKILLS[scenario.skill]
-        self.task: Task = self.skill.task(self.scene, scenario)
+        self.task: Task = self.skill.task.for_scenario(self.scene, scenario)
         self.recovery_labels = {RECOVERIES[name].label for name in scenario.recoveries}
         self.tree: BehaviorTree | None = None
 
@@ -217,7 +217,7 @@ class EpisodeRunner:
         self.tree = tree = self.build_tree(params)
         if on_tree is not None:
             on_tree(tree)
-        task.begin(robot, self.controllers, setup)
+        task.begin(robot, self.controllers, setup, params)
         ticks = int(round(scenario.episode_duration * timing.tree_rate))
         periods = timing.control_steps_per_tick
         substeps = timing.physics_steps_per_control

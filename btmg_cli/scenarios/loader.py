@@ -32,96 +32,89 @@ from btmg_cli.scenarios.model import (
     OPTIMIZERS,
     RATE_KEYS,
     SINGLE_ARM_SCENE,
-    START_CONFIGURATION_RANGE,
     Learning,
     Scenario,
     SuccessRule,
     Timing,
     integer_ratio,
 )
-from btmg_cli.scenarios.scene_table import _OBSTACLE_MASS, _parse_scene
+from btmg_cli.scenarios.scene_table import _parse_scene
 from skills.parameters import ParameterSpec
-from skills.peg_insertion_task import ObjectiveWeights, Randomization
+from skills.settings import Number, NumberList, ScenarioSchema, Section, SettingProblem
 
-_REQUIRED_KEYS = (
-    "description",
-    "skill",
-    "episode_duration",
-    "insertion_depth",
-    "min_inserts_for_success",
-    "evaluations",
-)
+# what every skill's scenario has; a skill's own keys go where its `ScenarioSchema` puts them
+_OPENING_KEYS = ("description", "skill", "episode_duration")
 _OPTIONAL_KEYS = ("scene", "recoveries", "tree")
-_SECTIONS = ("parameters", "randomization", "objectives", "timing", "learning")
-_SCENARIO_KEYS = _REQUIRED_KEYS + _OPTIONAL_KEYS + _SECTIONS
+
+
+def scenario_keys(schema: ScenarioSchema) -> tuple[str, ...]:
+    """Every key a scenario of this skill may have, in the order messages list them."""
+    own = tuple(setting.key for setting in schema.settings)
+    sections = tuple(section.name for section in schema.sections)
+    return (*_OPENING_KEYS, *own, schema.success_key, "evaluations", *_OPTIONAL_KEYS,
+            "parameters", *sections, "timing", "learning")  # fmt: skip
+
 
 _EPISODE_DURATION = Range(0.0, 600.0, low_open=True, unit="s")
-_INSERTION_DEPTH = Range(0.0, 0.09, low_open=True, unit="m")
 _COUNT = Range(1, limits.MAX_COUNT, integer=True)  # episodes, iterations, repetitions: more is a typo, not a plan
-_SIGMA = Range(0.0, 0.05, unit="m")
-_TRUNCATION = Range(0.5, 10.0, unit="sigmas")  # below half a sigma the rejection sampler crawls
-_WEIGHT = Range(0.0, 1e6)  # large enough for any scaling, small enough that sums stay finite
 _PROBABILITY = Range(0.0, 1.0, low_open=True, high_open=True)
 _RATE = Range(1.0, 100000.0, unit="Hz")
 _PHYSICS_RATE = Range(100.0, 100000.0, unit="Hz")  # slower steps than 10 ms make every engine diverge
 MAX_FILE_BYTES = limits.MAX_FILE_BYTES
-_START_CONFIGURATION = Range(*START_CONFIGURATION_RANGE, integer=True)
 
-_RANDOMIZATION_KEYS = tuple(f.name for f in dataclasses.fields(Randomization))
-_OBJECTIVE_KEYS = tuple(f.name for f in dataclasses.fields(ObjectiveWeights))
 _TIMING_KEYS = tuple(f.name for f in dataclasses.fields(Timing))
 _LEARNING_KEYS = tuple(f.name for f in dataclasses.fields(Learning))
 def _parse_scenario(
     check: Checker,
     name: str,
     table: dict[str, Any],
-    skill_parameters: Mapping[str, tuple[ParameterSpec, ...]],
+    skills: Mapping[str, ScenarioSchema],
     recovery_parameters: Mapping[str, tuple[ParameterSpec, ...]],
     scenes: Mapping[str, Callable[[], SceneDescription]],
     recovery_applicable: Mapping[str, Callable[[SceneDescription], bool]] | None = None,
 ) -> Scenario:
-    check.check_keys(table, _SCENARIO_KEYS, name)
+    named = table.get("skill")
+    schema = skills.get(named) if isinstance(named, str) else None
+    if schema is None:  # the skill's own error comes next; first, keys no skill has
+        check.check_keys(table, dict.fromkeys(key for s in skills.values() for key in scenario_keys(s)), name)
+    else:
+        check.check_keys(table, scenario_keys(schema), name)
 
     description = check.text(table, "description", name)
 
-    skills = tuple(skill_parameters)
-    skill_expected = f"one of {names_text(skills)}"
+    skill_expected = f"one of {names_text(tuple(skills))}"
     skill_key = dotted_key(name, "skill")
     if "skill" not in table:
         raise check.missing(skill_key, f"a skill name, {skill_expected}")
-    skill = table["skill"]
-    if not isinstance(skill, str) or skill not in skill_parameters:
-        raise check.wrong(skill_key, skill_expected, skill)
+    if schema is None:
+        raise check.wrong(skill_key, skill_expected, named)
+    skill: str = named
 
     episode_duration = check.number(table, "episode_duration", _EPISODE_DURATION, name)
-    insertion_depth = check.number(table, "insertion_depth", _INSERTION_DEPTH, name)
+    task_values: dict[str, Any] = {
+        setting.key: check.number(table, setting.key, _rule(setting), name) for setting in schema.settings
+    }
     evaluations = check.number(table, "evaluations", _COUNT, name)
-    success_rule = _parse_success_rule(check, name, table, evaluations)
+    success_rule = _parse_success_rule(check, name, table, evaluations, schema.success_key)
+    for section in schema.sections:
+        task_values[section.name] = _parse_section(check, name, table, section)
 
-    randomization = _parse_randomization(check, name, table)
-    scene, scene_description = _parse_scene(check, name, table, scenes, randomization)
-    if randomization.obstacle_masses:
-        if not scene_description.obstacles:
-            raise check.fail(
-                dotted_key(name, "randomization", "obstacle_masses"),
-                f"the scene has no obstacle to draw a mass for (scene {scene}); expected a scene with obstacles",
-            )
-        unknown = tuple(dataclasses.replace(o, mass_known=False) for o in scene_description.obstacles)
-        scene_description = dataclasses.replace(scene_description, obstacles=unknown)  # the robot is not told
-    reach = scene_description.insertable_length
-    if insertion_depth > reach + 1e-12:
-        raise check.wrong(
-            dotted_key(name, "insertion_depth"),
-            f"a number <= {fmt(reach)} m (as deep as the scene's peg goes into its hole)",
-            table["insertion_depth"],
-        )
+    margin = schema.placement_margin(task_values) if schema.placement_margin is not None else 0.0
+    scene, scene_description = _parse_scene(check, name, table, scenes, margin)
+    if schema.finish is not None:
+        try:
+            scene_description = schema.finish(task_values, scene_description, scene)
+        except SettingProblem as problem:
+            key = dotted_key(name, *problem.keys)
+            if problem.got is ...:
+                raise check.fail(key, problem.problem or f"expected {problem.expected}") from None
+            raise check.wrong(key, problem.expected, _given(table, problem.keys, problem.got)) from None
 
     recoveries, auto = _parse_recoveries(
         check, name, table, tuple(recovery_parameters), scene, scene_description, recovery_applicable
     )
-    specs = skill_parameters[skill] + tuple(spec for r in recoveries for spec in recovery_parameters[r])
+    specs = schema.parameters + tuple(spec for r in recoveries for spec in recovery_parameters[r])
     parameters = _parse_parameters(check, name, table, specs)
-    objectives = _parse_objectives(check, name, table)
     timing = _parse_timing(check, name, table)
     if episode_duration * timing.tree_rate < 1.0 - 1e-9:
         raise check.wrong(
@@ -137,13 +130,11 @@ def _parse_scenario(
         description=description,
         skill=skill,
         episode_duration=episode_duration,
-        insertion_depth=insertion_depth,
-        min_inserts_for_success=success_rule.required(evaluations),
+        min_successes=success_rule.required(evaluations),
         evaluations=evaluations,
         success_rule=success_rule,
         parameters=parameters,
-        randomization=randomization,
-        objectives=objectives,
+        task_values=task_values,
         timing=timing,
         learning=learning,
         source=check.source,
@@ -154,6 +145,57 @@ def _parse_scenario(
         tree_file=tree_file,
         tree_xml=tree_xml,
     )
+
+
+def _given(table: Mapping[str, Any], keys: tuple[str, ...], fallback: Any) -> Any:
+    """The value the file wrote at `keys` (as written, not converted), else `fallback`."""
+    value: Any = table
+    for key in keys:
+        if not isinstance(value, Mapping) or key not in value:
+            return fallback
+        value = value[key]
+    return value
+
+
+def _rule(key: Number | NumberList) -> Range:
+    return Range(key.low, key.high, key.low_open, key.high_open, key.unit, key.integer)
+
+
+def _parse_section(check: Checker, name: str, table: dict[str, Any], section: Section) -> Any:
+    """`[NAME.<section>]`: each declared key checked, the dataclass's default where one is absent."""
+    path, given = check.open_section(table, name, section.name, tuple(key.key for key in section.keys))
+    default = section.values()
+    values: dict[str, Any] = {}
+    for key in section.keys:
+        if isinstance(key, NumberList):
+            values[key.key] = getattr(default, key.key)
+            if key.key in given:
+                values[key.key] = _number_list(check, given[key.key], dotted_key(*path, key.key), key)
+        else:
+            values[key.key] = check.number(given, key.key, _rule(key), *path, default=getattr(default, key.key))
+    return section.values(**values)
+
+
+def _number_list(check: Checker, value: Any, dotted: str, declared: NumberList) -> tuple[Any, ...]:
+    rule = _rule(declared)
+    if declared.distinct:
+        noun = "integers" if declared.integer else "numbers"
+        low, high = (rule.low, rule.high) if not declared.integer else (int(rule.low or 0), int(rule.high or 0))
+        expected = f"a non-empty list of distinct {noun} in [{low}, {high}]"
+    else:
+        expected = f"a non-empty list of {declared.what}, each {rule.expectation()}"
+    if not isinstance(value, list) or not value:
+        raise check.wrong(dotted, expected, value)
+    if len(value) > limits.MAX_COUNT:
+        raise check.fail(dotted, f"{len(value)} items; expected at most {limits.MAX_COUNT}")
+    noun = "integers" if declared.integer else "numbers"
+    items: list[Any] = []
+    for index, item in enumerate(value):
+        converted = check.number_value(item, f"{dotted}[{index}]", rule)
+        if declared.distinct and converted in items:
+            raise check.fail(f"{dotted}[{index}]", f"expected distinct {noun}, got {item} again")
+        items.append(converted)
+    return tuple(items)
 
 
 def _parse_tree_file(check: Checker, name: str, table: dict[str, Any]) -> tuple[str | None, str | None]:
@@ -265,70 +307,33 @@ def _parse_parameters(
     return values
 
 
-def _parse_randomization(check: Checker, name: str, table: dict[str, Any]) -> Randomization:
-    path, given = check.open_section(table, name, "randomization", _RANDOMIZATION_KEYS)
-    default = Randomization()
-    sigma = check.number(given, "box_offset_sigma", _SIGMA, *path, default=default.box_offset_sigma)
-    truncation = check.number(given, "box_offset_truncation", _TRUNCATION, *path, default=default.box_offset_truncation)
-    configurations = default.start_configurations
-    if "start_configurations" in given:
-        configurations = _parse_start_configurations(
-            check, given["start_configurations"], dotted_key(*path, "start_configurations")
-        )
-    masses = default.obstacle_masses
-    if "obstacle_masses" in given:
-        dotted = dotted_key(*path, "obstacle_masses")
-        value = given["obstacle_masses"]
-        if not isinstance(value, list) or not value:
-            raise check.wrong(dotted, f"a non-empty list of masses, each {_OBSTACLE_MASS.expectation()}", value)
-        masses = tuple(check.number_value(item, f"{dotted}[{i}]", _OBSTACLE_MASS) for i, item in enumerate(value))
-    return Randomization(sigma, truncation, configurations, masses)
-
-
-def _parse_start_configurations(check: Checker, value: Any, dotted: str) -> tuple[int, ...]:
-    low, high = START_CONFIGURATION_RANGE
-    expected = f"a non-empty list of distinct integers in [{low}, {high}]"
-    if not isinstance(value, list) or not value:
-        raise check.wrong(dotted, expected, value)
-    seen: set[int] = set()
-    for index, item in enumerate(value):
-        check.number_value(item, f"{dotted}[{index}]", _START_CONFIGURATION)
-        if item in seen:
-            raise check.fail(f"{dotted}[{index}]", f"expected distinct integers, got {item} again")
-        seen.add(item)
-    return tuple(value)
-
-
 _K_OF_N = re.compile(r"^\s*(\d{1,6})\s+of\s+(\d{1,6})\s*$")
 
 
-def _parse_success_rule(check: Checker, name: str, table: dict[str, Any], evaluations: int) -> SuccessRule:
+def _parse_success_rule(
+    check: Checker, name: str, table: dict[str, Any], evaluations: int, success_key: str
+) -> SuccessRule:
     """An integer k (k of `evaluations`), a fraction in (0, 1], or the string "k of n"."""
-    key = dotted_key(name, "min_inserts_for_success")
+    key = dotted_key(name, success_key)
     expected = f'an integer in [1, {evaluations}] (at most evaluations), a fraction in (0, 1] or "k of n"'
-    if "min_inserts_for_success" not in table:
+    if success_key not in table:
         raise check.missing(key, expected)
-    value = table["min_inserts_for_success"]
+    value = table[success_key]
     if isinstance(value, int) and not isinstance(value, bool):
         if not 1 <= value <= evaluations:
             raise check.wrong(key, expected, value)
-        return SuccessRule(value / evaluations, f"{value} of {evaluations}")
+        return SuccessRule(value / evaluations, f"{value} of {evaluations}", success_key)
     if isinstance(value, float):
         if not (math.isfinite(value) and 0.0 < value <= 1.0):
             raise check.wrong(key, expected, value)
-        return SuccessRule(value, f"{value:.0%}")
+        return SuccessRule(value, f"{value:.0%}", success_key)
     match = _K_OF_N.match(value) if isinstance(value, str) else None
     if match is None:
         raise check.wrong(key, expected, value)
     inserts, episodes = int(match[1]), int(match[2])
     if not 1 <= inserts <= episodes:
         raise check.wrong(key, expected, value)
-    return SuccessRule(inserts / episodes, f"{inserts} of {episodes}")
-
-
-def _parse_objectives(check: Checker, name: str, table: dict[str, Any]) -> ObjectiveWeights:
-    path, given = check.open_section(table, name, "objectives", _OBJECTIVE_KEYS)
-    return ObjectiveWeights(**check.numbers(given, _OBJECTIVE_KEYS, _WEIGHT, path, ObjectiveWeights()))
+    return SuccessRule(inserts / episodes, f"{inserts} of {episodes}", success_key)
 
 
 def _parse_learning(check: Checker, name: str, table: dict[str, Any], specs: tuple[ParameterSpec, ...]) -> Learning:
@@ -390,14 +395,14 @@ def _parse_timing(check: Checker, name: str, table: dict[str, Any]) -> Timing:
 
 def load_scenarios(
     path: str | Path,
-    skill_parameters: Mapping[str, tuple[ParameterSpec, ...]],
+    skills: Mapping[str, ScenarioSchema],
     recovery_parameters: Mapping[str, tuple[ParameterSpec, ...]] | None = None,
     scenes: Mapping[str, Callable[[], SceneDescription]] | None = None,
     recovery_applicable: Mapping[str, Callable[[SceneDescription], bool]] | None = None,
 ) -> dict[str, Scenario]:
     """Read and validate every scenario in `path`, in file order.
 
-    `skill_parameters` maps each known skill name to its declared parameters, and
+    `skills` maps each known skill name to what its scenarios may say (`skills/settings.py`), and
     `recovery_parameters` each recovery behavior's; `scenes` maps each preset scene's name to
     the function that builds it (default: the single-arm scene only); `recovery_applicable`
     says whether a recovery can run in a scene, which `recoveries = "auto"` takes (default:
@@ -425,7 +430,7 @@ def load_scenarios(
     for name in document:
         table = _inherited(check, document, name)
         scenarios[name] = _parse_scenario(
-            check, name, table, skill_parameters, recovery_parameters, scenes, recovery_applicable
+            check, name, table, skills, recovery_parameters, scenes, recovery_applicable
         )
     return scenarios
 

@@ -1,5 +1,6 @@
 """A validated scenario: what its episodes run (skill, scene, timing, parameters), how learning
-treats it (its success rule and learning defaults) and the values its skill's own sections gave."""
+treats it (its success rule and learning defaults) and the values its skill's own declarations
+gave (`task_values`, read as attributes: `scenario.insertion_depth` for PegInsertion)."""
 
 from __future__ import annotations
 
@@ -7,10 +8,10 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 from backends.scene import SceneDescription, single_arm_scene
 from btmg_cli.scenarios.checking import ScenarioError, key_part, names_text
-from skills.peg_insertion_task import ObjectiveWeights, Randomization
 
 # ---------------------------------------------------------------------------------------
 # Data model
@@ -29,7 +30,6 @@ RATE_KEYS = ("physics_rate", "controller_rate", "tree_rate")  # Timing's rates, 
 
 
 SINGLE_ARM_SCENE = "single-arm"
-START_CONFIGURATION_RANGE = (0, 4)
 
 
 @dataclass(frozen=True)
@@ -112,12 +112,13 @@ class SuccessRule:
 
     fraction: float
     text: str  # as the scenario file gave it: "3 of 5", "60%"
+    key: str = "min_successes"  # the key it was given under (the skill's `success_key`)
 
     def required(self, episodes: int) -> int:
         return max(1, math.ceil(self.fraction * episodes - 1e-9))
 
     def describe(self, episodes: int) -> str:
-        return f"{self.required(episodes)} of {episodes} episodes (min_inserts_for_success {self.text})"
+        return f"{self.required(episodes)} of {episodes} episodes ({self.key} {self.text})"
 
 
 @dataclass(frozen=True)
@@ -128,13 +129,12 @@ class Scenario:
     description: str
     skill: str
     episode_duration: float
-    insertion_depth: float
-    min_inserts_for_success: int  # of `evaluations` episodes; success_rule scales it to others
+    min_successes: int  # of `evaluations` episodes; success_rule scales it to others
     evaluations: int
     parameters: dict[str, float]
     success_rule: SuccessRule = SuccessRule(0.6, "3 of 5")
-    randomization: Randomization = field(default_factory=Randomization)
-    objectives: ObjectiveWeights = field(default_factory=ObjectiveWeights)
+    # what the skill's own settings and sections gave (skills/settings.py), by key
+    task_values: Mapping[str, Any] = field(default_factory=dict)
     timing: Timing = field(default_factory=Timing)
     learning: Learning = field(default_factory=Learning)
     source: str = ""
@@ -147,6 +147,12 @@ class Scenario:
     # `tree = "FILE.xml"`: the episode runs this BT.CPP XML tree instead of the skill's own
     tree_file: str | None = None  # the file, as found from the scenario file (for messages)
     tree_xml: str | None = None  # its text, read once when the scenario is loaded
+
+    def __getattr__(self, name: str) -> Any:
+        values = self.__dict__.get("task_values")
+        if values is not None and not name.startswith("__") and name in values:
+            return values[name]
+        raise AttributeError(f"scenario has no field {name!r}")
 
     def with_parameters(self, overrides: Mapping[str, float]) -> Scenario:
         """A copy whose parameters are this scenario's, updated with `overrides`.

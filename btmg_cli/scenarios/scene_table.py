@@ -13,7 +13,6 @@ from typing import Any
 from backends.scene import ARM_REACH, HoleBox, Obstacle, SceneDescription
 from btmg_cli.scenarios.checking import Checker, Range, ScenarioError, describe, dotted_key, fmt, names_text
 from btmg_cli.scenarios.model import SINGLE_ARM_SCENE
-from skills.peg_insertion_task import Randomization
 
 _SCENE_KEYS = (
     "preset",
@@ -98,10 +97,11 @@ def _parse_scene(
     name: str,
     table: Mapping[str, Any],
     scenes: Mapping[str, Callable[[], SceneDescription]],
-    randomization: Randomization,
+    margin: float,
 ) -> tuple[str, SceneDescription]:
     """The preset's name and the scene the scenario's episodes build: the preset, changed by the
-    [NAME.scene] table, every value in range and all of them fitting together."""
+    [NAME.scene] table, every value in range and all of them fitting together; obstacles clear
+    of the box wherever the skill's randomization may move it (up to `margin`, m)."""
     preset, given = _scene_preset(check, name, table, scenes)
     scene = scenes[preset]()
     if not given:
@@ -135,7 +135,6 @@ def _parse_scene(
     )
     _check_peg_and_box(check, path, given, scene)
     if "obstacles" in given:
-        margin = randomization.box_offset_sigma * randomization.box_offset_truncation
         obstacles = _parse_obstacles(check, given["obstacles"], dotted_key(*path, "obstacles"), scene, margin)
         scene = dataclasses.replace(scene, obstacles=obstacles)
     if "helper_base" in given:
