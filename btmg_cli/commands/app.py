@@ -44,7 +44,7 @@ from btmg_cli.commands.common import (
 from btmg_cli.commands.experiment import experiment_command
 from btmg_cli.commands.learn import learn_command, objectives_help, read_learned_parameters, warning
 from btmg_cli.commands.tree import tree_app
-from btmg_cli.execution.executors import ExecutorUnavailable
+from btmg_cli.execution.executors import EXECUTORS, ExecutorUnavailable
 from btmg_cli.files.bounded_input import InputError, read_json
 from btmg_cli.files.limits import MAX_COUNT, MAX_SEED
 from btmg_cli.files.output_files import (
@@ -481,7 +481,7 @@ def compare_backends(
         check_output_folder(out, "--out")
     renderer = None
     if video is not None:
-        if (workers or 1) > 1 or executor != "local":
+        if (workers or 1) > 1 or not EXECUTORS[executor].in_process:
             fail(
                 f"--video {video}: the episodes are recorded in this process; use it with --workers 1 and"
                 " --executor local"

@@ -40,11 +40,12 @@ from btmg_cli.learning.learner import (
     default_initial,
     read_checkpoint,
 )
+from btmg_cli.learning.optimizers import OPTIMIZERS
 from btmg_cli.learning.success_rates import format_rate
 from btmg_cli.scenarios.catalog import learnable_names, scenario_specs, scenario_task
 from btmg_cli.scenarios.checking import ScenarioError
 from btmg_cli.scenarios.episode import parameters_the_file_fixes
-from btmg_cli.scenarios.model import OPTIMIZERS, Scenario
+from btmg_cli.scenarios.model import Scenario
 from skills.parameters import ParameterSpec
 from skills.registry import SKILLS
 from skills.task import Objectives

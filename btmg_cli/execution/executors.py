@@ -33,7 +33,6 @@ if TYPE_CHECKING:
 #: given the runner and an episode's seed, the `after_period` hook that watches that episode
 Watch = Callable[["EpisodeRunner", int], Callable[["RobotBackend"], None]]
 
-EXECUTORS = ("local", "ray")
 PINNED_THREADS = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                                          "NUMBA_NUM_THREADS")}  # fmt: skip
 
@@ -199,19 +198,72 @@ class ProcessPoolEpisodeExecutor(Executor):
         self.pool.shutdown(cancel_futures=True)
 
 
-def check_executor(executor: str, address: str | None) -> None:
-    """Before any work: ExecutorUnavailable (one line) unless the executor exists and can be used."""
-    if executor not in EXECUTORS:
-        raise ExecutorUnavailable(f"--executor {executor}: expected one of {', '.join(EXECUTORS)}")
-    if executor != "ray":
-        if address is not None:
-            raise ExecutorUnavailable(f"--address {address}: only with --executor ray")
-        return
+def _check_local(address: str | None) -> None:
+    if address is not None:
+        raise ExecutorUnavailable(f"--address {address}: only with --executor ray")
 
+
+def _local(
+    scenario: Scenario, backend: str, workers: int | None, address: str | None,
+    on_worker_lost: Callable[[str], None] | None,
+) -> Executor:  # fmt: skip
+    if workers is None or workers <= 1:
+        return SerialExecutor(scenario, backend)
+    return ProcessPoolEpisodeExecutor(scenario, backend, workers)
+
+
+def _check_ray(address: str | None) -> None:
     from btmg_cli.execution import ray_cluster  # only --executor ray needs it
 
     ray_cluster.check_address(address)
     ray_cluster.import_ray(address)
+
+
+def _ray(
+    scenario: Scenario, backend: str, workers: int | None, address: str | None,
+    on_worker_lost: Callable[[str], None] | None,
+) -> Executor:  # fmt: skip
+    from btmg_cli.execution.ray_cluster import RayEpisodeExecutor
+
+    return RayEpisodeExecutor(scenario, backend, workers, address, on_worker_lost)
+
+
+def _ray_session(address: str | None, workers: int | None) -> AbstractContextManager[None]:
+    from btmg_cli.execution.ray_cluster import connected
+
+    return connected(address, workers)
+
+
+@dataclass(frozen=True)
+class ExecutorKind:
+    """One way to run episodes: `check(address)` before any work (ExecutorUnavailable, one line),
+    `make(...)` one executor, `session(address, workers)` around several (one per engine);
+    `in_process`: episodes can run in this process (what a video's recorder needs)."""
+
+    check: Callable[[str | None], None]
+    make: Callable[
+        [Scenario, str, int | None, str | None, Callable[[str], None] | None], Executor
+    ]
+    session: Callable[[str | None, int | None], AbstractContextManager[None]] = lambda address, workers: nullcontext()
+    in_process: bool = False
+
+
+# The one registry of executors, by the name `--executor` takes; the first is the default.
+EXECUTORS: dict[str, ExecutorKind] = {
+    "local": ExecutorKind(_check_local, _local, in_process=True),
+    "ray": ExecutorKind(_check_ray, _ray, _ray_session),
+}
+
+
+def executor_kind(executor: str) -> ExecutorKind:
+    if executor not in EXECUTORS:
+        raise ExecutorUnavailable(f"--executor {executor}: expected one of {', '.join(EXECUTORS)}")
+    return EXECUTORS[executor]
+
+
+def check_executor(executor: str, address: str | None) -> None:
+    """Before any work: ExecutorUnavailable (one line) unless the executor exists and can be used."""
+    executor_kind(executor).check(address)
 
 
 def make_executor(
@@ -225,20 +277,11 @@ def make_executor(
     """local: in this process, or on `workers` processes (default 1); ray: on `workers` Ray actors
     (default: the cluster's CPUs) of a private local instance (`address` None) or of the cluster at
     `address` (auto, HOST:PORT, ray://HOST:PORT). `on_worker_lost` hears of each replaced worker."""
-    check_executor(executor, address)
-    if executor == "ray":
-        from btmg_cli.execution.ray_cluster import RayEpisodeExecutor
-
-        return RayEpisodeExecutor(scenario, backend, workers, address, on_worker_lost)
-    if workers is None or workers <= 1:
-        return SerialExecutor(scenario, backend)
-    return ProcessPoolEpisodeExecutor(scenario, backend, workers)
+    kind = executor_kind(executor)
+    kind.check(address)
+    return kind.make(scenario, backend, workers, address, on_worker_lost)
 
 
 def executor_session(executor: str, address: str | None, workers: int | None) -> AbstractContextManager[None]:
     """Around several executors (one per engine): Ray is connected, or started, once for all of them."""
-    if executor != "ray":
-        return nullcontext()
-    from btmg_cli.execution.ray_cluster import connected
-
-    return connected(address, workers)
+    return executor_kind(executor).session(address, workers)

@@ -46,9 +46,10 @@ from btmg_cli.learning.learner import (
     read_checkpoint,
     write_json,
 )
+from btmg_cli.learning.optimizers import OPTIMIZERS
 from btmg_cli.scenarios.catalog import load_catalogued_scenarios, scenario_specs, scenario_task
 from btmg_cli.scenarios.checking import ScenarioError
-from btmg_cli.scenarios.model import OPTIMIZERS, Scenario
+from btmg_cli.scenarios.model import Scenario
 
 ExecutorFactory = Callable[[Scenario, str], Executor]
 

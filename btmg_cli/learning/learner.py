@@ -54,7 +54,7 @@ from btmg_cli.files.limits import (
     check_count,
     run_episodes,
 )
-from btmg_cli.learning.optimizers import PROPOSERS, Observation, Proposer, random_parameters
+from btmg_cli.learning.optimizers import OPTIMIZERS, Observation, Proposer, random_parameters
 from btmg_cli.learning.pareto import hypervolume, pareto_mask
 from btmg_cli.learning.race import RaceResult, race
 from btmg_cli.learning.success_rates import rate_json, wilson_interval
@@ -185,8 +185,8 @@ class LearnConfig:
             check_run_size(data["repetitions"], data["iterations"], data["evals"], data["held_out"], source)
         except LimitError as error:
             raise CheckpointError(str(error)) from None
-        if data["optimizer"] not in PROPOSERS:
-            expected = ", ".join(PROPOSERS)
+        if data["optimizer"] not in OPTIMIZERS:
+            expected = ", ".join(OPTIMIZERS)
             raise CheckpointError(f"{source}: optimizer: expected one of {expected}, got {data['optimizer']!r}")
         if data["initial"] > data["iterations"] or data["min_successes"] > data["evals"]:
             raise CheckpointError(f"{source}: initial and min_successes: expected at most iterations and evals")
@@ -220,7 +220,7 @@ class LearnConfig:
     @property
     def independent_until(self) -> int:
         """Iterations before this one propose without results (the initial design; all of random search)."""
-        return self.iterations if self.optimizer == "random" else self.initial
+        return self.initial if OPTIMIZERS[self.optimizer].uses_history else self.iterations
 
     def batch_start(self, iteration: int) -> int:
         """The first iteration of the guided batch `iteration` belongs to: batches are fixed from
@@ -243,8 +243,8 @@ class LearnConfig:
         """What the run will do, said before it starts."""
         guided = self.iterations - self.initial
         start = "the hand-set parameters, then " if self.start_from_hand_set else ""
-        if self.optimizer == "random":
-            steps = f"{start}random parameter sets"
+        if not OPTIMIZERS[self.optimizer].uses_history:
+            steps = f"{start}parameter sets from {self.optimizer}, none waiting for results"
         else:
             random_count = self.initial - self.start_from_hand_set
             steps = f"{start}{random_count} random (initial design), then {guided} guided by {self.optimizer}"
@@ -547,7 +547,7 @@ def propose(
     elif iteration < config.initial:
         values, source = random_parameters(proposer.specs, seed), "initial"
     else:
-        values, source = proposer.propose(history, seed), proposer.name
+        values, source = proposer.propose(history, seed, repetition), proposer.name
     return values, source, time.perf_counter() - start
 
 
@@ -761,7 +761,7 @@ class Learner:
         self.executor = executor
         self.on_record = on_record
         self.learnable_specs = tuple(spec for spec in specs if spec.name in config.learnable)
-        self.proposer = PROPOSERS[config.optimizer](self.learnable_specs, self.reference, config.success_target)
+        self.proposer = OPTIMIZERS[config.optimizer](self.learnable_specs, self.reference, config.success_target)
         self.optimizer_seconds: list[float] = []
         self.learning_seconds = 0.0  # wall time of this session's learning, before the race
 

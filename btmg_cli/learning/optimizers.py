@@ -55,10 +55,15 @@ class Observation:
 
 
 class Proposer(Protocol):
+    """`uses_history` False: it proposes without results (random search), so every iteration of a
+    repetition can be proposed, and evaluated, at once. `repetition` says which independent
+    repetition the history is of (0, 1, ...), for a proposer that treats them differently."""
+
     name: str
     specs: tuple[ParameterSpec, ...]
+    uses_history: bool
 
-    def propose(self, history: list[Observation], seed: int) -> dict[str, float]: ...
+    def propose(self, history: list[Observation], seed: int, repetition: int = 0) -> dict[str, float]: ...
 
 
 def reliability_score(successes: np.ndarray, evaluations: np.ndarray) -> np.ndarray:
@@ -91,6 +96,7 @@ class RandomSearch:
     """The baseline every optimizer result is compared with."""
 
     name = "random"
+    uses_history = False
 
     def __init__(
         self, specs: tuple[ParameterSpec, ...], reference: tuple[float, float], target: float = DEFAULT_SUCCESS_TARGET
@@ -99,7 +105,7 @@ class RandomSearch:
         self.reference = reference
         self.target = target
 
-    def propose(self, history: list[Observation], seed: int) -> dict[str, float]:
+    def propose(self, history: list[Observation], seed: int, repetition: int = 0) -> dict[str, float]:
         return random_parameters(self.specs, seed)
 
 
@@ -123,6 +129,7 @@ def scalarize(history: list[Observation], weights: np.ndarray, target: float) ->
 
 class ParEgoGaussianProcess:
     name = "parego"
+    uses_history = True
 
     def __init__(
         self, specs: tuple[ParameterSpec, ...], reference: tuple[float, float], target: float = DEFAULT_SUCCESS_TARGET
@@ -131,7 +138,7 @@ class ParEgoGaussianProcess:
         self.reference = reference
         self.target = target
 
-    def propose(self, history: list[Observation], seed: int) -> dict[str, float]:
+    def propose(self, history: list[Observation], seed: int, repetition: int = 0) -> dict[str, float]:
         from skopt import Optimizer  # imported here: only learning needs scikit-optimize
         from skopt.space import Real
 
@@ -186,6 +193,7 @@ class ExpectedHypervolumeImprovement:
     """Constrained EHVI with skopt's Gaussian processes (Matern 5/2, one length scale per parameter)."""
 
     name = "bo"
+    uses_history = True
     candidates = 2000  # per proposal: uniform draws plus draws around the successful front
     samples = 64  # Monte Carlo draws of (reward, cost) per candidate
     local_scale = 0.05  # of each parameter's range, for the draws around the front
@@ -216,7 +224,7 @@ class ExpectedHypervolumeImprovement:
             warnings.simplefilter("ignore", ConvergenceWarning)
             return model.fit(x, y)
 
-    def propose(self, history: list[Observation], seed: int) -> dict[str, float]:
+    def propose(self, history: list[Observation], seed: int, repetition: int = 0) -> dict[str, float]:
         from scipy.stats import norm
 
         rng = np.random.default_rng(seed)
@@ -261,8 +269,12 @@ class ExpectedHypervolumeImprovement:
         }
 
 
-PROPOSERS: dict[str, type] = {
+# The one registry of optimizers, by the name a scenario's `learning.optimizer`, `--optimizer` and
+# an experiment's `optimizers` use; the first is the default. `random` is the baseline others are
+# compared with (experiment reports).
+OPTIMIZERS: dict[str, type[Proposer]] = {
     "bo": ExpectedHypervolumeImprovement,
     "parego": ParEgoGaussianProcess,
     "random": RandomSearch,
 }
+BASELINE_OPTIMIZER = "random"

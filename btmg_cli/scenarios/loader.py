@@ -27,9 +27,9 @@ from backends.scene import SceneDescription, single_arm_scene
 from btmg_cli.files import limits
 from btmg_cli.files.bounded_input import InputError, parse_toml, read_text
 from btmg_cli.files.output_files import name_problem
+from btmg_cli.learning.optimizers import OPTIMIZERS
 from btmg_cli.scenarios.checking import Checker, Range, ScenarioError, dotted_key, fmt, names_text
 from btmg_cli.scenarios.model import (
-    OPTIMIZERS,
     RATE_KEYS,
     SINGLE_ARM_SCENE,
     Learning,

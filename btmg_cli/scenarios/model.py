@@ -89,9 +89,6 @@ class Timing:
         return round(self.controller_rate / self.tree_rate)
 
 
-OPTIMIZERS = ("bo", "parego", "random")
-
-
 @dataclass(frozen=True)
 class Learning:
     """Defaults of `btmg learn` for this scenario (the command line may override them)."""
