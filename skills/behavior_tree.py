@@ -814,6 +814,7 @@ class Node(ABC):
         """
         if self.commands_motion and _PREEMPTING.entries:
             _PREEMPTING.halt_all()
+        previous = self.status
         status = self._evaluate()
         if status not in _TICK_RESULTS:
             raise ValueError(
@@ -825,6 +826,8 @@ class Node(ABC):
         self.last_result = status
         self.halted = False
         self.ticks += 1
+        if (status is Status.SUCCESS or status is Status.FAILURE) and previous is not status:
+            self.terminate(status)
         return status
 
     def halt(self) -> None:
@@ -835,6 +838,12 @@ class Node(ABC):
         self.halted = True
         self.last_result = Status.IDLE
         self._set_status(Status.IDLE)
+        self.terminate(Status.IDLE)
+
+    def terminate(self, new_status: Status) -> None:
+        """Called on every exit of a run (py_trees' ``terminate``): after the tick that ended it in
+        SUCCESS or FAILURE, or after a halt (``new_status`` IDLE, py_trees' INVALID). Where a node
+        restores what it changed, so a change does not outlive the node; nothing by default."""
 
     def reset(self) -> None:
         """Return the subtree to IDLE for a new episode without calling ``on_halt``.
@@ -1867,6 +1876,41 @@ class Timeout(Decorator):
         if status is Status.SUCCESS or status is Status.FAILURE:
             self._halt_child(self.child)
         return status
+
+
+class HeldFor(Decorator):
+    """SUCCESS once its child has answered SUCCESS on every tick for ``seconds`` of simulated time;
+    RUNNING while it holds, FAILURE on a tick it does not (the hold starts again). Inside WaitUntil
+    or a Parallel: "reached, and held there for half a second"."""
+
+    def __init__(self, name: str, child: Node, seconds: float) -> None:
+        super().__init__(name, child, {"seconds": seconds})
+        self.seconds: float = self.ports["seconds"]
+        self._since: float | None = None
+
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (InputPort("seconds", Real("s", minimum=0.0), description="simulated time the child must hold"),)
+
+    def _evaluate(self) -> Status:
+        now = self._require_context().now()
+        status = self.child.tick()
+        if status is Status.RUNNING:
+            return status
+        self._halt_child(self.child)
+        if status is Status.FAILURE:
+            self._since = None
+            return Status.FAILURE
+        if self._since is None:
+            self._since = now
+        return Status.SUCCESS if now - self._since >= self.seconds - 1e-9 else Status.RUNNING
+
+    def terminate(self, new_status: Status) -> None:
+        if new_status is not Status.FAILURE:
+            self._since = None
+
+    def _clear_memory(self) -> None:
+        self._since = None
 
 
 class Delay(Decorator):

@@ -384,22 +384,32 @@ class GoToLinear(_ArmAction):
 class ChangeStiffness(_ArmAction):
     """Sets the Cartesian stiffness (N/m x3, N m/rad x3); succeeds when the ramp has reached it.
 
-    The stiffness stays after the node ends: stiffness is a property of the controller, not
-    a motion. With `hold=True` it stays RUNNING (for use inside a Parallel).
+    By default the stiffness stays after the node ends: stiffness is a property of the
+    controller, not a motion. With `restore=True` the node sets back the stiffness it found
+    when its run ends (`terminate`: success, failure or halt), so the change lasts exactly as
+    long as the node. With `hold=True` it stays RUNNING (for use inside a Parallel).
     """
 
     @classmethod
     def provided_ports(cls) -> tuple[PortInfo, ...]:
         stiffness = InputPort("stiffness", Vector(6, "N/m x3, N m/rad x3", 0.0), description="the target stiffness")
-        return (*super().provided_ports(), stiffness, HOLD_PORT)
+        restore = InputPort("restore", Flag(), False, "set back the stiffness it found when it ends")
+        return (*super().provided_ports(), stiffness, HOLD_PORT, restore)
 
     def setup(self, **kwargs: Any) -> None:
         super().setup(**kwargs)
         self.stiffness = np.asarray(self.ports["stiffness"], dtype=float)
         self.hold = self.ports["hold"]
+        self.restore = self.ports["restore"]
+        self._found = np.zeros(6)
 
     def on_start(self) -> None:
+        self._found[:] = self.controller.target_stiffness
         self.controller.set_stiffness(self.stiffness)
+
+    def terminate(self, new_status: Status) -> None:
+        if self.restore:
+            self.controller.set_stiffness(self._found)
 
     def on_tick(self) -> Status:
         if self.hold or not np.allclose(self.controller.stiffness, self.stiffness):

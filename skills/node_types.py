@@ -314,7 +314,7 @@ OWN = tuple(
     for cls in (
         WaitUntil, GoToLinear, ChangeStiffness, ApplyForce, OverlayMotion, GripperOpen, GripperClose, TcpNear,
         PegInserted, HoleClear, PegInHand, PegOnTable, HoleBlocked, PegDropped, PegReachable, ObstacleLiftable,
-        FreeHandEmpty, Backchain,
+        FreeHandEmpty, Backchain, bt.HeldFor,
     )
 )  # fmt: skip
 

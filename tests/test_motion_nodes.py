@@ -261,6 +261,30 @@ def test_change_stiffness_with_hold_stays_running(rig: Rig) -> None:
     np.testing.assert_allclose(rig.controller.stiffness, (100.0, 100.0, 400.0, 50.0, 50.0, 50.0))
 
 
+@pytest.mark.parametrize("end", ["halt", "success"])
+def test_change_stiffness_with_restore_sets_back_what_it_found_when_it_ends(rig: Rig, end: str) -> None:
+    found = rig.controller.target_stiffness
+    soft = (100.0, 100.0, 400.0, 50.0, 50.0, 50.0)
+    node = ChangeStiffness("Soften", stiffness=soft, hold=end == "halt", restore=True)
+    tree = rig.tree(node)
+    statuses = run_ticks(rig, tree, 15)
+    if end == "halt":
+        assert statuses == [Status.RUNNING] * 15
+        np.testing.assert_allclose(rig.controller.target_stiffness, soft)  # while it runs, its stiffness
+        tree.halt()
+    else:
+        assert statuses[-1] is Status.SUCCESS
+    np.testing.assert_allclose(rig.controller.target_stiffness, found)
+
+
+def test_change_stiffness_without_restore_leaves_its_stiffness(rig: Rig) -> None:
+    soft = (100.0, 100.0, 400.0, 50.0, 50.0, 50.0)
+    tree = rig.tree(ChangeStiffness("Soften", stiffness=soft, hold=True))
+    run_ticks(rig, tree, 3)
+    tree.halt()
+    np.testing.assert_allclose(rig.controller.target_stiffness, soft)
+
+
 @pytest.mark.parametrize(
     "stiffness",
     [
