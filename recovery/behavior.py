@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -54,6 +55,16 @@ class RecoveryBehavior:
     arms: tuple[int, ...]  # the arms its actions command
     cost: float  # estimate of one run: seconds + (N s commanded) / 10, see the module docstring
     undoes: tuple[str, ...] = ()  # conditions its actions may make false on the way
+    # "condition": it runs when a guard (a named condition it restores) fails; "failure": when the
+    # skill itself fails or times out, by `wrap` (skill, parameters) -> the skill with it around
+    trigger: Literal["condition", "failure"] = "condition"
+    wrap: Callable[[Node, Mapping[str, float]], Node] | None = None
+
+    def __post_init__(self) -> None:
+        if (self.trigger == "failure") != (self.wrap is not None):
+            raise ValueError(f"recovery {self.name}: a failure-triggered recovery, and only one, has a wrap")
+        if self.trigger == "condition" and not self.postconditions:
+            raise ValueError(f"recovery {self.name}: a condition-triggered recovery restores a postcondition")
 
     def build(
         self,
@@ -71,9 +82,9 @@ class RecoveryBehavior:
         return [conditions[name].node() for name in self.preconditions]
 
     @property
-    def restores(self) -> str:
-        """The condition it is run for: its first postcondition."""
-        return self.postconditions[0]
+    def restores(self) -> str | None:
+        """The condition it is run for: its first postcondition (None: it answers a failure)."""
+        return self.postconditions[0] if self.postconditions else None
 
     @property
     def label(self) -> str:

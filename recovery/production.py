@@ -16,7 +16,10 @@ Production = ReactiveSequence(
     EnsureHoleClear [Backchain] (HoleClear; PickPlace, Push),
     PegInsertion)
 
-The guards are the skill's declared preconditions in their order (their priority). The
+The guards are the skill's declared preconditions in their order (their priority), then, for
+recoveries named by hand, each condition one of them restores that the skill does not declare
+(so a new recovery brings its own guard without changing the skill). With "auto" the planner's
+goals are the skill's preconditions; what other recoveries restore it reaches as sub-goals. The
 ReactiveSequence re-checks them at every tick, so a disturbance that appears while
 PegInsertion runs (the peg slips out, something falls on the hole) halts it and starts the
 recovery, and PegInsertion starts again afterwards. Inside each guard a running recovery is
@@ -25,6 +28,10 @@ down clears the hole) is finished before the skill goes on. A precondition no re
 fails the tree when it fails, and the failure names it; so does a recovery that fails (its
 precondition does not hold, a push that times out, a postcondition not met) when no other is
 left. A scenario with no recoveries runs the skill alone.
+
+A failure-triggered recovery (`trigger = "failure"`, e.g. retreat-and-retry) wraps the skill
+itself, inside the guards: it runs when the skill fails or times out, then the skill again, a
+bounded number of times (`recovery/retreat_and_retry.py`). "auto" never picks one: it is named.
 
 Built from the parameters and the recoveries' names alone; `production_targets` is the resolver
 of the names its motions aim at, which the episode binds with the robot at setup.
@@ -52,16 +59,21 @@ def build_production(
     auto: bool = False,
 ) -> Node:
     """The skill alone when there is nothing to recover with; otherwise guarded as above."""
-    if not recoveries:
-        return skill_tree
     behaviors = [RECOVERIES[name] for name in recoveries]
+    for recovery in behaviors:
+        if recovery.wrap is not None:
+            skill_tree = recovery.wrap(skill_tree, parameters)
+    behaviors = [recovery for recovery in behaviors if recovery.trigger == "condition"]
+    if not behaviors:
+        return skill_tree
     if auto:
         guards: list[Node] = list(backchain(preconditions, behaviors, parameters))
     else:
         guards = []
-        for restores in preconditions:
-            condition = CONDITIONS[restores].node()
-            branches = [recovery.build(parameters) for recovery in behaviors if recovery.restores == restores]
+        restored = [r.restores for r in behaviors if r.restores is not None and r.restores not in preconditions]
+        for goal in (*preconditions, *dict.fromkeys(restored)):
+            condition = CONDITIONS[goal].node()
+            branches = [recovery.build(parameters) for recovery in behaviors if recovery.restores == goal]
             guards.append(Fallback(f"Ensure{condition.name}", [condition, *branches]) if branches else condition)
     return ReactiveSequence("Production", [*guards, skill_tree])
 

@@ -387,7 +387,8 @@ def test_auto_in_a_scene_without_a_free_arm_is_the_skill_alone(scenarios) -> Non
     assert scenario_tree(scenario, scenario.parameters)[0].name == "PegInsertion"
     with pytest.raises(ScenarioError, match="--recoveries fly: expected \"auto\" or a comma-separated list"):
         with_recoveries(scenarios["static-recovery"], "fly")
-    with pytest.raises(ScenarioError, match="recoveries need the free arm of a dual-arm scene; scene is single-arm"):
+    needs = "push cannot run in scene single-arm: it needs the free arm of a dual-arm scene"
+    with pytest.raises(ScenarioError, match=needs):
         with_recoveries(scenarios["baseline"], "push")
 
 
@@ -435,7 +436,7 @@ def test_a_scenario_file_may_say_auto_and_bad_values_are_one_line(tmp_path: Path
         load_catalogued_scenarios(path)
     assert str(error.value) == (
         f'{path}: static-recovery.recoveries: expected "auto" or a list of distinct recovery behaviors out of '
-        'pick-place, push, pick-exchange, empty-hand, got the string "sometimes"'
+        'pick-place, push, pick-exchange, empty-hand, retreat-and-retry, got the string "sometimes"'
     )
 
 

@@ -15,10 +15,10 @@ import pytest
 from backends import BACKENDS, make_backend
 from backends.robot_interface import RobotBackend
 from backends.scene import SCENES, EpisodeSetup
-from btmg_cli.scenarios.catalog import load_catalogued_scenarios, scenario_specs
+from btmg_cli.scenarios.catalog import load_catalogued_scenarios, scenario_specs, with_recoveries
 from btmg_cli.scenarios.episode import EpisodeRunner
 from btmg_cli.scenarios.model import Timing
-from recovery import RECOVERIES
+from recovery import PLANNABLE, RECOVERIES
 from recovery.production import build_production, production_targets
 from skills.behavior_tree import (
     Action,
@@ -27,7 +27,9 @@ from skills.behavior_tree import (
     ConditionFunction,
     Fallback,
     ReactiveSequence,
+    RetryUntilSuccessful,
     Status,
+    Timeout,
     problems,
     walk,
 )
@@ -129,7 +131,7 @@ def test_recoveries_are_built_from_the_five_primitives_between_their_conditions(
         assert spec.low <= spec.default <= spec.high and spec.unit
 
 
-@pytest.mark.parametrize("name", sorted(RECOVERIES))
+@pytest.mark.parametrize("name", sorted(PLANNABLE))
 def test_a_recovery_needs_the_dual_arm_scene_and_says_what_is_missing(name: str) -> None:
     recovery = RECOVERIES[name]
     defaults = {spec.name: spec.default for spec in recovery.parameters}
@@ -202,6 +204,48 @@ def test_a_guard_that_holds_does_not_halt_the_running_skill() -> None:
 def test_production_tree_without_recoveries_is_the_skill() -> None:
     skill = ConditionFunction("Skill", lambda: True)
     assert build_production(skill, {}, ()) is skill
+
+
+def test_a_named_recovery_brings_the_guard_of_what_it_restores() -> None:
+    # empty-hand restores free_hand_empty, which PegInsertion does not declare: named, it still guards
+    skill = ConditionFunction("Skill", lambda: True)
+    defaults = {spec.name: spec.default for spec in RECOVERIES["pick-place"].parameters}
+    root = build_production(skill, defaults, ("pick-place", "empty-hand"))
+    assert [child.name for child in root.children] == [
+        "PegInHand", "EnsureHoleClear", "EnsureFreeHandEmpty", "Skill"
+    ]  # the skill's preconditions first, in their order, then the recoveries' own
+
+
+def test_a_failure_triggered_recovery_wraps_the_skill_in_bounded_retries() -> None:
+    from recovery.retreat_and_retry import RETRIES
+
+    skill = ConditionFunction("Skill", lambda: False)
+    defaults = {spec.name: spec.default for spec in RECOVERIES["retreat-and-retry"].parameters}
+    root = build_production(skill, defaults, ("retreat-and-retry",))
+    assert isinstance(root, RetryUntilSuccessful) and root.attempts == 1 + RETRIES
+    timed, recover = root.child.children
+    assert isinstance(timed, Timeout) and timed.child is skill and timed.seconds == defaults["attempt_time"]
+    assert recover.name == "RetreatAndRetry"
+    assert "retreat-and-retry" not in PLANNABLE  # "auto" never picks it: it answers no condition
+
+
+def test_retreat_and_retry_lifts_off_and_retries_a_skill_that_runs_out_of_time(scenarios) -> None:
+    from recovery.retreat_and_retry import RETRIES
+
+    # one second per attempt: PegInsertion's approach alone takes longer, so every attempt times out
+    scenario = with_recoveries(scenarios["baseline"], "retreat-and-retry")
+    scenario = dataclasses.replace(scenario, episode_duration=12.0).with_parameters({"attempt_time": 1.0})
+    runner = EpisodeRunner(scenario, "mujoco")
+    result = runner.run(0)
+    assert not result.success and result.tree_status == "FAILURE"
+    assert result.recoveries_run == ["RetreatAndRetry"]
+    retreat = next(node for node in walk(runner.tree.root) if node.name == "Retreat")
+    assert retreat.ticks > 0 and runner.tree.root.failed_attempts == 0  # reset once it gave up
+    lifts = next(node for node in walk(runner.tree.root) if node.name == "ThenRetry")
+    assert lifts.ticks == 1 + RETRIES  # after every attempt, the last one included
+    # with time enough for the approach and the spiral, the same episode inserts on its first attempt
+    patient = EpisodeRunner(scenario.with_parameters({"attempt_time": 10.0}), "mujoco").run(0)
+    assert patient.success and patient.recoveries_run == []
 
 
 # --------------------------------------------------------------------------- episodes

@@ -703,7 +703,7 @@ def test_a_recovery_scenario_declares_its_scene_recoveries_and_their_parameters(
         ),
         (
             'recoveries = ["push"]',
-            "baseline.recoveries: recoveries need the free arm of a dual-arm scene; scene is single-arm",
+            "baseline.recoveries: push cannot run in scene single-arm: it needs the free arm of a dual-arm scene",
         ),
         (
             'scene = "heavy-obstacle"\nrecoveries = ["push"]\n[baseline.parameters]\npush_force = 99.0',
@@ -1048,7 +1048,7 @@ OBSTACLE = '[[baseline.scene.obstacles]]\nname = "a"\nsize = [0.05, 0.05, 0.05]\
         ),
         (
             'recoveries = ["push"]\n[baseline.scene]\nhole_diameter = 0.06',
-            "baseline.recoveries: recoveries need the free arm of a dual-arm scene; scene is single-arm",
+            "baseline.recoveries: push cannot run in scene single-arm: it needs the free arm of a dual-arm scene",
         ),
     ],
 )

@@ -13,7 +13,7 @@ from backends.scene import SCENES
 from btmg_cli.scenarios.checking import ScenarioError
 from btmg_cli.scenarios.loader import AUTO, load_scenarios, resolve_recoveries
 from btmg_cli.scenarios.model import Scenario
-from recovery import RECOVERIES, recovery_applicability, recovery_parameters
+from recovery import PLANNABLE, RECOVERIES, recovery_applicability, recovery_parameters
 from recovery.production import production_targets
 from skills.conditions import provided_conditions
 from skills.motion_nodes import provided_by
@@ -25,7 +25,9 @@ from skills.tree_xml import TreeFileError, read_tree, scene_problems
 
 def load_catalogued_scenarios(path: str | Path) -> dict[str, Scenario]:
     """Every scenario of the file, validated; a scenario's tree file too, against the node types and its scene."""
-    scenarios = load_scenarios(path, skill_schemas(), recovery_parameters(), SCENES, recovery_applicability())
+    scenarios = load_scenarios(
+        path, skill_schemas(), recovery_parameters(), SCENES, recovery_applicability(), PLANNABLE
+    )
     for name, scenario in scenarios.items():
         found = tree_file_problems(scenario, scenario.parameters)
         if found:
@@ -78,7 +80,7 @@ def with_recoveries(scenario: Scenario, option: str) -> Scenario:
     try:
         recoveries, auto = resolve_recoveries(
             AUTO if text == AUTO else names, tuple(RECOVERIES), scenario.scene, scenario.scene_description,
-            recovery_applicability(),
+            recovery_applicability(), PLANNABLE,
         )  # fmt: skip
     except ValueError as error:
         raise ScenarioError(f"--recoveries {option}: {error}") from None

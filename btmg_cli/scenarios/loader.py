@@ -72,6 +72,7 @@ def _parse_scenario(
     recovery_parameters: Mapping[str, tuple[ParameterSpec, ...]],
     scenes: Mapping[str, Callable[[], SceneDescription]],
     recovery_applicable: Mapping[str, Callable[[SceneDescription], bool]] | None = None,
+    plannable: Iterable[str] | None = None,
 ) -> Scenario:
     named = table.get("skill")
     schema = skills.get(named) if isinstance(named, str) else None
@@ -111,7 +112,7 @@ def _parse_scenario(
             raise check.wrong(key, problem.expected, _given(table, problem.keys, problem.got)) from None
 
     recoveries, auto = _parse_recoveries(
-        check, name, table, tuple(recovery_parameters), scene, scene_description, recovery_applicable
+        check, name, table, tuple(recovery_parameters), scene, scene_description, recovery_applicable, plannable
     )
     specs = schema.parameters + tuple(spec for r in recoveries for spec in recovery_parameters[r])
     parameters = _parse_parameters(check, name, table, specs)
@@ -249,6 +250,7 @@ def _parse_recoveries(
     scene: str,
     scene_description: SceneDescription,
     applicable: Mapping[str, Callable[[SceneDescription], bool]] | None,
+    plannable: Iterable[str] | None,
 ) -> tuple[tuple[str, ...], bool]:
     """The named recoveries, or with "auto" every known one applicable to the scene; and whether "auto"."""
     if "recoveries" not in table:
@@ -261,7 +263,7 @@ def _parse_recoveries(
     if value != AUTO:
         _parse_names(check, value, dotted, known, "recovery behaviors")
     try:
-        return resolve_recoveries(value, known, scene, scene_description, applicable)
+        return resolve_recoveries(value, known, scene, scene_description, applicable, plannable)
     except ValueError as error:
         raise check.fail(dotted, str(error)) from None
 
@@ -272,18 +274,24 @@ def resolve_recoveries(
     scene: str,
     scene_description: SceneDescription,
     applicable: Mapping[str, Callable[[SceneDescription], bool]] | None,
+    plannable: Iterable[str] | None = None,
 ) -> tuple[tuple[str, ...], bool]:
     """`value` ("auto" or distinct known names) resolved in this scene: the recoveries and whether
-    "auto". ValueError (what is wrong, one line) for names where no free arm runs them."""
-    if value == AUTO:
-        def fits(recovery: str) -> bool:  # without a registry's answer: wherever there is a free arm
-            test = (applicable or {}).get(recovery)
-            return scene_description.helper is not None if test is None else test(scene_description)
+    "auto", which takes every `plannable` one (default: all) that can run here. ValueError (what
+    is wrong, one line) for a name that cannot run in this scene: named ones are checked as auto's."""
 
-        return tuple(recovery for recovery in known if fits(recovery)), True
+    def fits(recovery: str) -> bool:  # without a registry's answer: wherever there is a free arm
+        test = (applicable or {}).get(recovery)
+        return scene_description.helper is not None if test is None else test(scene_description)
+
+    if value == AUTO:
+        candidates = set(known if plannable is None else plannable)
+        return tuple(recovery for recovery in known if recovery in candidates and fits(recovery)), True
     recoveries = tuple(value)
-    if recoveries and scene_description.helper is None:
-        raise ValueError(f"recoveries need the free arm of a dual-arm scene; scene is {scene}")
+    for recovery in recoveries:
+        if not fits(recovery):
+            needs = "the free arm of a dual-arm scene" if scene_description.helper is None else "its arms and targets"
+            raise ValueError(f"{recovery} cannot run in scene {scene}: it needs {needs}")
     return recoveries, False
 
 
@@ -399,6 +407,7 @@ def load_scenarios(
     recovery_parameters: Mapping[str, tuple[ParameterSpec, ...]] | None = None,
     scenes: Mapping[str, Callable[[], SceneDescription]] | None = None,
     recovery_applicable: Mapping[str, Callable[[SceneDescription], bool]] | None = None,
+    recovery_plannable: Iterable[str] | None = None,
 ) -> dict[str, Scenario]:
     """Read and validate every scenario in `path`, in file order.
 
@@ -406,7 +415,8 @@ def load_scenarios(
     `recovery_parameters` each recovery behavior's; `scenes` maps each preset scene's name to
     the function that builds it (default: the single-arm scene only); `recovery_applicable`
     says whether a recovery can run in a scene, which `recoveries = "auto"` takes (default:
-    each one wherever there is a free arm). Raises `ScenarioError` (one line) for the first
+    each one wherever there is a free arm), and "auto" chooses among `recovery_plannable` (default:
+    every one). Raises `ScenarioError` (one line) for the first
     problem found.
     """
     recovery_parameters = recovery_parameters or {}
@@ -430,7 +440,7 @@ def load_scenarios(
     for name in document:
         table = _inherited(check, document, name)
         scenarios[name] = _parse_scenario(
-            check, name, table, skills, recovery_parameters, scenes, recovery_applicable
+            check, name, table, skills, recovery_parameters, scenes, recovery_applicable, recovery_plannable
         )
     return scenarios
 
