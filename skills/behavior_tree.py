@@ -95,8 +95,12 @@ import re
 import threading
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Collection, Hashable, Iterable, Iterator, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
+
+from skills import bt_script
+from skills.blackboard import ANY_TYPE, EMPTY, Blackboard, is_number, to_double, to_flag, to_integer, to_text
+from skills.blackboard import CONVERTERS as _ENTRY_CONVERTERS
 
 __all__ = [
     "REQUIRED",
@@ -109,6 +113,7 @@ __all__ = [
     "BehaviorTree",
     "Blackboard",
     "BlackboardRef",
+    "CONDITIONS",
     "Composite",
     "Condition",
     "ConditionFunction",
@@ -132,6 +137,7 @@ __all__ = [
     "ParallelAll",
     "PortInfo",
     "PortType",
+    "Precondition",
     "Real",
     "Reals",
     "ReactiveFallback",
@@ -139,12 +145,16 @@ __all__ = [
     "Repeat",
     "RetryUntilSuccessful",
     "RunOnce",
+    "Script",
+    "ScriptCode",
+    "ScriptCondition",
     "Sequence",
     "SequenceWithMemory",
     "SetBlackboard",
     "Sleep",
     "Status",
     "StatusCallback",
+    "StatusName",
     "Switch2",
     "Switch3",
     "Switch4",
@@ -177,45 +187,35 @@ class Status(enum.Enum):
 
 _TICK_RESULTS = (Status.SUCCESS, Status.FAILURE, Status.RUNNING, Status.SKIPPED)
 
-
-class Blackboard:
-    """Key/value store shared by the nodes of one tree.
-
-    Reading a missing key is an error rather than ``None``: a typo in a key name should stop
-    the tree, not silently feed a default into the controller.
-    """
-
-    def __init__(self, initial: Mapping[str, Any] | None = None) -> None:
-        self._data: dict[str, Any] = dict(initial) if initial is not None else {}
-
-    def get(self, key: str) -> Any:
-        try:
-            return self._data[key]
-        except KeyError:
-            known = ", ".join(repr(k) for k in sorted(self._data)) or "none"
-            raise KeyError(f"blackboard has no key {key!r}; known keys: {known}") from None
-
-    def set(self, key: str, value: Any) -> None:
-        self._data[key] = value
-
-    def keys(self) -> list[str]:
-        return sorted(self._data)
-
-    def __contains__(self, key: object) -> bool:
-        return key in self._data
-
-    def __repr__(self) -> str:
-        return f"Blackboard({self._data!r})"
+#: BT.CPP's pre-conditions, in the order it checks them, and the result of one that holds (None:
+#: ``_while``, whose failing skips the node)
+_PRE_CONDITIONS = (("_failureIf", Status.FAILURE), ("_successIf", Status.SUCCESS), ("_skipIf", Status.SKIPPED),
+                   ("_while", None))  # fmt: skip
+#: BT.CPP's post-conditions: run when the node is halted, fails, succeeds, and after either
+_POST_CONDITIONS = ("_onHalted", "_onFailure", "_onSuccess", "_post")
+#: every pre- and post-condition attribute, in the order BT.CPP's XML writes them
+CONDITIONS = (*(name for name, _ in _PRE_CONDITIONS), *_POST_CONDITIONS)
 
 
 @dataclass
 class TreeContext:
-    """What every node of one tree shares: its blackboard, the simulated clock, and ``woken``
-    (a node asked for an immediate re-tick of the root, BT.CPP's wake-up signal)."""
+    """What every node of one tree shares: the simulated clock, ``woken`` (a node asked for an
+    immediate re-tick of the root, BT.CPP's wake-up signal) and the enums its scripts know; and
+    what the nodes of one blackboard scope share, the blackboard (a SubTree's nodes have a
+    context of their own, ``scope``, whose wake-ups are the tree's)."""
 
     blackboard: Blackboard
     now: Callable[[], float]
     woken: bool = False
+    enums: Mapping[str, int] = field(default_factory=lambda: bt_script.ENUMS)
+    tree: TreeContext | None = None  # the tree's own context, for a SubTree's scope
+
+    def scope(self, blackboard: Blackboard) -> TreeContext:
+        """The context of a SubTree's nodes: its own blackboard, the tree's clock, enums and wake-ups."""
+        return TreeContext(blackboard, self.now, enums=self.enums, tree=self.tree or self)
+
+    def wake_up(self) -> None:
+        (self.tree or self).woken = True
 
 
 class _Preempting(threading.local):
@@ -294,6 +294,12 @@ class PortType(ABC):
     def reference(self, value: Any) -> Hashable | None:
         """What a (converted) value names in ``domain``; None if it names nothing."""
         return value if self.domain is not None else None
+
+    @property
+    def entry_type(self) -> str:
+        """The type of the blackboard entry a port of this type declares when given ``{key}``
+        (BT.CPP's TypeInfo: ``skills/blackboard.py``); ANY_TYPE for a port that takes any value."""
+        return self.model_type
 
 
 def _unit(unit: str) -> str:
@@ -483,11 +489,18 @@ class Text(PortType):
 
 @dataclass(frozen=True)
 class AnyText(PortType):
-    """Any text, the empty one too (BT.CPP's string ports: SetBlackboard's value, Switch's cases)."""
+    """Any text, the empty one too (BT.CPP's string ports: Switch's cases; not `typed`, a port of
+    any type, SetBlackboard's value)."""
+
+    typed: bool = True
 
     @property
     def expected(self) -> str:
         return "a text"
+
+    @property
+    def entry_type(self) -> str:
+        return self.model_type if self.typed else ANY_TYPE
 
     def convert(self, value: Any) -> str:
         if isinstance(value, bool):
@@ -509,6 +522,47 @@ class Key(PortType):
 
     def convert(self, value: Any) -> str:
         if not isinstance(value, str) or not _BLACKBOARD_KEY.fullmatch(value):
+            raise ValueError(self.expected)
+        return value
+
+
+@dataclass(frozen=True)
+class ScriptCode(PortType):
+    """A script in BT.CPP's language (``skills/bt_script.py``), checked when the node is built and
+    kept as its text; `empty`: the empty text too (a Script without code does nothing)."""
+
+    empty: bool = False
+
+    @property
+    def expected(self) -> str:
+        return "a script in BT.CPP's script language" + (" (or nothing)" if self.empty else "")
+
+    def convert(self, value: Any) -> str:
+        if not isinstance(value, str):
+            raise ValueError(self.expected)
+        if value == "" and self.empty:
+            return value
+        try:
+            bt_script.parse_script(value)
+        except bt_script.ScriptError as error:
+            raise ValueError(str(error)) from None
+        return value
+
+
+@dataclass(frozen=True)
+class StatusName(PortType):
+    """A node status by BT.CPP's name (SUCCESS, FAILURE, RUNNING, SKIPPED, IDLE)."""
+
+    model_type = "BT::NodeStatus"
+
+    @property
+    def expected(self) -> str:
+        return "SUCCESS, FAILURE, RUNNING, SKIPPED or IDLE"
+
+    def convert(self, value: Any) -> str:
+        if isinstance(value, Status):
+            return value.name
+        if not isinstance(value, str) or value not in Status.__members__:
             raise ValueError(self.expected)
         return value
 
@@ -620,6 +674,24 @@ def blackboard_ref(text: str) -> BlackboardRef | None:
     return None
 
 
+_CASTS: dict[str, Callable[[Any], Any]] = {"int": to_integer, "double": to_double, "bool": to_flag,
+                                            "std::string": to_text}  # fmt: skip
+
+
+def _entry_value(port_type: PortType, raw: Any) -> Any:
+    """An entry's value as a port of this type reads it (BT.CPP's ``getInput<T>``): a text by BT.CPP's
+    converter for the type (or the port type's ``parse``), a number cast to the port's kind of
+    number or text (ValueError if it does not fit); to be checked by ``port_type.convert``, which
+    a text port's ``parse`` is too."""
+    kind = port_type.entry_type
+    if isinstance(raw, str):
+        converter = _ENTRY_CONVERTERS.get(kind) if kind != "std::string" else None
+        return converter(raw) if converter is not None else port_type.parse(raw)
+    if is_number(raw) and kind in _CASTS:
+        return _CASTS[kind](raw)
+    return raw
+
+
 def _checked_ports(node: Node, given: Mapping[str, Any]) -> tuple[dict[str, Any], list[str]]:
     """The node's port values converted to their canonical form, and what is wrong with them."""
     declared = {port.name: port for port in type(node).provided_ports()}
@@ -705,11 +777,30 @@ class Node(ABC):
         if found:
             raise ValueError(found[0])
         self.ports: dict[str, Any] = values  # the node's configuration, canonical plain values
+        #: BT.CPP's pre- and post-conditions: attribute name (``_skipIf``, ...) -> script (``set_conditions``)
+        self.conditions: dict[str, bt_script.Script] = {}
 
     @classmethod
     def provided_ports(cls) -> tuple[PortInfo, ...]:
         """The ports of this node type (BT.CPP's ``providedPorts``): static, one list per class."""
         return ()
+
+    def set_conditions(self, scripts: Mapping[str, str | bt_script.Script]) -> Node:
+        """Give the node BT.CPP's pre- and post-conditions (``{"_skipIf": "x > 3"}``; CONDITIONS names
+        them), parsed now (ValueError naming the attribute if one does not parse); returns the node."""
+        for attribute, script in scripts.items():
+            if attribute not in CONDITIONS:
+                raise ValueError(f"{self._label()}: {attribute!r} is no pre- or post-condition; expected one of "
+                                 f"{', '.join(CONDITIONS)}")  # fmt: skip
+            if isinstance(script, str):
+                try:
+                    script = bt_script.parse_script(script)
+                except bt_script.ScriptError as error:
+                    raise ValueError(f"{self._label()}: attribute {attribute!r}: expected a script in BT.CPP's "
+                                     f"script language, {error}") from None  # fmt: skip
+            self.conditions[attribute] = script
+        self.conditions = {name: self.conditions[name] for name in CONDITIONS if name in self.conditions}
+        return self
 
     def _label(self) -> str:
         return f"{self.name!r} [{type(self).__name__}]"
@@ -744,8 +835,13 @@ class Node(ABC):
         return found
 
     def _attach(self, context: TreeContext) -> None:
-        """Attach the tree's context (blackboard and clock); done by ``BehaviorTree``."""
+        """Attach the tree's context (blackboard and clock), declaring the entries the node's ports
+        name (typed by the port, as BT.CPP's parser does), in tree order; done by ``BehaviorTree``."""
         self.context = context
+        for port in type(self).provided_ports():
+            value = self.ports.get(port.name)
+            if isinstance(value, BlackboardRef):
+                context.blackboard.declare(value.key, port.type.entry_type, port.type.parse)
         for child in self.children:
             child._attach(context)
 
@@ -770,7 +866,7 @@ class Node(ABC):
         port = next(port for port in type(self).provided_ports() if port.name == name)
         raw = self.blackboard.get(value.key)
         try:
-            return port.type.parse(raw) if isinstance(raw, str) else port.type.convert(raw)
+            return port.type.convert(_entry_value(port.type, raw))
         except ValueError:
             raise ValueError(f"{self._label()}: port {name!r} reads blackboard entry {value.key!r} = {raw!r}; "
                              f"expected {port.type.text_expected if isinstance(raw, str) else port.type.expected}"
@@ -811,15 +907,23 @@ class Node(ABC):
         A leaf that ``commands_motion`` first has the tree halt the motion a reactive ancestor
         is running in another branch (the motion rule, module docstring). SKIPPED (a child
         whose every child was skipped) is passed up and leaves the status as it was, as in BT.CPP.
+        With ``conditions``, as BT.CPP's ``executeTick``: the pre-conditions may decide the result
+        without a tick, and a result SUCCESS or FAILURE runs the post-conditions.
         """
-        if self.commands_motion and _PREEMPTING.entries:
-            _PREEMPTING.halt_all()
-        status = self._evaluate()
-        if status not in _TICK_RESULTS:
-            raise ValueError(
-                f"node {self._label()} returned {status!r} from a tick; "
-                "expected Status.SUCCESS, FAILURE or RUNNING"
-            )
+        conditions = self.conditions
+        status = self._precondition() if conditions else None
+        if status is None:
+            if self.commands_motion and _PREEMPTING.entries:
+                _PREEMPTING.halt_all()
+            status = self._evaluate()
+            if status not in _TICK_RESULTS:
+                raise ValueError(
+                    f"node {self._label()} returned {status!r} from a tick; "
+                    "expected Status.SUCCESS, FAILURE or RUNNING"
+                )
+        if conditions and (status is Status.SUCCESS or status is Status.FAILURE):
+            self._run_condition("_onSuccess" if status is Status.SUCCESS else "_onFailure")
+            self._run_condition("_post")
         if status is not Status.SKIPPED:
             self._set_status(status)
         self.last_result = status
@@ -827,14 +931,60 @@ class Node(ABC):
         self.ticks += 1
         return status
 
+    def _precondition(self) -> Status | None:
+        """What the pre-conditions decide, as BT.CPP's ``checkPreConditions``: while IDLE, in order,
+        ``_failureIf``, ``_successIf``, ``_skipIf`` that hold and a ``_while`` that does not (SKIPPED);
+        while RUNNING, a ``_while`` that no longer holds halts the node (SKIPPED); None: tick it."""
+        conditions = self.conditions
+        if self.status is Status.IDLE or self.status is Status.SKIPPED:
+            for attribute, result in _PRE_CONDITIONS:
+                script = conditions.get(attribute)
+                if script is None:
+                    continue
+                holds = self._holds(script, attribute)
+                if holds and result is not None:
+                    return result
+                if not holds and result is None:
+                    return Status.SKIPPED
+        elif self.status is Status.RUNNING:
+            script = conditions.get("_while")
+            if script is not None and not self._holds(script, "_while"):
+                self.halt()
+                return Status.SKIPPED
+        return None
+
+    def _run_condition(self, attribute: str) -> None:
+        script = self.conditions.get(attribute)
+        if script is not None:
+            self._run_script(script, f"attribute {attribute}")
+
+    def _run_script(self, script: bt_script.Script, where: str) -> Any:
+        """Run a script on the node's blackboard; its failure names the node and where the script is."""
+        context = self._require_context()
+        try:
+            return script.run(context.blackboard, context.enums)
+        except bt_script.ScriptRuntimeError as error:
+            raise bt_script.ScriptRuntimeError(f"{self._label()}: {where} {script.text!r}: {error}") from None
+
+    def _holds(self, script: bt_script.Script, where: str) -> bool:
+        """Run a script whose value is read as true or false (BT.CPP's ``cast<bool>``)."""
+        context = self._require_context()
+        try:
+            return script.holds(context.blackboard, context.enums)
+        except bt_script.ScriptRuntimeError as error:
+            raise bt_script.ScriptRuntimeError(f"{self._label()}: {where} {script.text!r}: {error}") from None
+
     def halt(self) -> None:
-        """Interrupt a RUNNING node (stopping any motion it commands); no-op otherwise."""
+        """Interrupt a RUNNING node (stopping any motion it commands), then run its ``_onHalted``
+        (BT.CPP's ``haltNode``); no-op otherwise."""
         if self.status is not Status.RUNNING:
             return
         self._stop()
         self.halted = True
         self.last_result = Status.IDLE
         self._set_status(Status.IDLE)
+        if self.conditions:
+            self._run_condition("_onHalted")
 
     def reset(self) -> None:
         """Return the subtree to IDLE for a new episode without calling ``on_halt``.
@@ -879,7 +1029,7 @@ class Node(ABC):
         node outside a tree, which has nobody to wake (BT.CPP's ``requiresWakeUp`` is false then)."""
         if self.context is None:
             return False
-        self.context.woken = True
+        self.context.wake_up()
         return True
 
     def _stop(self) -> None:
@@ -1030,15 +1180,16 @@ class AlwaysFailure(SyncAction):
 
 class SetBlackboard(SyncAction):
     """Writes ``value`` to the blackboard entry ``output_key`` and succeeds (BT.CPP's SetBlackboard):
-    a text as it is (a port reading the entry parses it), or, given as ``{key}``, a copy of that
-    entry's value."""
+    a text as it is, or converted to the entry's type if the entry is declared with one (a port
+    ``{key}`` of a number reads it: ``"3"`` is then 3); given as ``{key}``, a copy of that entry's
+    value (FAILURE if it has none yet)."""
 
     runtime_ports = ("value",)
 
     @classmethod
     def provided_ports(cls) -> tuple[PortInfo, ...]:
         return (
-            InputPort("value", AnyText(), description="the value, or {key}: that entry's value"),
+            InputPort("value", AnyText(typed=False), description="the value, or {key}: that entry's value"),
             InputPort("output_key", Key(), description="the entry it writes"),
         )
 
@@ -1048,10 +1199,67 @@ class SetBlackboard(SyncAction):
         return (key,) if isinstance(key, str) else ()
 
     def on_tick(self) -> Status:
-        value = self.ports["value"]
-        written = self.blackboard.get(value.key) if isinstance(value, BlackboardRef) else value
-        self.blackboard.set(self.ports["output_key"], written)
+        value, key = self.ports["value"], self.ports["output_key"]
+        board = self.blackboard
+        target = board.entry(key)
+        if isinstance(value, BlackboardRef):
+            source = board.entry(value.key)
+            if source is None:
+                raise ValueError(f"{self._label()}: port 'value' names blackboard entry {value}, which does not exist")
+            if target is None:
+                target = board.create(key, source.type, source.parse)
+            value = source.value
+        if value is EMPTY:
+            return Status.FAILURE
+        if target is not None and target.type != "std::string" and isinstance(value, str):
+            try:  # BT.CPP 4.8.2: an entry of any type has no converter, and is left without a value
+                value = target.parse(value) if target.parse is not None else EMPTY
+            except ValueError as error:
+                raise ValueError(f"{self._label()}: cannot write {value!r} to blackboard entry {key!r}, which holds "
+                                 f"{target.type} values: {error}") from None  # fmt: skip
+        try:
+            board.store(key, value)
+        except ValueError as error:
+            raise ValueError(f"{self._label()}: {error}") from None
         return Status.SUCCESS
+
+
+class Script(SyncAction):
+    """Runs ``code``, statements in BT.CPP's script language (``skills/bt_script.py``) on the
+    blackboard, and succeeds (BT.CPP's Script; without code it only succeeds); a statement that
+    fails stops the tree."""
+
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (InputPort("code", ScriptCode(empty=True), description="the statements, run when ticked"),)
+
+    def __init__(self, name: str, code: str) -> None:
+        super().__init__(name, code=code)
+        self.script = bt_script.parse_script(self.ports["code"]) if self.ports["code"] else None
+
+    def on_tick(self) -> Status:
+        if self.script is not None:
+            self._run_script(self.script, "port code")
+        return Status.SUCCESS
+
+
+class ScriptCondition(Condition):
+    """SUCCESS if ``code``'s value is true, else FAILURE (BT.CPP's ScriptCondition); a value that is
+    neither (a text, an integer other than 0 and 1, a negative number) stops the tree."""
+
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (InputPort("code", ScriptCode(), description="the expression, true or false"),)
+
+    def __init__(self, name: str, code: str) -> None:
+        super().__init__(name, code=code)
+        self.script = bt_script.parse_script(self.ports["code"])
+
+    def check(self) -> bool:
+        return self._holds(self.script, "port code")
+
+    def why_failed(self) -> str:
+        return f"{self.name}: {self.script.text} does not hold"
 
 
 class Sleep(Action):
@@ -1904,6 +2112,44 @@ class Delay(Decorator):
         self._until: float | None = None
 
 
+class Precondition(Decorator):
+    """Ticks its child while the script ``if`` held when the child started (checked once per run of
+    the child, not while it runs), else returns ``else`` without ticking it (BT.CPP's Precondition;
+    as there, a halt does not make it check again: a child halted while running is resumed)."""
+
+    runtime_ports = ("else",)
+
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (
+            InputPort("if", ScriptCode(), description="the condition, checked before the child starts"),
+            InputPort("else", StatusName(), "FAILURE", "what it returns when the condition does not hold"),
+        )
+
+    def __init__(self, name: str, child: Node, **ports: Any) -> None:
+        super().__init__(name, child, ports)
+        self.script = bt_script.parse_script(self.ports["if"])
+        self._clear_memory()
+
+    def _evaluate(self) -> Status:
+        otherwise = Status[self.input("else")]
+        if not self._child_running:
+            self._child_running = self._holds(self.script, "port if")
+        if not self._child_running:
+            return otherwise
+        status = self.child.tick()
+        if status is Status.SUCCESS or status is Status.FAILURE:
+            self._halt_child(self.child)
+            self._child_running = False
+        return status
+
+    def _stop(self) -> None:
+        self._halt_child(self.child)  # BT.CPP keeps whether the child was running
+
+    def _clear_memory(self) -> None:
+        self._child_running = False
+
+
 # --------------------------------------------------------------------------- tree
 
 
@@ -2042,12 +2288,14 @@ class BehaviorTree:
         root: Node,
         blackboard: Blackboard | None = None,
         now: Callable[[], float] | None = None,
+        enums: Mapping[str, int] | None = None,
     ) -> None:
         if not isinstance(root, Node):
             raise TypeError(f"root must be a Node, got {root!r}")
         self.root = root
         self.blackboard = blackboard if blackboard is not None else Blackboard()
-        self.context = TreeContext(blackboard=self.blackboard, now=now or _no_clock)
+        self.context = TreeContext(blackboard=self.blackboard, now=now or _no_clock,
+                                   enums=bt_script.ENUMS if enums is None else enums)  # fmt: skip
         self.tick_count = 0
         _, found = _structure_problems(root, self.blackboard.keys())
         if found:
@@ -2120,11 +2368,18 @@ class BehaviorTree:
     def halt(self) -> None:
         """Halt every running node (running actions get ``on_halt``) and reset every status to
         IDLE, as BT.CPP's ``Tree::haltTree``; what nodes remember across a halt (a
-        SequenceWithMemory's index, a RunOnce's run) they keep."""
-        self.root.halt()
-        for node in walk(self.root):
+        SequenceWithMemory's index, a RunOnce's run) they keep. As BT.CPP's, it runs the
+        ``_onHalted`` of every node, running or not, once more the root's."""
+        root = self.root
+        running = root.status is Status.RUNNING
+        root.halt()
+        if not running and root.conditions:
+            root._run_condition("_onHalted")
+        for node in walk(root):
             node._reset_children()
-        self.root._reset_status()
+            if node.conditions:
+                node._run_condition("_onHalted")
+        root._reset_status()
 
     def reset(self) -> None:
         """Start a new episode: halt what is running, return all nodes to IDLE, zero the tick

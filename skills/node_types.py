@@ -304,7 +304,8 @@ BUILTIN = tuple(
         (bt.Inverter, {}), (bt.ForceSuccess, {}), (bt.ForceFailure, {}), (bt.RetryUntilSuccessful, {}),
         (bt.Repeat, {}), (bt.KeepRunningUntilFailure, {}), (bt.RunOnce, {}), (bt.Timeout, _TIMEOUT_PORTS),
         (bt.Delay, {}), (bt.AlwaysSuccess, {}), (bt.AlwaysFailure, {}), (bt.Sleep, {}), (bt.SetBlackboard, {}),
-        (bt.Switch2, {}), (bt.Switch3, {}), (bt.Switch4, {}), (bt.Switch5, {}), (bt.Switch6, {}),
+        (bt.Switch2, {}), (bt.Switch3, {}), (bt.Switch4, {}), (bt.Switch5, {}), (bt.Switch6, {}), (bt.Script, {}),
+        (bt.ScriptCondition, {}), (bt.Precondition, {}),
     )
 )  # fmt: skip
 
@@ -321,10 +322,9 @@ OWN = tuple(
 #: BT.CPP's deprecated name of SequenceWithMemory, which it still registers (read; written as SequenceWithMemory)
 BUILTIN = (*BUILTIN, NodeType("SequenceStar", bt.SequenceWithMemory, builtin=True))
 
-_SCRIPTS = "it needs BT.CPP's script language, not written yet"
 _ENTRIES = "it needs blackboard entries that are removed, counted or queued, which btmg's blackboard does not keep"
 #: BT.CPP 4.8.2's own node types btmg does not have yet, and why (a file naming one is told so)
-NOT_YET = {"Script": _SCRIPTS, "ScriptCondition": _SCRIPTS, "Precondition": _SCRIPTS, "UnsetBlackboard": _ENTRIES,
+NOT_YET = {"UnsetBlackboard": _ENTRIES,
            "WasEntryUpdated": _ENTRIES, "SkipUnlessUpdated": _ENTRIES, "WaitValueUpdate": _ENTRIES,
            "LoopInt": _ENTRIES, "LoopBool": _ENTRIES, "LoopDouble": _ENTRIES, "LoopString": _ENTRIES}  # fmt: skip
 

@@ -43,7 +43,18 @@ from dataclasses import dataclass, field
 from typing import Any
 from xml.parsers import expat
 
-from skills.behavior_tree import REQUIRED, BlackboardRef, Node, PortType, Real, Vector, blackboard_ref, walk
+from skills import bt_script
+from skills.behavior_tree import (
+    CONDITIONS,
+    REQUIRED,
+    BlackboardRef,
+    Node,
+    PortType,
+    Real,
+    Vector,
+    blackboard_ref,
+    walk,
+)
 from skills.node_types import KINDS, LEGACY, NODES, NOT_YET, Attribute, NodeRegistry, NodeType
 
 __all__ = ["ExportError", "TreeDocument", "TreeFileError", "read_tree", "scene_problems", "tree_to_xml"]
@@ -129,6 +140,7 @@ def _node_lines(root: Node, metadata: bool, depth: int, registry: NodeRegistry) 
         if metadata:
             pairs.append(("_uid", str(uids[id(node)])))
         pairs += _port_attributes(node, entry)
+        pairs += [(attribute, script.text) for attribute, script in node.conditions.items()]
         text = " ".join(f"{key}={_attribute(value)}" for key, value in pairs)
         if not node.children:
             yield f"{indent}<{entry.id} {text}/>"
@@ -467,6 +479,7 @@ class _Reader:
         entry = self.registry.get(type_id)
         count = self.found
         values = None
+        scripts: dict[str, bt_script.Script] = {}
         if entry is None:
             self.unknown_types = True
             if type_id:
@@ -481,6 +494,7 @@ class _Reader:
                 self.problem(element.line, f"{label}: {type_id} is a {entry.kind}, not a {element.tag}")
             self.check_children(element, label, entry, len(element.children))
             values = self.port_values(element, label, entry, attributes)
+            scripts = self.condition_scripts(element, label, attributes)
         own_problems = self.found > count
         children = [self.node(child, including) for child in element.children]  # their problems after this one's
         if entry is None or own_problems or values is None or any(child is None for child in children):
@@ -491,6 +505,7 @@ class _Reader:
             message = _in_xml_terms(str(error), entry)
             self.problem(element.line, f"node {message}" if message.startswith(repr(name)) else f"{label}: {message}")
             return None
+        node.set_conditions(scripts)
         self.lines[id(node)] = element.line
         return node
 
@@ -509,10 +524,12 @@ class _Reader:
         """Our port values from the element's attributes (absent ones take their defaults); None if unresolved."""
         attributes = {attribute.name: attribute for attribute in entry.attributes()}
         for key in given:
-            if key in attributes or key in _METADATA:
+            if key in attributes or key in _METADATA or key in CONDITIONS:
                 continue
             if key.startswith("_"):
-                self.problem(element.line, f"{label}: attribute {key!r} (BT.CPP scripting) is not supported")
+                where = "; expected it on a <SubTree>" if key == "_autoremap" else (
+                    f"; expected a port of {entry.id} or one of BT.CPP's {', '.join(CONDITIONS)}")  # fmt: skip
+                self.problem(element.line, f"{label}: attribute {key!r}{where}")
             else:
                 self.problem(element.line, f"{label}: no port {key!r}; {entry.id} has "
                              f"{_names([repr(name) for name in attributes])}")  # fmt: skip
@@ -547,6 +564,19 @@ class _Reader:
                 self.problem(element.line, f"{label}: port {name!r}: expected {expected}, got "
                              f"{_quoted(given[name])}{reason}")  # fmt: skip
         return values if resolved else None
+
+    def condition_scripts(self, element: _Element, label: str, given: dict[str, str]) -> dict[str, bt_script.Script]:
+        """The element's pre- and post-conditions (`_skipIf`, ...), parsed; a problem for each that does not."""
+        scripts = {}
+        for key in CONDITIONS:
+            if key not in given:
+                continue
+            try:
+                scripts[key] = bt_script.parse_script(given[key])
+            except bt_script.ScriptError as error:
+                self.problem(element.line, f"{label}: attribute {key!r}: expected a script in BT.CPP's script "
+                             f"language, got {_quoted(given[key])} ({error})")  # fmt: skip
+        return scripts
 
     def resolve(
         self, element: _Element, label: str, name: str, port_type: PortType, text: str, runtime: bool = False

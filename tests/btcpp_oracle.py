@@ -25,13 +25,16 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+from xml.sax.saxutils import quoteattr
 
 import behaviortreepy as btcpp
 
 from skills.behavior_tree import Action, BehaviorTree, Condition, Node, Status, SyncAction, walk
+from skills.blackboard import EMPTY, to_text
+from skills.bt_script import ScriptRuntimeError
 from skills.motion_nodes import WaitUntil
 from skills.node_types import BUILTIN, NodeRegistry
-from skills.tree_xml import read_tree
+from skills.tree_xml import TreeFileError, read_tree
 
 Event = tuple[str, str]
 Step = tuple[str, tuple[Event, ...]]  # the root's status ("-" for a halt), the leaves' events
@@ -297,3 +300,53 @@ def _step(script: _Script, run: Any) -> Step:
 
 def motion_nodes(tree: BehaviorTree) -> list[Node]:
     return [node for node in walk(tree.root) if node.commands_motion]
+
+
+# --------------------------------------------------------------------------- scripts
+
+
+def blackboard_text(value: Any) -> str:
+    """An entry's value as BT.CPP's `Blackboard::get<std::string>` writes it ("<empty>": no value)."""
+    return "<empty>" if value is EMPTY else to_text(value)
+
+
+def _script_tree(code: str, condition: bool) -> str:
+    tag = "ScriptCondition" if condition else "Script"
+    return f'<root BTCPP_format="4"><BehaviorTree ID="M"><{tag} code={quoteattr(code)}/></BehaviorTree></root>'
+
+
+def btcpp_script(code: str, condition: bool = False) -> tuple[str, dict[str, str]]:
+    """One script in BT.CPP, in a Script (or, `condition`, a ScriptCondition) alone in a tree, ticked
+    once: ("refused", {}) if the tree cannot be built, else ("error" or the status, the blackboard)."""
+    factory = btcpp.BehaviorTreeFactory()
+    try:
+        tree = factory.create_tree_from_text(_script_tree(code, condition))
+    except (RuntimeError, IndexError, ValueError):  # C++'s exceptions as pybind11 passes them (out_of_range)
+        return "refused", {}
+    try:
+        outcome = _FROM_BTCPP[tree.tick_once()]
+    except (RuntimeError, IndexError, ValueError):
+        outcome = "error"
+    board = tree.root_blackboard()
+    values = {}
+    for key in sorted(board.get_keys()):
+        try:
+            values[key] = board.get_string(key)
+        except RuntimeError:
+            values[key] = "<empty>"
+    return outcome, values
+
+
+def btmg_script(code: str, condition: bool = False) -> tuple[str, dict[str, str]]:
+    """The same in btmg: the same file read (`skills/tree_xml.py`) and ticked once."""
+    try:
+        root = read_tree(_script_tree(code, condition), "script.xml").root
+    except TreeFileError:
+        return "refused", {}
+    assert root is not None
+    tree = BehaviorTree(root)
+    try:
+        outcome = tree.tick().name
+    except ScriptRuntimeError:
+        outcome = "error"
+    return outcome, {key: blackboard_text(entry.value) for key, entry in tree.blackboard.entries()}

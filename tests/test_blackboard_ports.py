@@ -12,6 +12,7 @@ from skills.behavior_tree import (
     Action,
     AlwaysSuccess,
     BehaviorTree,
+    Blackboard,
     BlackboardRef,
     Integer,
     OutputPort,
@@ -52,13 +53,20 @@ def test_an_output_port_writes_what_an_input_port_of_another_node_reads():
     assert tree.blackboard.get("n") == 2
 
 
-def test_a_text_entry_is_parsed_by_the_reading_port_and_a_bad_one_is_named():
+def test_a_text_is_converted_to_the_entry_s_type_and_a_bad_one_is_named():
+    """As BT.CPP: SetBlackboard converts a text for an entry a port declared with a type (here
+    Repeat's int), and a text entry of any type is parsed by the port that reads it."""
     repeat = Repeat("again", AlwaysSuccess("ok"), num_cycles=BlackboardRef("n"))
     tree = BehaviorTree(Sequence("root", [SetBlackboard("set", value="2", output_key="n"), repeat]))
     assert tree.tick() is Status.SUCCESS and tree.root.children[1].child.ticks == 2
+    assert tree.blackboard.get("n") == 2
     tree.root.children[0].ports["value"] = "two"
-    with pytest.raises(ValueError, match=r"'again' \[Repeat\]: port 'num_cycles' reads blackboard entry 'n' = 'two'"):
+    with pytest.raises(ValueError, match=r"'set' \[SetBlackboard\]: cannot write 'two' to blackboard entry 'n', "
+                       r"which holds int values"):  # fmt: skip
         tree.tick()
+    untyped = BehaviorTree(Repeat("again", AlwaysSuccess("ok"), num_cycles=BlackboardRef("n")), Blackboard({"n": "x"}))
+    with pytest.raises(ValueError, match=r"'again' \[Repeat\]: port 'num_cycles' reads blackboard entry 'n' = 'x'"):
+        untyped.tick()
 
 
 def test_switch_reads_its_variable_when_ticked():

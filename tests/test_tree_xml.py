@@ -86,11 +86,12 @@ def test_a_file_with_the_old_retry_still_loads_as_retry_until_successful_with_a_
 
 
 def test_a_btcpp_node_btmg_does_not_have_yet_is_named_as_such():
-    text = '<root BTCPP_format="4"><BehaviorTree><Script code="x := 1"/></BehaviorTree></root>'
+    text = '<root BTCPP_format="4"><BehaviorTree><LoopInt queue="1;2"><AlwaysSuccess/></LoopInt></BehaviorTree></root>'
     with pytest.raises(TreeFileError) as raised:
-        read_tree(text, "script.xml")
-    assert raised.value.problems == ["script.xml:1: node 'Script' [Script]: unknown node type 'Script'; a BT.CPP node "
-                                     "type btmg does not have yet: it needs BT.CPP's script language, not written yet"]
+        read_tree(text, "loop.xml")
+    assert raised.value.problems == ["loop.xml:1: node 'LoopInt' [LoopInt]: unknown node type 'LoopInt'; a BT.CPP node "
+                                     "type btmg does not have yet: it needs blackboard entries that are removed, "
+                                     "counted or queued, which btmg's blackboard does not keep"]
 
 
 def test_a_lone_behavior_tree_without_id_is_the_main_tree_as_in_bt_cpp():
