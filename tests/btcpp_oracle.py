@@ -12,7 +12,10 @@ Leaves (the same XML element in both engines; `scripts` says what each instance 
 Each leaf returns the next status of its script at each of its ticks (an action's start counts),
 cyclically. What an engine did is, per step, the root's status and the ordered events of every
 leaf, ("tick", N) and ("halt", N): BT.CPP's on_halted, btmg's on_halt. A step is a tick
-(`tick_once` or `tick_exactly_once`, the same in both) or a halt of the tree (`haltTree`).
+(`tick_once` or `tick_exactly_once`, the same in both) or a halt of the tree (`haltTree`). After
+each step, the entries of WATCHED the root blackboard has are one more event, ("board",
+"k=1;t=hi"), each as BT.CPP writes it as a text: what scripts did shows even where no status
+changes.
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ Event = tuple[str, str]
 Step = tuple[str, tuple[Event, ...]]  # the root's status ("-" for a halt), the leaves' events
 LEAF_TAGS = ("Cond", "Act", "Sync", "Motion")
 TICK, TICK_EXACTLY_ONCE, HALT = "tick", "tick_exactly_once", "halt"
+WATCHED = ("k", "h", "t")  # the entries the differential test's scripts write
 
 _FROM_BTCPP = {
     btcpp.NodeStatus.SUCCESS: "SUCCESS",
@@ -60,7 +64,7 @@ class Spec:
     children: list[Spec] = field(default_factory=list)
 
     def xml(self, indent: int = 2) -> str:
-        attributes = "".join(f' {key}="{value}"' for key, value in self.attributes.items())
+        attributes = "".join(f" {key}={quoteattr(value)}" for key, value in self.attributes.items())
         pad = "  " * indent
         if not self.children:
             return f"{pad}<{self.tag}{attributes}/>"
@@ -150,7 +154,20 @@ def run_btcpp(
     script = _Script(scripts)
     factory = btcpp_factory(script, stand_ins)  # alive as long as its tree: the tree calls what it registered
     tree = factory.create_tree_from_text(xml)
-    return _run(script, lambda step: _btcpp_step(tree, step), steps)
+    return _run(script, lambda step: _btcpp_step(tree, step), steps, lambda: _btcpp_board(tree))
+
+
+def _btcpp_board(tree: Any) -> str:
+    board = tree.root_blackboard()
+    keys = set(board.get_keys())
+    found = []
+    for key in WATCHED:
+        if key in keys:
+            try:
+                found.append(f"{key}={board.get_string(key)}")
+            except RuntimeError:
+                found.append(f"{key}=<empty>")
+    return ";".join(found)
 
 
 def _btcpp_step(tree: Any, step: str) -> str:
@@ -254,7 +271,16 @@ def run_btmg(
 ) -> list[Step]:
     script = _Script(scripts)
     tree = btmg_tree(xml, script, registry(stand_ins) if stand_ins else REGISTRY)
-    return _run(script, lambda step: _btmg_step(tree, step), steps)
+    return _run(script, lambda step: _btmg_step(tree, step), steps, lambda: _btmg_board(tree))
+
+
+def _btmg_board(tree: BehaviorTree) -> str:
+    found = []
+    for key in WATCHED:
+        entry = tree.blackboard.entry(key)
+        if entry is not None:
+            found.append(f"{key}={blackboard_text(entry.value)}")
+    return ";".join(found)
 
 
 def _btmg_step(tree: BehaviorTree, step: str) -> str:
@@ -276,11 +302,19 @@ def btmg_transitions(xml: str, scripts: Mapping[str, Sequence[str]], steps: Sequ
     return seen
 
 
-def _run(script: _Script, do: Any, steps: Sequence[str]) -> list[Step]:
-    """The steps until the first that does not end (LIVELOCK, the last then)."""
+def _run(script: _Script, do: Any, steps: Sequence[str], board: Any) -> list[Step]:
+    """The steps until the first that does not end (LIVELOCK, the last then) or that raised (ERROR,
+    the last then: a script or a port that failed), each with the watched entries after it
+    (`board()`) as its last event if there are any."""
     found = []
     for step in steps:
-        found.append(_step(script, lambda step=step: do(step)))
+        try:
+            status, events = _step(script, lambda step=step: do(step))
+        except (RuntimeError, ValueError, KeyError, IndexError):  # a script or port that failed: an exception in both
+            found.append(("ERROR", (*script.events, ("board", board()))))
+            break
+        shown = board()
+        found.append((status, (*events, ("board", shown)) if shown else events))
         if script.halted_by_livelock:
             break
     return found

@@ -19,6 +19,11 @@ shows the minimal tree, its scripts and both engines' steps. The motion rule is 
 difference: the same trees with some actions declaring `commands_motion` may diverge, and there
 btmg must never tick a motion while another one outside a shared Parallel is RUNNING.
 
+Scripts take part too (BT.CPP's script language, `skills/bt_script.py`): Script and ScriptCondition
+leaves, the Precondition decorator and the pre- and post-condition attributes (`_skipIf` ...
+`_post`) on any node, over the entries k, h (numbers) and t (a text) that a Script before the tree
+creates; after each step both engines' entries are compared as BT.CPP writes them as texts.
+
 1000 trees by default (about 3 s); `-m slow` runs 10000 more (`BTMG_DIFFERENTIAL_TREES` sets that
 number).
 """
@@ -49,7 +54,18 @@ CONTROLS = ("Sequence", "Fallback", "ReactiveSequence", "ReactiveFallback", "Seq
             "AsyncFallback", "Parallel", "ParallelAll", "IfThenElse", "WhileDoElse", "Switch2", "Switch3")  # fmt: skip
 CASES = ("1", "2", "2.0", "x", "-1", "3abc")  # Switch cases and values: texts, numbers, BT.CPP 4.8.2's prefix parsing
 DECORATORS = ("Inverter", "ForceSuccess", "ForceFailure", "RetryUntilSuccessful", "Repeat", "KeepRunningUntilFailure",
-              "RunOnce")  # fmt: skip
+              "RunOnce", "Precondition")  # fmt: skip
+# scripts over k, h and t (a text), which INIT creates: conditions, then statements
+INIT = "k := 0; h := 0.0; t := 'lo'"  # k an integer, h a double (k = h * 2 may fail, in both engines)
+TESTS = ("k > 2", "k == 1", "h >= 1", "k < 3", "k != 2 && h < 2", "t == 'hi'", "k >= 1 || h > 3", "k * 2 <= h + 1",
+         "!(k == 0)", "t != 'lo' .. 'x'", "k - h < 0.5")  # fmt: skip
+STATEMENTS = ("k += 1", "k := k + 1", "k -= 1", "h += 1", "k := k > 3 ? 0 : k + 1", "t := k > 1 ? 'hi' : 'lo'",
+              "h := h + 0.5; k += 2", "t := t .. 'x'", "k = h * 2", "h /= 2", "k := -k", "k *= 3; h -= 1")  # fmt: skip
+# BT.CPP runs every node's _onHalted when its tree is destroyed, where an error aborts the process:
+# statements that cannot fail, before INIT too
+HALTED = ("h := 1", "t := 'halted'", "k := 5")
+PRE_CONDITIONS = ("_failureIf", "_successIf", "_skipIf", "_while")
+POST_CONDITIONS = ("_onSuccess", "_onFailure", "_onHalted", "_post")
 SHARED_LEAVES = ("AlwaysSuccess", "AlwaysFailure")
 FORGETTING_YIELDERS = ("RetryUntilSuccessful", "Repeat", "AsyncSequence", "AsyncFallback")
 # nodes that halt a RUNNING child in the same tick in which it may have yielded: the other
@@ -71,9 +87,14 @@ class _Generator:
 
     def leaf(self) -> Spec:
         rng = self.rng
-        kind = rng.choice(("Cond", "Cond", "Act", "Act", "Act", "Sync", "Set", *SHARED_LEAVES))
+        kind = rng.choice(("Cond", "Cond", "Act", "Act", "Act", "Sync", "Set", "Script", "ScriptCondition",
+                           *SHARED_LEAVES))  # fmt: skip
         if kind in SHARED_LEAVES:
             return Spec(kind)
+        if kind == "Script":
+            return Spec(kind, {"code": "; ".join(rng.sample(STATEMENTS, rng.randint(1, 2)))})
+        if kind == "ScriptCondition":
+            return Spec(kind, {"code": rng.choice(TESTS)})
         if kind == "Set":  # a blackboard entry changed on the way: the ports reading it see it
             return self.set_entry()
         self.count += 1
@@ -88,6 +109,21 @@ class _Generator:
         WhileDoElse have no branch for (a condition skipped is a logic error there). `halted` (under
         a node that may halt a child that just yielded: HALTING) with `tick_once`: without the nodes
         that forget their progress on a halt and yield (Retry, Repeat, Async*), which can livelock."""
+        return self.with_conditions(self.plain_node(depth, skippable, halted), skippable)
+
+    def with_conditions(self, spec: Spec, skippable: bool) -> Spec:
+        """The node, with pre- and post-condition attributes in about one case out of five (no
+        _skipIf or _while where a SKIPPED has no branch: not `skippable`)."""
+        rng = self.rng
+        if rng.random() < 0.8:
+            return spec
+        pre = [name for name in PRE_CONDITIONS if skippable or name in ("_failureIf", "_successIf")]
+        for name in rng.sample(pre + list(POST_CONDITIONS), rng.randint(1, 2)):
+            choices = TESTS if name in PRE_CONDITIONS else HALTED if name == "_onHalted" else STATEMENTS
+            spec.attributes[name] = rng.choice(choices)
+        return spec
+
+    def plain_node(self, depth: int, skippable: bool, halted: bool) -> Spec:
         rng = self.rng
         if depth >= 4 or (depth > 0 and rng.random() < 0.15 + 0.15 * depth):
             return self.leaf()
@@ -96,7 +132,7 @@ class _Generator:
             allowed -= set(FORGETTING_YIELDERS)
         if rng.random() < 0.3:
             kind = rng.choice([kind for kind in DECORATORS if kind in allowed])
-            return Spec(kind, self.decorator_ports(kind), [self.node(depth + 1, skippable, halted)])
+            return Spec(kind, self.decorator_ports(kind, skippable), [self.node(depth + 1, skippable, halted)])
         kind = rng.choice([kind for kind in CONTROLS if kind in allowed])
         branching = kind in ("IfThenElse", "WhileDoElse")
         count = rng.randint(2, 3) if branching else rng.randint(1, 4)
@@ -119,7 +155,12 @@ class _Generator:
             return Spec("SetBlackboard", {"value": str(self.rng.choice(self.counts())), "output_key": "n"})
         return Spec("SetBlackboard", {"value": self.rng.choice(CASES), "output_key": "s"})
 
-    def decorator_ports(self, kind: str) -> dict[str, str]:
+    def decorator_ports(self, kind: str, skippable: bool = True) -> dict[str, str]:
+        if kind == "Precondition":
+            ports = {"if": self.rng.choice(TESTS)}
+            if self.rng.random() < 0.7:
+                ports["else"] = self.rng.choice(("SUCCESS", "FAILURE", "RUNNING") + (("SKIPPED",) if skippable else ()))
+            return ports
         if kind == "RetryUntilSuccessful":
             return {"num_attempts": self.loop_count()}
         if kind == "Repeat":
@@ -157,6 +198,9 @@ def random_case(seed: int) -> tuple[Spec, dict[str, list[str]], list[str]]:
     first value), its leaves' scripts and the steps."""
     generator = _Generator(seed)
     tree = generator.node(0)
+    if any(node.tag.startswith(("Script", "Precondition")) or any(key.startswith("_") for key in node.attributes)
+           for node in tree.walk()):  # fmt: skip
+        tree = Spec("Sequence", {}, [Spec("Script", {"code": INIT}), tree])
     if any("{" in value for node in tree.walk() for value in node.attributes.values()):
         tree = Spec("Sequence", {}, [Spec("SetBlackboard", {"value": str(generator.rng.choice(generator.counts())),
                                                             "output_key": "n"}),
@@ -221,6 +265,9 @@ def _smaller_trees(tree: Spec) -> list[Spec]:
         for smaller in _smaller_trees(child):
             found.append(Spec(tree.tag, dict(tree.attributes), [*tree.children[:index], smaller,
                                                                  *tree.children[index + 1 :]]))  # fmt: skip
+    for key in tree.attributes:
+        if key in PRE_CONDITIONS or key in POST_CONDITIONS:
+            found.append(Spec(tree.tag, {k: v for k, v in tree.attributes.items() if k != key}, tree.children))
     if tree.children:
         found.append(Spec("AlwaysSuccess"))
         found.append(Spec("AlwaysFailure"))
@@ -287,8 +334,12 @@ def test_the_generator_covers_every_shared_node_and_each_tick_mode():
         tree, _, steps = random_case(seed)
         tags |= {node.tag for node in tree.walk()}
         modes |= set(steps)
-    assert tags >= {*CONTROLS, *DECORATORS, *SHARED_LEAVES, "Cond", "Act", "Sync", "SetBlackboard"}
+    assert tags >= {*CONTROLS, *DECORATORS, *SHARED_LEAVES, "Cond", "Act", "Sync", "SetBlackboard", "Script",
+                    "ScriptCondition"}  # fmt: skip
     assert modes == {TICK, TICK_EXACTLY_ONCE, HALT}
+    attributes = {key for seed in range(DEFAULT_TREES) for node in random_case(seed)[0].walk()
+                  for key in node.attributes}  # fmt: skip
+    assert attributes >= {*PRE_CONDITIONS, *POST_CONDITIONS}
 
 
 def test_a_divergence_is_shrunk_to_a_minimal_tree():
