@@ -88,6 +88,7 @@ Time is simulated: nodes read ``context.now()``, supplied by whoever owns the tr
 from __future__ import annotations
 
 import enum
+import functools
 import math
 import numbers
 import operator
@@ -155,6 +156,7 @@ __all__ = [
     "Status",
     "StatusCallback",
     "StatusName",
+    "SubTree",
     "Switch2",
     "Switch3",
     "Switch4",
@@ -169,7 +171,9 @@ __all__ = [
     "decisions",
     "problems",
     "validate",
+    "scoped_keys",
     "walk",
+    "written_keys",
 ]
 
 
@@ -1237,6 +1241,10 @@ class Script(SyncAction):
         super().__init__(name, code=code)
         self.script = bt_script.parse_script(self.ports["code"]) if self.ports["code"] else None
 
+    @property
+    def blackboard_writes(self) -> tuple[str, ...]:  # type: ignore[override]
+        return self.script.assigned if self.script is not None else ()
+
     def on_tick(self) -> Status:
         if self.script is not None:
             self._run_script(self.script, "port code")
@@ -2150,6 +2158,89 @@ class Precondition(Decorator):
         self._child_running = False
 
 
+_RESERVED_SUBTREE_PORTS = ("name", "ID", "_autoremap", *CONDITIONS)
+
+
+class SubTree(Decorator):
+    """The tree ``tree_id`` included in another (BT.CPP's SubTree): its child runs on a blackboard
+    of its own, a scope of its parent's (``skills/blackboard.py``), that sees only what
+    ``remapping`` (port -> ``"{parent_key}"``, ``"{@root_key}"`` or a literal text) maps and,
+    with ``autoremap``, every key of the parent that does not start with ``_``. A literal is
+    written into the scope, as a text, when the tree is built. It ticks its child, RUNNING until
+    the child finishes, and returns what the child returns. Its own pre- and post-conditions run
+    on the parent's blackboard, as BT.CPP's."""
+
+    def __init__(self, name: str, child: Node, tree_id: str, remapping: Mapping[str, str] | None = None,
+                 autoremap: bool = False) -> None:  # fmt: skip
+        super().__init__(name, child)
+        if not isinstance(tree_id, str) or not tree_id:
+            raise ValueError(f"{self._label()}: tree_id {tree_id!r}; expected the included tree's ID")
+        self.tree_id = tree_id
+        self.autoremap = bool(autoremap)
+        self.remapping: dict[str, str] = {}
+        for port, value in (remapping or {}).items():
+            if not isinstance(port, str) or not port[:1].isalpha() or port in _RESERVED_SUBTREE_PORTS:
+                raise ValueError(f"{self._label()}: remapped port {port!r}; expected a name that starts with a "
+                                 "letter and is not name, ID, _autoremap or a pre/post-condition")  # fmt: skip
+            if not isinstance(value, str):
+                raise ValueError(f"{self._label()}: port {port!r} = {value!r}; expected {{key}} or a text")
+            self.remapping[port] = value
+
+    @property
+    def remapped(self) -> dict[str, str]:
+        """The ports that name an entry of the parent scope: port -> parent key (``@key``: the root's)."""
+        return {port: ref.key for port, value in self.remapping.items() if (ref := blackboard_ref(value))}
+
+    @property
+    def literals(self) -> dict[str, str]:
+        """The ports given a value: port -> text, written into the scope when the tree is built."""
+        return {port: value for port, value in self.remapping.items() if blackboard_ref(value) is None}
+
+    def _attach(self, context: TreeContext) -> None:
+        self.context = context
+        scope = Blackboard(parent=context.blackboard, remapping=self.remapped)
+        for port, value in self.literals.items():  # BT.CPP: written with autoremapping off
+            scope.set(port, value)
+        scope.autoremap = self.autoremap
+        self.child._attach(context.scope(scope))
+
+    def _evaluate(self) -> Status:
+        if self.status is Status.IDLE:
+            self._set_status(Status.RUNNING)
+        status = self.child.tick()
+        if status is Status.SUCCESS or status is Status.FAILURE:
+            self._halt_child(self.child)
+        return status
+
+
+def scoped_keys(root: Node) -> dict[int, Callable[[str], tuple[int, str]]]:
+    """For every node of the tree (by ``id``), what a blackboard key it names is, without building
+    anything: (the ``id`` of the SubTree whose scope holds the entry, 0 for the tree's own
+    blackboard; the key there), by the remapping rules of ``skills/blackboard.py``."""
+    found: dict[int, Callable[[str], tuple[int, str]]] = {}
+    stack: list[tuple[Node, tuple[SubTree, ...]]] = [(root, ())]
+    while stack:
+        node, chain = stack.pop()
+        found[id(node)] = functools.partial(_scoped_key, chain)
+        inner = (*chain, node) if isinstance(node, SubTree) else chain
+        stack.extend((child, inner) for child in reversed(node.children))
+    return found
+
+
+def _scoped_key(chain: tuple[SubTree, ...], key: str) -> tuple[int, str]:
+    for scope in reversed(chain):
+        if key.startswith("@"):
+            return 0, key[1:]
+        if key in scope.literals:
+            return id(scope), key
+        remapped = scope.remapped
+        if key in remapped:
+            key = remapped[key]
+        elif not (scope.autoremap and not key.startswith("_")):
+            return id(scope), key
+    return 0, key.removeprefix("@")
+
+
 # --------------------------------------------------------------------------- tree
 
 
@@ -2213,22 +2304,34 @@ def _distinct_nodes(root: Node) -> tuple[list[Node], list[str]]:
 def _structure_problems(root: Node, preset: Collection[str]) -> tuple[list[Node], list[str]]:
     """Nodes that appear twice, and declared blackboard reads that nothing sets or writes."""
     nodes, found = _distinct_nodes(root)
-    written = {key for node in nodes for key in (*_declared_keys(node, "blackboard_writes"), *node.port_keys("output"))}
+    scoped = scoped_keys(root)
+    written = {(0, key.removeprefix("@")) for key in preset}
+    for node in nodes:
+        written |= {scoped[id(node)](key) for key in written_keys(node)}
+        if isinstance(node, SubTree):
+            written |= {(id(node), port) for port in node.literals}
     found += [
         f"node {node._label()} reads blackboard key {key!r}, which is neither "
         "set in the blackboard nor declared in any node's blackboard_writes"
         for node in nodes
         for key in _declared_keys(node, "blackboard_reads")
-        if key not in preset and key not in written
+        if scoped[id(node)](key) not in written
     ]
     found += [
         f"node {node._label()} reads blackboard entry {{{key}}}, which no node writes and the blackboard "
         "does not hold; expected a node's output port (or SetBlackboard) to write it"
         for node in nodes
         for key in node.port_keys("input")
-        if key not in preset and key not in written
+        if scoped[id(node)](key) not in written
     ]
     return nodes, found
+
+
+def written_keys(node: Node) -> tuple[str, ...]:
+    """The blackboard keys a node may write: its declared ``blackboard_writes``, its output ports'
+    entries and what its scripts (pre- and post-conditions) assign, as the node names them."""
+    scripts = tuple(key for script in node.conditions.values() for key in script.assigned)
+    return (*_declared_keys(node, "blackboard_writes"), *node.port_keys("output"), *scripts)
 
 
 def problems(

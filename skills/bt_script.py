@@ -684,6 +684,22 @@ class Script:
         self.text = text
         self._statements = statements
 
+    @property
+    def assigned(self) -> tuple[str, ...]:
+        """The entries the script assigns to (any of its assignments, nested ones too), in order."""
+        found: list[str] = []
+        stack: list[Any] = list(reversed(self._statements))
+        while stack:
+            item = stack.pop()
+            if isinstance(item, list):
+                stack.extend(reversed(item))
+            elif isinstance(item, _Expression):
+                if isinstance(item, _Assignment) and item.key not in found:
+                    found.append(item.key)
+                stack.extend(reversed([value for value in vars(item).values()
+                                       if isinstance(value, _Expression | list)]))  # fmt: skip
+        return tuple(found)
+
     def run(self, blackboard: Blackboard, enums: Mapping[str, int] | None = None) -> Any:
         """Run the statements in order; the last one's value (`skills.blackboard.EMPTY` if it has none)."""
         env = _Environment(blackboard, ENUMS if enums is None else enums)

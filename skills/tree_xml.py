@@ -22,9 +22,12 @@ number), children a node's kind cannot have. `TreeFileError.problems` holds the 
 
 What a file may hold beyond what `tree_to_xml` writes (BT.CPP v4 features that mean something
 here): the explicit form `<Action ID="GoToLinear" .../>` (Condition, Control, Decorator too);
-`<SubTree ID="X"/>`, tree X of the same file inlined (without port remapping: our ports are
-values, not blackboard entries); a lone `<BehaviorTree>` without ID (BT.CPP calls it
-`BehaviorTree_0`); `<Retry attempts=N>`, which btmg wrote before, read as BT.CPP's
+`<SubTree ID="X" port="{key}" other="text" _autoremap="true"/>`, tree X of the same file under
+a SubTree node (`skills.behavior_tree.SubTree`) with a blackboard scope of its own, as BT.CPP's:
+`{key}` remaps the port to the parent's entry key (`{=}`: the same name), a text is written into
+the scope, `_autoremap` makes every key not starting with `_` the parent's; `tree_to_xml` writes
+each included tree as a `<BehaviorTree>` of its ID after the main one; a lone `<BehaviorTree>`
+without ID (BT.CPP calls it `BehaviorTree_0`); `<Retry attempts=N>`, which btmg wrote before, read as BT.CPP's
 `<RetryUntilSuccessful num_attempts=N>` with a note (`TreeDocument.notes`); a node without
 `name` (named by its type, as BT.CPP does);
 `_uid` and `_fullpath`, ignored; and parameter references in BT.CPP's blackboard syntax: a
@@ -51,9 +54,12 @@ from skills.behavior_tree import (
     Node,
     PortType,
     Real,
+    SubTree,
     Vector,
     blackboard_ref,
+    scoped_keys,
     walk,
+    written_keys,
 )
 from skills.node_types import KINDS, LEGACY, NODES, NOT_YET, Attribute, NodeRegistry, NodeType
 
@@ -69,6 +75,8 @@ MAX_TREE_NODES = 10_000
 MAX_PROBLEMS = 20  # problems listed; beyond, how many more
 MAX_PROBLEM_LENGTH = 500  # characters of one problem's line
 _METADATA = ("_uid", "_fullpath")  # what FileLogger2 adds; read and ignored
+_FLAGS = {"true": True, "True": True, "TRUE": True, "1": True, "false": False, "False": False, "FALSE": False,
+          "0": False}  # BT.CPP's convertFromString<bool>  # fmt: skip
 _REFERENCE = re.compile(r"(-?)\{([A-Za-z_][A-Za-z0-9_]*)\}")
 _NAMESPACE = re.compile(r"^(xmlns(:.*)?|xsi:.*)$")  # root attributes for an XSD check, harmless
 
@@ -125,14 +133,29 @@ def _port_attributes(node: Node, entry: NodeType) -> list[tuple[str, str]]:
     return pairs
 
 
-def _node_lines(root: Node, metadata: bool, depth: int, registry: NodeRegistry) -> Iterator[str]:
-    """The elements of the subtree, one line each, in pre-order (explicit stack: any depth)."""
-    uids = {id(node): uid for uid, node in enumerate(walk(root), start=1)}
+def _subtree_line(node: SubTree, metadata: bool, uid: int) -> str:
+    pairs = [("ID", node.tree_id), ("name", node.name)]
+    if metadata:
+        pairs.append(("_uid", str(uid)))
+    pairs += list(node.remapping.items())
+    if node.autoremap:
+        pairs.append(("_autoremap", "true"))
+    pairs += [(attribute, script.text) for attribute, script in node.conditions.items()]
+    return "<SubTree " + " ".join(f"{key}={_attribute(value)}" for key, value in pairs) + "/>"
+
+
+def _node_lines(root: Node, metadata: bool, depth: int, registry: NodeRegistry,
+                uids: Mapping[int, int]) -> Iterator[str]:  # fmt: skip
+    """The elements of the subtree, one line each, in pre-order (explicit stack: any depth); a
+    SubTree as its element, its tree written apart (`_subtrees`)."""
     stack: list[tuple[Node, int, bool]] = [(root, depth, False)]
     while stack:
         node, level, closing = stack.pop()
-        entry = _entry(node, registry)
         indent = "  " * level
+        if isinstance(node, SubTree) and not closing:
+            yield indent + _subtree_line(node, metadata, uids[id(node)])
+            continue
+        entry = _entry(node, registry)
         if closing:
             yield f"{indent}</{entry.id}>"
             continue
@@ -172,6 +195,26 @@ def _model_port(attribute: Attribute) -> str:
     return f"<input_port {text}>{_text(meaning + attribute.type.text_expected)}</input_port>"
 
 
+def _subtrees(root: Node, main: str, metadata: bool, registry: NodeRegistry,
+              uids: Mapping[int, int]) -> list[tuple[str, Node]]:  # fmt: skip
+    """The trees the SubTrees include, by ID, in the order first met: one <BehaviorTree> each; two
+    SubTrees of one ID must include the same tree (ExportError)."""
+    found: dict[str, Node] = {}
+    for node in walk(root):
+        if not isinstance(node, SubTree):
+            continue
+        if node.tree_id == main:
+            raise ExportError(f"node {node.name!r} [SubTree]: includes the tree {main!r}, the main tree's ID")
+        known = found.get(node.tree_id)
+        if known is None:
+            found[node.tree_id] = node.child
+        elif list(_node_lines(known, False, 0, registry, uids)) != list(_node_lines(node.child, False, 0, registry,
+                                                                                     uids)):  # fmt: skip
+            raise ExportError(f"node {node.name!r} [SubTree]: includes a tree {node.tree_id!r} that differs from "
+                              "another SubTree's of that ID; expected one tree per ID")  # fmt: skip
+    return list(found.items())
+
+
 def tree_to_xml(root: Node, tree_id: str, metadata: bool = False, registry: NodeRegistry | None = None) -> str:
     """The tree as a BT.CPP v4 XML document (see the module docstring); ExportError if it cannot be.
 
@@ -180,9 +223,11 @@ def tree_to_xml(root: Node, tree_id: str, metadata: bool = False, registry: Node
     lines = ['<?xml version="1.0" encoding="UTF-8"?>']
     lines.append(f"<root BTCPP_format={_attribute(FORMAT)} main_tree_to_execute={_attribute(tree_id)}>")
     fullpath = ' _fullpath=""' if metadata else ""
-    lines.append(f"  <BehaviorTree ID={_attribute(tree_id)}{fullpath}>")
-    lines += _node_lines(root, metadata, 2, registry)
-    lines.append("  </BehaviorTree>")
+    uids = {id(node): uid for uid, node in enumerate(walk(root), start=1)}
+    for written_id, top in [(tree_id, root), *_subtrees(root, tree_id, metadata, registry, uids)]:
+        lines.append(f"  <BehaviorTree ID={_attribute(written_id)}{fullpath}>")
+        lines += _node_lines(top, metadata, 2, registry, uids)
+        lines.append("  </BehaviorTree>")
     lines.append("  <TreeNodesModel>")
     for entry in registry:
         if metadata or not entry.builtin:
@@ -246,16 +291,16 @@ def _parse_xml(data: bytes, source: str) -> _Element:
 
 
 def _own_shape(tree: _Element) -> tuple[int, int, list[tuple[str, int]]]:
-    """A <BehaviorTree>'s nodes and depth without its SubTrees, and the (ID, depth) of each SubTree."""
+    """A <BehaviorTree>'s nodes and depth without what its SubTrees include, and the (ID, depth) of
+    each SubTree (a node too, the included tree's root one level below it)."""
     nodes, depth, subtrees = 0, 0, []
     stack = [(child, 1) for child in tree.children]
     while stack:
         element, level = stack.pop()
         if element.tag == "SubTree":
             subtrees.append((element.attributes.get("ID", ""), level))
-        else:
-            nodes += 1
-            depth = max(depth, level)
+        nodes += 1
+        depth = max(depth, level)
         stack.extend((child, level + 1) for child in element.children)
     return nodes, depth, subtrees
 
@@ -361,7 +406,7 @@ class _Reader:
                     for sub_id, at in subs:
                         sub_nodes, sub_depth = expanded.get(sub_id, (0, 0))  # (0, 0): a cycle, reported when built
                         nodes = min(nodes + sub_nodes, MAX_TREE_NODES + 1)
-                        depth = max(depth, at - 1 + sub_depth)
+                        depth = max(depth, at + sub_depth)
                     expanded[tree_id] = (nodes, min(depth, MAX_TREE_DEPTH + 1))
                 elif sub[0] in shapes and sub[0] not in expanded and sub[0] not in path:
                     path.append(sub[0])
@@ -387,13 +432,17 @@ class _Reader:
         """Every blackboard entry a port reads is written by some node of the tree (a number port's
         `{name}` that is no parameter of the scenario is such an entry)."""
         nodes = list(walk(root))
-        written = {key for node in nodes for key in (*node.blackboard_writes, *node.port_keys("output"))}
+        scoped = scoped_keys(root)
+        written = {scoped[id(node)](key) for node in nodes for key in written_keys(node)}
+        written |= {(id(node), port) for node in nodes if isinstance(node, SubTree) for port in node.literals}
         for node in nodes:
             entry = self.registry.of(node)
             attributes = {attribute.port.name: attribute for attribute in entry.attributes()} if entry else {}
             for port in type(node).provided_ports():
                 value = node.ports.get(port.name)
-                if port.direction != "input" or not isinstance(value, BlackboardRef) or value.key in written:
+                if port.direction != "input" or not isinstance(value, BlackboardRef):
+                    continue
+                if scoped[id(node)](value.key) in written:
                     continue
                 attribute = attributes.get(port.name)
                 name = attribute.name if attribute else port.name
@@ -437,10 +486,28 @@ class _Reader:
     def subtree(self, element: _Element, including: tuple[str, ...]) -> Node | None:
         attributes = dict(element.attributes)
         tree_id = attributes.pop("ID", None)
-        for key in attributes:
-            if key not in ("name", *_METADATA):
-                self.problem(element.line, f"<SubTree> attribute {key!r}: port remapping is not supported "
-                             "(btmg's ports are values); expected ID and name")  # fmt: skip
+        name = attributes.pop("name", tree_id or "SubTree")
+        count = self.found
+        label = f"<SubTree ID={tree_id!r}>"
+        autoremap = False
+        remapping: dict[str, str] = {}
+        for key, value in attributes.items():
+            if key in _METADATA or key in CONDITIONS:
+                continue
+            if key == "_autoremap":
+                if value not in _FLAGS:
+                    self.problem(element.line, f"{label}: _autoremap {_quoted(value)}; expected true or false")
+                autoremap = _FLAGS.get(value, False)
+            elif not key[:1].isalpha():
+                self.problem(element.line, f"{label}: attribute {key!r}; expected a port name (starting with a "
+                             f"letter), _autoremap or one of BT.CPP's {', '.join(CONDITIONS)}")  # fmt: skip
+            else:
+                value = f"{{{key}}}" if value.strip() == "{=}" else value  # BT.CPP's {=}: the same name outside
+                if value.strip().startswith("{") and value.strip().endswith("}") and blackboard_ref(value) is None:
+                    self.problem(element.line, f"{label}: port {key!r} = {_quoted(value)}; expected {{key}} "
+                                 "(letters, digits, _; @ for the root's), {=} or a text")  # fmt: skip
+                remapping[key] = value
+        scripts = self.condition_scripts(element, f"node {name!r} [SubTree]", element.attributes)
         if element.children:
             self.problem(element.line, "<SubTree> with children; expected none (its tree is its ID's)")
         if tree_id is None or tree_id not in self.trees:
@@ -450,7 +517,12 @@ class _Reader:
         if tree_id in including:
             self.problem(element.line, f"<SubTree ID={tree_id!r}> includes itself ({' -> '.join(including)})")
             return None
-        return self.behavior_tree(tree_id, including)
+        child = self.behavior_tree(tree_id, including)
+        if child is None or self.found > count:
+            return None
+        node = SubTree(name, child, tree_id, remapping, autoremap).set_conditions(scripts)
+        self.lines[id(node)] = element.line
+        return node
 
     def node(self, element: _Element, including: tuple[str, ...]) -> Node | None:
         if element.tag == "SubTree":

@@ -43,7 +43,7 @@ Event = tuple[str, str]
 Step = tuple[str, tuple[Event, ...]]  # the root's status ("-" for a halt), the leaves' events
 LEAF_TAGS = ("Cond", "Act", "Sync", "Motion")
 TICK, TICK_EXACTLY_ONCE, HALT = "tick", "tick_exactly_once", "halt"
-WATCHED = ("k", "h", "t")  # the entries the differential test's scripts write
+WATCHED = ("k", "h", "t", "g")  # the entries the differential test's scripts write
 
 _FROM_BTCPP = {
     btcpp.NodeStatus.SUCCESS: "SUCCESS",
@@ -64,15 +64,24 @@ class Spec:
     children: list[Spec] = field(default_factory=list)
 
     def xml(self, indent: int = 2) -> str:
+        """The element; a <SubTree> without its child, which `document` writes as the tree of its ID."""
         attributes = "".join(f" {key}={quoteattr(value)}" for key, value in self.attributes.items())
         pad = "  " * indent
-        if not self.children:
+        if not self.children or self.tag == "SubTree":
             return f"{pad}<{self.tag}{attributes}/>"
         inner = "\n".join(child.xml(indent + 1) for child in self.children)
         return f"{pad}<{self.tag}{attributes}>\n{inner}\n{pad}</{self.tag}>"
 
     def document(self) -> str:
-        return f'<root BTCPP_format="4">\n <BehaviorTree ID="Main">\n{self.xml()}\n </BehaviorTree>\n</root>\n'
+        """The file: this tree as "Main", and the tree of each <SubTree ID=...> (its one child)."""
+        trees = [f' <BehaviorTree ID="Main">\n{self.xml()}\n </BehaviorTree>']
+        for node in self.walk():
+            if node.tag == "SubTree":
+                inner = "\n".join(child.xml() for child in node.children)
+                tree_id = quoteattr(node.attributes.get("ID", ""))
+                trees.append(f" <BehaviorTree ID={tree_id}>\n{inner}\n </BehaviorTree>")
+        body = "\n".join(trees)
+        return f'<root BTCPP_format="4" main_tree_to_execute="Main">\n{body}\n</root>\n'
 
     def leaves(self) -> list[Spec]:
         return [node for node in self.walk() if node.tag in LEAF_TAGS]

@@ -62,8 +62,9 @@ TESTS = ("k > 2", "k == 1", "h >= 1", "k < 3", "k != 2 && h < 2", "t == 'hi'", "
 STATEMENTS = ("k += 1", "k := k + 1", "k -= 1", "h += 1", "k := k > 3 ? 0 : k + 1", "t := k > 1 ? 'hi' : 'lo'",
               "h := h + 0.5; k += 2", "t := t .. 'x'", "k = h * 2", "h /= 2", "k := -k", "k *= 3; h -= 1")  # fmt: skip
 # BT.CPP runs every node's _onHalted when its tree is destroyed, where an error aborts the process:
-# statements that cannot fail, before INIT too
-HALTED = ("h := 1", "t := 'halted'", "k := 5")
+# statements that cannot fail, before INIT too, and in a SubTree given literals: on g, which no SubTree remaps
+HALTED = ("g := 1", "g := 2", "g := 7")
+SCRIPTED = ("k", "h", "t")  # the entries a SubTree remaps (not g)
 PRE_CONDITIONS = ("_failureIf", "_successIf", "_skipIf", "_while")
 POST_CONDITIONS = ("_onSuccess", "_onFailure", "_onHalted", "_post")
 SHARED_LEAVES = ("AlwaysSuccess", "AlwaysFailure")
@@ -130,6 +131,8 @@ class _Generator:
         allowed = {kind for kind in (*DECORATORS, *CONTROLS) if skippable or kind != "RunOnce"}
         if halted and not self.exactly_once:
             allowed -= set(FORGETTING_YIELDERS)
+        if rng.random() < 0.08:
+            return Spec("SubTree", self.subtree_ports(), [self.node(depth + 1, skippable, halted)])
         if rng.random() < 0.3:
             kind = rng.choice([kind for kind in DECORATORS if kind in allowed])
             return Spec(kind, self.decorator_ports(kind, skippable), [self.node(depth + 1, skippable, halted)])
@@ -154,6 +157,28 @@ class _Generator:
         if self.rng.random() < 0.5:
             return Spec("SetBlackboard", {"value": str(self.rng.choice(self.counts())), "output_key": "n"})
         return Spec("SetBlackboard", {"value": self.rng.choice(CASES), "output_key": "s"})
+
+    def subtree_ports(self) -> dict[str, str]:
+        """A SubTree's ID (a tree of its own each) and ports: the script entries remapped ({k}, a
+        parent entry of another name, {=}), given a literal, or autoremapped."""
+        rng = self.rng
+        self.count += 1
+        ports = {"ID": f"T{self.count}"}
+        if rng.random() < 0.3:
+            ports["_autoremap"] = "true"
+        if "_autoremap" not in ports:
+            ports |= {"n": "{n}", "s": "{s}"}  # what the Switch and loop ports read (btmg checks it is written)
+        for key in SCRIPTED:
+            r = rng.random()
+            if r < 0.3:
+                ports[key] = f"{{{key}}}"
+            elif r < 0.4:
+                ports[key] = "{=}"
+            elif r < 0.5:
+                ports[key] = "{" + rng.choice(SCRIPTED) + "}"
+            elif r < 0.6:
+                ports[key] = rng.choice(("1", "2.5", "hi", "lo"))
+        return ports
 
     def decorator_ports(self, kind: str, skippable: bool = True) -> dict[str, str]:
         if kind == "Precondition":
@@ -335,7 +360,7 @@ def test_the_generator_covers_every_shared_node_and_each_tick_mode():
         tags |= {node.tag for node in tree.walk()}
         modes |= set(steps)
     assert tags >= {*CONTROLS, *DECORATORS, *SHARED_LEAVES, "Cond", "Act", "Sync", "SetBlackboard", "Script",
-                    "ScriptCondition"}  # fmt: skip
+                    "ScriptCondition", "SubTree"}  # fmt: skip
     assert modes == {TICK, TICK_EXACTLY_ONCE, HALT}
     attributes = {key for seed in range(DEFAULT_TREES) for node in random_case(seed)[0].walk()
                   for key in node.attributes}  # fmt: skip
@@ -410,5 +435,8 @@ def test_motions_never_overlap_where_btcpp_would_let_them():
         for motion in motions:
             _watch(motion, motions, side_by_side, overlaps, f"seed {seed}")
         for step in steps:
-            built.halt() if step == HALT else built.tick() if step == TICK else built.tick_exactly_once()
+            try:
+                built.halt() if step == HALT else built.tick() if step == TICK else built.tick_exactly_once()
+            except ValueError:  # a script that failed (an entry a SubTree does not see): the run ends, as in BT.CPP
+                break
     assert overlaps == []

@@ -22,7 +22,17 @@ import skills.motion_nodes as motion_nodes
 from btmg_cli.catalog import load_catalogued_scenarios, tree_file_problems
 from btmg_cli.episode import EpisodeRunner, parameters_the_file_fixes, scenario_tree
 from btmg_cli.scenarios import ScenarioError
-from skills.behavior_tree import ActionFunction, Node, RetryUntilSuccessful, Sequence, Status, Timeout, Vector, walk
+from skills.behavior_tree import (
+    ActionFunction,
+    Node,
+    RetryUntilSuccessful,
+    Sequence,
+    Status,
+    SubTree,
+    Timeout,
+    Vector,
+    walk,
+)
 from skills.motion_nodes import HoleClear, Place
 from skills.node_types import NODES
 from skills.tree_display import render_text
@@ -121,6 +131,7 @@ def test_every_node_class_is_registered_under_its_own_name():
         if issubclass(cls, Node) and not inspect.isabstract(cls) and not cls.__name__.startswith("_")
     }
     callables = {behavior_tree.ActionFunction, behavior_tree.ConditionFunction}  # no file can hold a callable
+    callables.add(behavior_tree.SubTree)  # its own element, <SubTree ID=...>, not a registered type
     entries = [entry for entry in NODES if entry.cls.__module__.startswith("skills.")]  # not plugins' types
     assert {entry.cls for entry in entries} == classes - callables
     assert all(entry.id == entry.cls.__name__ for entry in entries if entry.id != "SequenceStar")  # BT.CPP's alias
@@ -238,17 +249,24 @@ def test_a_vector_or_number_port_may_read_the_episodes_parameters():
         read_tree(text, "p.xml", {"force": 1.0, "path_velocity": 0.1})
 
 
-def test_subtrees_and_the_explicit_form_read_as_the_same_tree():
+def test_the_explicit_form_reads_as_the_same_tree_and_a_subtree_as_a_subtree_node():
     compact, _ = scenario_tree(SCENARIOS["baseline"], SCENARIOS["baseline"].parameters)
     explicit = tree_to_xml(compact, "baseline")
     explicit = explicit.replace('<GoToLinear name="GoToApproach"', '<Action ID="GoToLinear" name="GoToApproach"')
+    assert printed(read_tree(explicit, "explicit.xml").root) == printed(compact)
     explicit = re.sub(r'(<Action ID="GoToLinear" name="GoToApproach"[^>]*/>)', '<SubTree ID="Approach"/>', explicit)
     approach = '<GoToLinear name="GoToApproach" arm="0" target="hole" offset="0.0;0.0;0.03"/>'
     explicit = explicit.replace("  </BehaviorTree>\n", f'  </BehaviorTree>\n  <BehaviorTree ID="Approach">{approach}'
                                 "</BehaviorTree>\n", 1)  # fmt: skip
     document = read_tree(explicit, "sub.xml")
     assert document.main_tree == "baseline"
-    assert printed(document.root) == printed(compact)
+    sub = document.root.children[0]
+    assert isinstance(sub, SubTree) and sub.name == sub.tree_id == "Approach"  # a node of its own, as in BT.CPP
+    assert printed(sub.child) == printed(compact.children[0])
+    written = tree_to_xml(document.root, "baseline")
+    assert '<SubTree ID="Approach" name="Approach"/>' in written and '<BehaviorTree ID="Approach">' in written
+    again = read_tree(written, "again.xml").root
+    assert printed(again) == printed(document.root) and tree_to_xml(again, "baseline") == written
 
 
 def test_what_no_file_can_hold_is_refused_naming_the_node():
@@ -386,7 +404,10 @@ def test_deep_trees_and_subtree_fan_out_are_refused_before_anything_is_built(tex
 
 def test_trees_within_the_bounds_are_read():
     assert sum(1 for _ in walk(read_tree(nested_decorators(99), "t.xml").root)) == 100
-    assert sum(1 for _ in walk(read_tree(subtree_chain(11, includes=2), "t.xml").root)) == 2**11 + 2**11 - 1
+    nodes = 1  # tree i: a Sequence and two SubTrees, each including tree i + 1; the last a leaf
+    for _ in range(10):
+        nodes = 3 + 2 * nodes
+    assert sum(1 for _ in walk(read_tree(subtree_chain(10, includes=2), "t.xml").root)) == nodes > 4000
 
 
 def test_a_scenario_naming_a_fan_out_tree_fails_in_one_line_at_once(tmp_path):
