@@ -87,6 +87,7 @@ Time is simulated: nodes read ``context.now()``, supplied by whoever owns the tr
 
 from __future__ import annotations
 
+import collections
 import enum
 import functools
 import math
@@ -122,6 +123,7 @@ __all__ = [
     "Decorator",
     "Delay",
     "Fallback",
+    "EntryName",
     "Flag",
     "ForceFailure",
     "ForceSuccess",
@@ -138,7 +140,16 @@ __all__ = [
     "ParallelAll",
     "PortInfo",
     "PortType",
+    "LoopBool",
+    "LoopDouble",
+    "LoopInt",
+    "LoopString",
     "Precondition",
+    "Queue",
+    "SkipUnlessUpdated",
+    "UnsetBlackboard",
+    "WaitValueUpdate",
+    "WasEntryUpdated",
     "Real",
     "Reals",
     "ReactiveFallback",
@@ -517,6 +528,24 @@ class AnyText(PortType):
 
 
 @dataclass(frozen=True)
+class EntryName(PortType):
+    """A blackboard entry looked at, not read (BT.CPP's ``InputPort<BT::Any>`` of WasEntryUpdated and
+    the *Updated decorators): ``{key}`` (the entry is declared when the tree is built, of type
+    BT::Any, which takes no text) or ``key``."""
+
+    model_type = "BT::Any"
+
+    @property
+    def expected(self) -> str:
+        return "a blackboard entry: {key} or key"
+
+    def convert(self, value: Any) -> str:
+        if not isinstance(value, str) or not value:
+            raise ValueError(self.expected)
+        return value
+
+
+@dataclass(frozen=True)
 class Key(PortType):
     """The name of a blackboard entry, without braces (SetBlackboard's ``output_key``)."""
 
@@ -528,6 +557,50 @@ class Key(PortType):
         if not isinstance(value, str) or not _BLACKBOARD_KEY.fullmatch(value):
             raise ValueError(self.expected)
         return value
+
+
+_QUEUE_ITEMS: dict[str, tuple[str, Callable[[str], Any]]] = {
+    "int": ("an integer", _ENTRY_CONVERTERS["int"]), "bool": ("true or false", _ENTRY_CONVERTERS["bool"]),
+    "double": ("a number", _ENTRY_CONVERTERS["double"]), "std::string": ("a text", str)}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Queue(PortType):
+    """BT.CPP's SharedQueue<T> (the Loop nodes' ``queue``): a text ``1;2;3`` (BT.CPP's splitString and
+    convertFromString<T> of each part; the empty text: no items) held as a tuple; given as ``{key}``,
+    the entry must hold a ``collections.deque``, which the node pops in place."""
+
+    item: str = "std::string"  # int, bool, double or std::string
+
+    @property
+    def model_type(self) -> str:  # type: ignore[override]
+        return f"std::shared_ptr<std::deque<{self.item}>>"
+
+    @property
+    def expected(self) -> str:
+        return f"items separated by ;, each {_QUEUE_ITEMS[self.item][0]}"
+
+    def convert(self, value: Any) -> tuple[Any, ...]:
+        if isinstance(value, str):
+            return self.parse(value)
+        if isinstance(value, tuple | list | collections.deque):
+            return tuple(value)
+        raise ValueError(self.expected)
+
+    def parse(self, text: str) -> tuple[Any, ...]:
+        parts, pos = [], 0
+        while pos < len(text):  # BT.CPP's splitString: no part after a last ;
+            end = text.find(";", pos)
+            end = len(text) if end < 0 else end
+            parts.append(text[pos:end])
+            pos = end + 1
+        try:
+            return tuple(_QUEUE_ITEMS[self.item][1](part) for part in parts)
+        except ValueError:
+            raise ValueError(self.expected) from None
+
+    def text(self, value: Any) -> str:
+        return ";".join(to_text(item) if not isinstance(item, bool) else str(item).lower() for item in value)
 
 
 @dataclass(frozen=True)
@@ -1226,6 +1299,52 @@ class SetBlackboard(SyncAction):
         except ValueError as error:
             raise ValueError(f"{self._label()}: {error}") from None
         return Status.SUCCESS
+
+
+class UnsetBlackboard(SyncAction):
+    """Removes the entry ``key`` of its own blackboard scope, if there is one, and succeeds (BT.CPP's
+    UnsetBlackboard: a remapped entry of a SubTree, or the root's ``@key``, is not removed)."""
+
+    runtime_ports = ("key",)
+
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (InputPort("key", AnyText(), description="Key of the entry to remove"),)
+
+    def on_tick(self) -> Status:
+        self.blackboard.unset(self.input("key"))
+        return Status.SUCCESS
+
+
+def _entry_key(node: Node) -> str:
+    value = node.ports["entry"]
+    return value.key if isinstance(value, BlackboardRef) else value
+
+
+class WasEntryUpdated(SyncAction):
+    """SUCCESS if the entry ``entry`` (``{key}`` or ``key``) was written since this node last looked
+    (its sequence number changed), else FAILURE; FAILURE if there is no such entry (BT.CPP's
+    WasEntryUpdated: the first look compares with 0, so an entry written once is updated)."""
+
+    runtime_ports = ("entry",)
+
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (InputPort("entry", EntryName(), description="Entry to check"),)
+
+    def __init__(self, name: str, **ports: Any) -> None:
+        super().__init__(name, **ports)
+        self._sequence = 0
+
+    def port_keys(self, direction: str) -> tuple[str, ...]:
+        return ()  # the entry is looked at, not read: one that does not exist is FAILURE, as in BT.CPP
+
+    def on_tick(self) -> Status:
+        entry = self.blackboard.entry(_entry_key(self))
+        if entry is None:
+            return Status.FAILURE
+        previous, self._sequence = self._sequence, entry.sequence
+        return Status.SUCCESS if previous != entry.sequence else Status.FAILURE
 
 
 class Script(SyncAction):
@@ -2156,6 +2275,141 @@ class Precondition(Decorator):
 
     def _clear_memory(self) -> None:
         self._child_running = False
+
+
+class _EntryUpdated(Decorator):
+    """BT.CPP's EntryUpdatedDecorator: ticks its child if the entry ``entry`` was written since it
+    last looked, else returns ``if_not_updated`` without ticking; a RUNNING child is ticked on
+    without looking. As BT.CPP's, a halt does not halt the child (the tree's halt does)."""
+
+    if_not_updated = Status.SKIPPED
+    runtime_ports = ("entry",)
+
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (InputPort("entry", EntryName(), description="Entry to check"),)
+
+    def __init__(self, name: str, child: Node, **ports: Any) -> None:
+        super().__init__(name, child, ports)
+        self._sequence = 0
+        self._child_running = False
+
+    def port_keys(self, direction: str) -> tuple[str, ...]:
+        return ()
+
+    def _evaluate(self) -> Status:
+        if not self._child_running:
+            entry = self.blackboard.entry(_entry_key(self))
+            if entry is None:
+                return self.if_not_updated
+            previous, self._sequence = self._sequence, entry.sequence
+            if previous == entry.sequence:
+                return self.if_not_updated
+        status = self.child.tick()
+        self._child_running = status is Status.RUNNING
+        return status
+
+    def _stop(self) -> None:
+        self._child_running = False
+
+
+class SkipUnlessUpdated(_EntryUpdated):
+    """Its child if ``entry`` was updated since it last looked, else SKIPPED (BT.CPP's SkipUnlessUpdated)."""
+
+    if_not_updated = Status.SKIPPED
+
+
+class WaitValueUpdate(_EntryUpdated):
+    """Its child if ``entry`` was updated since it last looked, else RUNNING (BT.CPP's WaitValueUpdate)."""
+
+    if_not_updated = Status.RUNNING
+
+
+#: the type of a Loop node's ``value`` port, by the type of its items
+_LOOP_VALUES: dict[str, PortType] = {"int": Integer(minimum=None), "bool": Flag(), "double": Real(),
+                                     "std::string": AnyText()}  # fmt: skip
+
+
+class _Loop(Decorator):
+    """BT.CPP's LoopNode<T>: while its ``queue`` has items, pops one into ``value`` and ticks its child,
+    RUNNING after each item (no wake-up: one item per tick), FAILURE as soon as the child fails; a
+    RUNNING child is ticked on without popping; with no item to pop, ``if_empty`` (default
+    SUCCESS). A queue given as a text is copied afresh each time the node starts; one given as
+    ``{key}`` is the entry's ``collections.deque``, popped in place."""
+
+    item = "std::string"
+    runtime_ports = ("if_empty",)
+
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (
+            InputPort("queue", Queue(cls.item), description="the items, popped from the front"),
+            InputPort("if_empty", StatusName(), "SUCCESS", "Status to return if queue is empty: SUCCESS, FAILURE, "
+                      "SKIPPED"),  # fmt: skip
+            OutputPort("value", _LOOP_VALUES[cls.item], description="the item popped"),
+        )
+
+    def __init__(self, name: str, child: Node, **ports: Any) -> None:
+        super().__init__(name, child, ports)
+        self._queue: collections.deque[Any] | None = None
+        self._child_running = False
+
+    def _current_queue(self) -> collections.deque[Any] | None:
+        value = self.ports["queue"]
+        if not isinstance(value, BlackboardRef):
+            return self._queue
+        entry = self.blackboard.entry(value.key)
+        if entry is None:
+            return self._queue
+        if not isinstance(entry.value, collections.deque):
+            raise ValueError(f"{self._label()}: port 'queue' reads blackboard entry {value} = {entry.value!r}; "
+                             "expected a queue (a collections.deque)")  # fmt: skip
+        return entry.value
+
+    def _evaluate(self) -> Status:
+        popped = False
+        if self.status is Status.IDLE:
+            self._child_running = False
+            if not isinstance(self.ports["queue"], BlackboardRef):
+                self._queue = collections.deque(self.ports["queue"])
+        if not self._child_running:
+            self._queue = self._current_queue()
+            if self._queue:
+                self.output("value", self._queue.popleft())
+                popped = True
+        if not popped and not self._child_running:
+            return Status[self.input("if_empty")]
+        if self.status is Status.IDLE:
+            self._set_status(Status.RUNNING)
+        status = self.child.tick()
+        self._child_running = status is Status.RUNNING
+        if status is Status.SUCCESS or status is Status.FAILURE:
+            self._halt_child(self.child)
+        return Status.FAILURE if status is Status.FAILURE else Status.RUNNING
+
+
+class LoopInt(_Loop):
+    """BT.CPP's LoopInt: ``_Loop`` over integers."""
+
+    item = "int"
+
+
+class LoopBool(_Loop):
+    """BT.CPP's LoopBool: ``_Loop`` over true and false."""
+
+    item = "bool"
+
+
+class LoopDouble(_Loop):
+    """BT.CPP's LoopDouble: ``_Loop`` over numbers."""
+
+    item = "double"
+
+
+class LoopString(_Loop):
+    """BT.CPP's LoopString: ``_Loop`` over texts."""
+
+    item = "std::string"
 
 
 _RESERVED_SUBTREE_PORTS = ("name", "ID", "_autoremap", *CONDITIONS)

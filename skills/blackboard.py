@@ -32,8 +32,8 @@ from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["ANY_TYPE", "CONVERTERS", "EMPTY", "Blackboard", "Entry", "is_number", "text_to_double", "to_double",
-           "to_flag", "to_integer", "to_text", "type_of"]  # fmt: skip
+__all__ = ["ANY_TYPE", "ANY_VALUE", "CONVERTERS", "EMPTY", "Blackboard", "Entry", "is_number", "text_to_double",
+           "to_double", "to_flag", "to_integer", "to_text", "type_conflict", "type_of"]  # fmt: skip
 
 ANY_TYPE = "AnyTypeAllowed"  # BT.CPP's name for an entry that takes a value of any type
 _INT64 = (-(2**63), 2**63 - 1)
@@ -199,6 +199,20 @@ CONVERTERS: dict[str, Callable[[str], Any]] = {"int": _parse_int, "double": _par
                                                 "std::string": str}  # fmt: skip
 
 
+ANY_VALUE = "BT::Any"  # BT.CPP's type of a port that takes any value (WasEntryUpdated's entry): no converter
+
+
+def type_conflict(first: str, then: str) -> bool:
+    """Whether an entry declared `first` cannot be declared `then` too (BT.CPP's check when it builds
+    a tree: both strongly typed, different, and the first not a text, which converts to anything)."""
+    loose = (ANY_TYPE, ANY_VALUE)
+    return first not in loose and then not in loose and first != then and first != "std::string"
+
+
+def _no_converter(text: str) -> Any:
+    raise ValueError(f"no conversion of the text {text!r} to {ANY_VALUE} (BT.CPP has no convertFromString for it)")
+
+
 # --------------------------------------------------------------------------- entries
 
 
@@ -214,7 +228,7 @@ class Entry:
 
     @property
     def typed(self) -> bool:
-        """Whether the entry keeps one type (BT.CPP's isStronglyTyped)."""
+        """Whether the entry was declared with a type (not BT.CPP's AnyTypeAllowed; its BT::Any is)."""
         return self.type != ANY_TYPE
 
     def write(self, value: Any) -> None:
@@ -286,8 +300,16 @@ class Blackboard:
     def declare(self, key: str, type: str, parse: Callable[[str], Any] | None) -> None:  # noqa: A002
         """An entry a port `{key}` names, created when the tree is built, typed by the port (BT.CPP's
         parser does so), unless it exists; `parse` converts a text unless BT.CPP has a converter for
-        the type (CONVERTERS)."""
-        self.create(key, type, CONVERTERS.get(type, parse) if type != ANY_TYPE else None)
+        the type (CONVERTERS). An entry declared with another type already is a ValueError, as
+        BT.CPP refuses such a tree (unless either type is ANY_TYPE or the first is a text's)."""
+        found = self.entry(key)
+        if found is not None:
+            if not type_conflict(found.type, type):
+                return
+            raise ValueError(f"blackboard entry {key!r} is declared {found.type} by one port and {type} by "
+                             "another; expected one type (BT.CPP refuses such a tree)")  # fmt: skip
+        converter = _no_converter if type == ANY_VALUE else CONVERTERS.get(type, parse) if type != ANY_TYPE else None
+        self.create(key, type, converter)
 
     # values
 

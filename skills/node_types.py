@@ -305,7 +305,9 @@ BUILTIN = tuple(
         (bt.Repeat, {}), (bt.KeepRunningUntilFailure, {}), (bt.RunOnce, {}), (bt.Timeout, _TIMEOUT_PORTS),
         (bt.Delay, {}), (bt.AlwaysSuccess, {}), (bt.AlwaysFailure, {}), (bt.Sleep, {}), (bt.SetBlackboard, {}),
         (bt.Switch2, {}), (bt.Switch3, {}), (bt.Switch4, {}), (bt.Switch5, {}), (bt.Switch6, {}), (bt.Script, {}),
-        (bt.ScriptCondition, {}), (bt.Precondition, {}),
+        (bt.ScriptCondition, {}), (bt.Precondition, {}), (bt.UnsetBlackboard, {}), (bt.WasEntryUpdated, {}),
+        (bt.SkipUnlessUpdated, {}), (bt.WaitValueUpdate, {}), (bt.LoopInt, {}), (bt.LoopBool, {}),
+        (bt.LoopDouble, {}), (bt.LoopString, {}),
     )
 )  # fmt: skip
 
@@ -322,11 +324,8 @@ OWN = tuple(
 #: BT.CPP's deprecated name of SequenceWithMemory, which it still registers (read; written as SequenceWithMemory)
 BUILTIN = (*BUILTIN, NodeType("SequenceStar", bt.SequenceWithMemory, builtin=True))
 
-_ENTRIES = "it needs blackboard entries that are removed, counted or queued, which btmg's blackboard does not keep"
 #: BT.CPP 4.8.2's own node types btmg does not have yet, and why (a file naming one is told so)
-NOT_YET = {"UnsetBlackboard": _ENTRIES,
-           "WasEntryUpdated": _ENTRIES, "SkipUnlessUpdated": _ENTRIES, "WaitValueUpdate": _ENTRIES,
-           "LoopInt": _ENTRIES, "LoopBool": _ENTRIES, "LoopDouble": _ENTRIES, "LoopString": _ENTRIES}  # fmt: skip
+NOT_YET: dict[str, str] = {}
 
 #: names btmg wrote before that BT.CPP calls otherwise
 LEGACY = {"Retry": LegacyName("Retry", "RetryUntilSuccessful", {"attempts": "num_attempts"})}

@@ -61,6 +61,7 @@ from skills.behavior_tree import (
     walk,
     written_keys,
 )
+from skills.blackboard import type_conflict
 from skills.node_types import KINDS, LEGACY, NODES, NOT_YET, Attribute, NodeRegistry, NodeType
 
 __all__ = ["ExportError", "TreeDocument", "TreeFileError", "read_tree", "scene_problems", "tree_to_xml"]
@@ -433,6 +434,20 @@ class _Reader:
         `{name}` that is no parameter of the scenario is such an entry)."""
         nodes = list(walk(root))
         scoped = scoped_keys(root)
+        declared: dict[tuple[int, str], str] = {}  # BT.CPP: the first port to name an entry types it
+        for node in nodes:
+            for port in type(node).provided_ports():
+                value = node.ports.get(port.name)
+                if not isinstance(value, BlackboardRef):
+                    continue
+                key, kind = scoped[id(node)](value.key), port.type.entry_type
+                first = declared.setdefault(key, kind)
+                if type_conflict(first, kind):
+                    entry = self.registry.of(node)
+                    label = f"node {node.name!r} [{entry.id if entry else type(node).__name__}]"
+                    self.problem(self.lines.get(id(node), 0), f"{label}: port {port.name!r} declares blackboard "
+                                 f"entry {value} as {kind}, which an earlier port declared as {first}; expected "
+                                 "one type (BT.CPP refuses the tree too)")  # fmt: skip
         written = {scoped[id(node)](key) for node in nodes for key in written_keys(node)}
         written |= {(id(node), port) for node in nodes if isinstance(node, SubTree) for port in node.literals}
         for node in nodes:
@@ -442,8 +457,8 @@ class _Reader:
                 value = node.ports.get(port.name)
                 if port.direction != "input" or not isinstance(value, BlackboardRef):
                     continue
-                if scoped[id(node)](value.key) in written:
-                    continue
+                if value.key not in node.port_keys("input") or scoped[id(node)](value.key) in written:
+                    continue  # an entry looked at, not read (WasEntryUpdated), or written
                 attribute = attributes.get(port.name)
                 name = attribute.name if attribute else port.name
                 label = f"node {node.name!r} [{entry.id if entry else type(node).__name__}]"
@@ -614,8 +629,9 @@ class _Reader:
                                  f"({attribute.type.text_expected})")  # fmt: skip
                 continue
             try:
-                runtime = attribute.port.name in entry.cls.runtime_ports or attribute.port.direction == "output"
-                text = self.resolve(element, label, name, attribute.type, given[name], runtime)
+                output = attribute.port.direction == "output"
+                runtime = attribute.port.name in entry.cls.runtime_ports or output
+                text = self.resolve(element, label, name, attribute.type, given[name], runtime, output)
             except _Reported:
                 continue
             if text is None:
@@ -651,15 +667,19 @@ class _Reader:
         return scripts
 
     def resolve(
-        self, element: _Element, label: str, name: str, port_type: PortType, text: str, runtime: bool = False
+        self, element: _Element, label: str, name: str, port_type: PortType, text: str, runtime: bool = False,
+        output: bool = False,
     ) -> str | BlackboardRef | None:
         """The text with its parameter references replaced by their values; a blackboard entry
         `{key}`, read or written at run time, where the whole text is one and the node type reads
         the port at run time (`runtime`), unless a number port names a parameter; None if left
-        unresolved (parameters not given)."""
+        unresolved (parameters not given). An output port's `{key}` is always an entry (a
+        parameter is not written)."""
         if "{" not in text:
             return text
         ref = blackboard_ref(text)
+        if ref is not None and output:
+            return ref
         number = isinstance(port_type, Real | Vector)
         if ref is not None and (runtime or not number) and not (number and (
                 self.parameters is None or ref.key in self.parameters)):  # fmt: skip

@@ -43,7 +43,7 @@ Event = tuple[str, str]
 Step = tuple[str, tuple[Event, ...]]  # the root's status ("-" for a halt), the leaves' events
 LEAF_TAGS = ("Cond", "Act", "Sync", "Motion")
 TICK, TICK_EXACTLY_ONCE, HALT = "tick", "tick_exactly_once", "halt"
-WATCHED = ("k", "h", "t", "g")  # the entries the differential test's scripts write
+WATCHED = ("k", "h", "t", "g", "v")  # the entries the differential test's scripts write
 
 _FROM_BTCPP = {
     btcpp.NodeStatus.SUCCESS: "SUCCESS",

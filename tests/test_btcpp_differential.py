@@ -54,9 +54,17 @@ CONTROLS = ("Sequence", "Fallback", "ReactiveSequence", "ReactiveFallback", "Seq
             "AsyncFallback", "Parallel", "ParallelAll", "IfThenElse", "WhileDoElse", "Switch2", "Switch3")  # fmt: skip
 CASES = ("1", "2", "2.0", "x", "-1", "3abc")  # Switch cases and values: texts, numbers, BT.CPP 4.8.2's prefix parsing
 DECORATORS = ("Inverter", "ForceSuccess", "ForceFailure", "RetryUntilSuccessful", "Repeat", "KeepRunningUntilFailure",
-              "RunOnce", "Precondition")  # fmt: skip
+              "RunOnce", "Precondition", "SkipUnlessUpdated", "WaitValueUpdate", "LoopInt", "LoopDouble",
+              "LoopString", "LoopBool")  # fmt: skip
+NEEDS_INIT = ("Script", "ScriptCondition", "Precondition", "WasEntryUpdated", "SkipUnlessUpdated", "WaitValueUpdate",
+              "UnsetBlackboard", "LoopInt", "LoopDouble", "LoopString", "LoopBool", "SubTree")  # fmt: skip
+# what WasEntryUpdated and *Updated look at; {t} declares t as BT::Any, which then takes no text (INIT fails)
+ENTRIES = ("{k}", "k", "h", "t", "n", "s", "g", "{v}", "{h}", "{k}", "{t}")
+#: a Loop node's queues and the entry of its item's type it writes the item to
+LOOPS = {"LoopInt": (("1;2;3", "7", "", "-1;0x2;3abc"), "{k}"), "LoopDouble": (("0.5;1e2", "2", "1;"), "{h}"),
+         "LoopString": (("a;b;c", "hi", ";x"), "{t}"), "LoopBool": (("true;0;1", "false"), "{v}")}  # fmt: skip
 # scripts over k, h and t (a text), which INIT creates: conditions, then statements
-INIT = "k := 0; h := 0.0; t := 'lo'"  # k an integer, h a double (k = h * 2 may fail, in both engines)
+INIT = "k := 0; h := 0.0; t := 'lo'; v := false"  # k an integer, h a double (k = h * 2 may fail, in both engines)
 TESTS = ("k > 2", "k == 1", "h >= 1", "k < 3", "k != 2 && h < 2", "t == 'hi'", "k >= 1 || h > 3", "k * 2 <= h + 1",
          "!(k == 0)", "t != 'lo' .. 'x'", "k - h < 0.5")  # fmt: skip
 STATEMENTS = ("k += 1", "k := k + 1", "k -= 1", "h += 1", "k := k > 3 ? 0 : k + 1", "t := k > 1 ? 'hi' : 'lo'",
@@ -89,9 +97,13 @@ class _Generator:
     def leaf(self) -> Spec:
         rng = self.rng
         kind = rng.choice(("Cond", "Cond", "Act", "Act", "Act", "Sync", "Set", "Script", "ScriptCondition",
-                           *SHARED_LEAVES))  # fmt: skip
+                           "WasEntryUpdated", "UnsetBlackboard", *SHARED_LEAVES))  # fmt: skip
         if kind in SHARED_LEAVES:
             return Spec(kind)
+        if kind == "WasEntryUpdated":
+            return Spec(kind, {"entry": rng.choice(ENTRIES)})
+        if kind == "UnsetBlackboard":
+            return Spec(kind, {"key": rng.choice(("t", "g", "h", "v"))})
         if kind == "Script":
             return Spec(kind, {"code": "; ".join(rng.sample(STATEMENTS, rng.randint(1, 2)))})
         if kind == "ScriptCondition":
@@ -128,7 +140,8 @@ class _Generator:
         rng = self.rng
         if depth >= 4 or (depth > 0 and rng.random() < 0.15 + 0.15 * depth):
             return self.leaf()
-        allowed = {kind for kind in (*DECORATORS, *CONTROLS) if skippable or kind != "RunOnce"}
+        allowed = {kind for kind in (*DECORATORS, *CONTROLS)
+                   if skippable or kind not in ("RunOnce", "SkipUnlessUpdated")}  # fmt: skip
         if halted and not self.exactly_once:
             allowed -= set(FORGETTING_YIELDERS)
         if rng.random() < 0.08:
@@ -181,6 +194,14 @@ class _Generator:
         return ports
 
     def decorator_ports(self, kind: str, skippable: bool = True) -> dict[str, str]:
+        if kind in ("SkipUnlessUpdated", "WaitValueUpdate"):
+            return {"entry": self.rng.choice(ENTRIES)}
+        if kind in LOOPS:
+            queues, value = LOOPS[kind]
+            ports = {"queue": self.rng.choice(queues), "value": value}
+            if self.rng.random() < 0.4:
+                ports["if_empty"] = self.rng.choice(("SUCCESS", "FAILURE") + (("SKIPPED",) if skippable else ()))
+            return ports
         if kind == "Precondition":
             ports = {"if": self.rng.choice(TESTS)}
             if self.rng.random() < 0.7:
@@ -223,8 +244,7 @@ def random_case(seed: int) -> tuple[Spec, dict[str, list[str]], list[str]]:
     first value), its leaves' scripts and the steps."""
     generator = _Generator(seed)
     tree = generator.node(0)
-    if any(node.tag.startswith(("Script", "Precondition")) or any(key.startswith("_") for key in node.attributes)
-           for node in tree.walk()):  # fmt: skip
+    if any(node.tag in NEEDS_INIT or any(key.startswith("_") for key in node.attributes) for node in tree.walk()):
         tree = Spec("Sequence", {}, [Spec("Script", {"code": INIT}), tree])
     if any("{" in value for node in tree.walk() for value in node.attributes.values()):
         tree = Spec("Sequence", {}, [Spec("SetBlackboard", {"value": str(generator.rng.choice(generator.counts())),

@@ -22,6 +22,7 @@ import skills.motion_nodes as motion_nodes
 from btmg_cli.catalog import load_catalogued_scenarios, tree_file_problems
 from btmg_cli.episode import EpisodeRunner, parameters_the_file_fixes, scenario_tree
 from btmg_cli.scenarios import ScenarioError
+from skills import tree_xml
 from skills.behavior_tree import (
     ActionFunction,
     Node,
@@ -95,13 +96,15 @@ def test_a_file_with_the_old_retry_still_loads_as_retry_until_successful_with_a_
     assert document.notes == ["old.xml:3: <Retry> is read as BT.CPP's RetryUntilSuccessful (attempts as num_attempts)"]
 
 
-def test_a_btcpp_node_btmg_does_not_have_yet_is_named_as_such():
-    text = '<root BTCPP_format="4"><BehaviorTree><LoopInt queue="1;2"><AlwaysSuccess/></LoopInt></BehaviorTree></root>'
+def test_a_btcpp_node_btmg_does_not_have_yet_is_named_as_such(monkeypatch):
+    """btmg has all of BT.CPP 4.8.2's node types now (NOT_YET is empty); one it lacked would be named."""
+    assert tree_xml.NOT_YET == {}
+    monkeypatch.setitem(tree_xml.NOT_YET, "LoopPose", "it needs a pose type")
+    text = '<root BTCPP_format="4"><BehaviorTree><LoopPose queue="1"><AlwaysSuccess/></LoopPose></BehaviorTree></root>'
     with pytest.raises(TreeFileError) as raised:
         read_tree(text, "loop.xml")
-    assert raised.value.problems == ["loop.xml:1: node 'LoopInt' [LoopInt]: unknown node type 'LoopInt'; a BT.CPP node "
-                                     "type btmg does not have yet: it needs blackboard entries that are removed, "
-                                     "counted or queued, which btmg's blackboard does not keep"]
+    assert raised.value.problems == ["loop.xml:1: node 'LoopPose' [LoopPose]: unknown node type 'LoopPose'; a BT.CPP "
+                                     "node type btmg does not have yet: it needs a pose type"]
 
 
 def test_a_lone_behavior_tree_without_id_is_the_main_tree_as_in_bt_cpp():
