@@ -17,9 +17,11 @@ from skills.behavior_tree import (
     Integer,
     OutputPort,
     Repeat,
+    Script,
     Sequence,
     SetBlackboard,
     Status,
+    SubTree,
     Switch2,
 )
 from skills.motion_nodes import GoToLinear
@@ -128,6 +130,19 @@ def test_a_motion_node_takes_its_target_from_an_entry_another_node_wrote(rig: Ri
     assert statuses[-1] is Status.SUCCESS
     np.testing.assert_allclose(move.goal, target)
     assert np.linalg.norm(rig.tcp - target) < 0.005
+
+
+def test_a_motion_node_in_a_subtree_takes_a_target_a_script_wrote_outside(rig: Rig):
+    """The entry a Script writes in the tree, remapped into a SubTree's scope as the motion's target."""
+    target = rig.tcp + DOWN_5CM
+    text = ";".join(repr(float(v)) for v in target)
+    write = Script("plan", code=f"goal := '{text}'")
+    move = GoToLinear("Down", target=BlackboardRef("target"), tolerance=0.005)
+    tree = rig.tree(Sequence("root", [write, SubTree("Approach", move, "Approach", {"target": "{goal}"})]))
+    statuses = run_ticks(rig, tree, 40)
+    assert statuses[-1] is Status.SUCCESS
+    np.testing.assert_allclose(move.goal, target)
+    assert "target" not in tree.blackboard and tree.blackboard.get("goal") == text
 
 
 def test_a_named_target_can_come_from_an_entry_too():
