@@ -21,10 +21,15 @@ btmg must never tick a motion while another one outside a shared Parallel is RUN
 
 Scripts take part too (BT.CPP's script language, `skills/bt_script.py`): Script and ScriptCondition
 leaves, the Precondition decorator and the pre- and post-condition attributes (`_skipIf` ...
-`_post`) on any node, over the entries k, h (numbers) and t (a text) that a Script before the tree
-creates; after each step both engines' entries are compared as BT.CPP writes them as texts.
+`_post`) on any node, over the entries k (an integer), h (a double), t (a text) and v (a flag)
+that a Script before the tree creates, and g, which only `_onHalted` writes; after each step both
+engines' entries are compared as BT.CPP writes them as texts. So do SubTrees (each its own tree
+in the file: entries remapped, `{=}`, given a literal, autoremapped), UnsetBlackboard,
+WasEntryUpdated, SkipUnlessUpdated, WaitValueUpdate and the Loop nodes (literal queues writing
+the entry of their item's type). A step that raises (a script or a port that failed, in BT.CPP
+an exception too) ends the run as ERROR, which both engines must reach at the same step.
 
-1000 trees by default (about 3 s); `-m slow` runs 10000 more (`BTMG_DIFFERENTIAL_TREES` sets that
+1000 trees by default (about 10 s); `-m slow` runs 10000 more (`BTMG_DIFFERENTIAL_TREES` sets that
 number).
 """
 
@@ -80,7 +85,7 @@ FORGETTING_YIELDERS = ("RetryUntilSuccessful", "Repeat", "AsyncSequence", "Async
 # nodes that halt a RUNNING child in the same tick in which it may have yielded: the other
 # children of Reactive*, WhileDoElse's other branch, a Parallel's unfinished ones, a Switch's old case
 HALTING = ("ReactiveSequence", "ReactiveFallback", "WhileDoElse", "Parallel", "Switch2", "Switch3")
-DEFAULT_TREES = 1000  # about 3 s on this machine
+DEFAULT_TREES = 1000  # about 10 s on this machine
 SLOW_TREES = int(os.environ.get("BTMG_DIFFERENTIAL_TREES", "10000"))
 MOTION_TREES = 200
 
