@@ -987,6 +987,7 @@ class Node(ABC):
         With ``conditions``, as BT.CPP's ``executeTick``: the pre-conditions may decide the result
         without a tick, and a result SUCCESS or FAILURE runs the post-conditions.
         """
+        previous = self.status
         conditions = self.conditions
         status = self._precondition() if conditions else None
         if status is None:
@@ -1006,6 +1007,8 @@ class Node(ABC):
         self.last_result = status
         self.halted = False
         self.ticks += 1
+        if (status is Status.SUCCESS or status is Status.FAILURE) and previous is not status:
+            self.terminate(status)
         return status
 
     def _precondition(self) -> Status | None:
@@ -1060,8 +1063,14 @@ class Node(ABC):
         self.halted = True
         self.last_result = Status.IDLE
         self._set_status(Status.IDLE)
+        self.terminate(Status.IDLE)
         if self.conditions:
             self._run_condition("_onHalted")
+
+    def terminate(self, new_status: Status) -> None:
+        """Called on every exit of a run (py_trees' ``terminate``): after the tick that ended it in
+        SUCCESS or FAILURE, or after a halt (``new_status`` IDLE, py_trees' INVALID). Where a node
+        restores what it changed, so a change does not outlive the node; nothing by default."""
 
     def reset(self) -> None:
         """Return the subtree to IDLE for a new episode without calling ``on_halt``.
@@ -2202,6 +2211,41 @@ class Timeout(Decorator):
         if status is Status.SUCCESS or status is Status.FAILURE:
             self._halt_child(self.child)
         return status
+
+
+class HeldFor(Decorator):
+    """SUCCESS once its child has answered SUCCESS on every tick for ``seconds`` of simulated time;
+    RUNNING while it holds, FAILURE on a tick it does not (the hold starts again). Inside WaitUntil
+    or a Parallel: "reached, and held there for half a second"."""
+
+    def __init__(self, name: str, child: Node, seconds: float) -> None:
+        super().__init__(name, child, {"seconds": seconds})
+        self.seconds: float = self.ports["seconds"]
+        self._since: float | None = None
+
+    @classmethod
+    def provided_ports(cls) -> tuple[PortInfo, ...]:
+        return (InputPort("seconds", Real("s", minimum=0.0), description="simulated time the child must hold"),)
+
+    def _evaluate(self) -> Status:
+        now = self._require_context().now()
+        status = self.child.tick()
+        if status is Status.RUNNING:
+            return status
+        self._halt_child(self.child)
+        if status is Status.FAILURE:
+            self._since = None
+            return Status.FAILURE
+        if self._since is None:
+            self._since = now
+        return Status.SUCCESS if now - self._since >= self.seconds - 1e-9 else Status.RUNNING
+
+    def terminate(self, new_status: Status) -> None:
+        if new_status is not Status.FAILURE:
+            self._since = None
+
+    def _clear_memory(self) -> None:
+        self._since = None
 
 
 class Delay(Decorator):
