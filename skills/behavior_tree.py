@@ -66,7 +66,7 @@ Trees are data: construction is configuration, ``setup`` binds the robot
 A node is built from its name, its children and its ports, nothing live: each node type
 declares its ports once, typed (``provided_ports``, BT.CPP's ``providedPorts``: static per
 class), and the values it is given are checked and kept as plain values in ``node.ports``.
-So a tree can be built, printed (``skills/tree_display.py``), compared and checked
+So a tree can be built, printed (``btmg_cli/commands/tree_display.py``), compared and checked
 (``problems`` / ``validate``) with no engine, no backend and no controller. Whatever a node
 needs from the world (a controller, the robot, the resolver of named targets) it takes in
 ``setup(**kwargs)``, which ``BehaviorTree.setup`` calls on every node once before the first

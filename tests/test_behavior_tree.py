@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from rich.tree import Tree
 
+from btmg_cli.commands.tree_display import render, render_text
 from skills.behavior_tree import (
     Action,
     ActionFunction,
@@ -44,7 +45,6 @@ from skills.behavior_tree import (
     walk,
 )
 from skills.behavior_tree import Flag as FlagPort
-from skills.tree_display import render, render_text
 
 S, F, R, IDLE = Status.SUCCESS, Status.FAILURE, Status.RUNNING, Status.IDLE
 

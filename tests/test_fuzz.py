@@ -24,8 +24,9 @@ from pathlib import Path
 
 import pytest
 
-from btmg_cli.commands.learn import read_learned_parameters
+from btmg_cli.commands.tree_display import render_text
 from btmg_cli.learning.experiment import ExperimentError, load_study
+from btmg_cli.learning.learned import read_learned_parameters
 from btmg_cli.learning.learner import (
     CheckpointError,
     LearnConfig,
@@ -39,7 +40,6 @@ from btmg_cli.scenarios.checking import ScenarioError
 from btmg_cli.scenarios.episode import draw_setup
 from skills.behavior_tree import walk
 from skills.peg_insertion_task import PegInsertionTask
-from skills.tree_display import render_text
 from skills.tree_xml import MAX_PROBLEMS, TreeFileError, read_tree, tree_to_xml
 from tests.conftest import SCENARIOS_FILE
 

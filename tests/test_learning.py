@@ -18,7 +18,6 @@ import numpy as np
 import pytest
 
 from btmg_cli.commands.common import load_scenario
-from btmg_cli.commands.learn import new_learn_config
 from btmg_cli.execution.executors import Executor, SerialExecutor
 from btmg_cli.learning.learner import (
     SEED_EPISODE,
@@ -42,6 +41,7 @@ from btmg_cli.learning.optimizers import (
 )
 from btmg_cli.learning.pareto import hypervolume, pareto_mask
 from btmg_cli.learning.race import race
+from btmg_cli.learning.settings import new_learn_config
 from btmg_cli.learning.success_rates import wilson_interval
 from btmg_cli.scenarios.catalog import scenario_specs
 from skills.peg_insertion import PARAMETERS

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from backends.scene import SCENES
+from btmg_cli.commands.tree_display import render_text
 from btmg_cli.scenarios.episode import scenario_tree
 from skills import peg_insertion
 from skills.behavior_tree import BehaviorTree, Sequence, problems, walk
@@ -30,7 +31,6 @@ from skills.motion_nodes import (
     fixed,
     provided_by,
 )
-from skills.tree_display import render_text
 from tests.conftest import SCENARIOS_FILE
 
 ENGINE_MODULES = ("mujoco", "dartpy", "pybullet")
@@ -41,7 +41,7 @@ from btmg_cli.scenarios.catalog import load_catalogued_scenarios
 from btmg_cli.scenarios.episode import scenario_tree
 from skills.behavior_tree import problems, walk
 from skills.motion_nodes import provided_by
-from skills.tree_display import render_text
+from btmg_cli.commands.tree_display import render_text
 from skills.tree_xml import read_tree, tree_to_xml
 
 report = {{}}

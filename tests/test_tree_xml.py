@@ -19,6 +19,7 @@ import skills.backchain as backchain
 import skills.behavior_tree as behavior_tree
 import skills.conditions as conditions
 import skills.motion_nodes as motion_nodes
+from btmg_cli.commands.tree_display import render_text
 from btmg_cli.scenarios.catalog import load_catalogued_scenarios, tree_file_problems
 from btmg_cli.scenarios.checking import ScenarioError
 from btmg_cli.scenarios.episode import EpisodeRunner, parameters_the_file_fixes, scenario_tree
@@ -36,7 +37,6 @@ from skills.behavior_tree import (
 )
 from skills.motion_nodes import HoleClear, Place
 from skills.node_types import NODES
-from skills.tree_display import render_text
 from skills.tree_xml import ExportError, TreeFileError, read_tree, tree_to_xml
 from tests.conftest import SCENARIOS_FILE
 

@@ -10,19 +10,16 @@ from __future__ import annotations
 import errno
 import json
 import sys
-from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
 import typer
-from rich.console import Console
 from rich.table import Table
 from typer.exceptions import TyperException
 
 from backends import BACKENDS, DEFAULT_BACKEND, BackendUnavailable, backend_info
 from backends.cameras import CAMERAS, DEFAULT_CAMERA
 from backends.offscreen_gl import OffscreenGLUnavailable, choose_offscreen_gl
-from backends.robot_interface import RobotBackend
 from backends.scene import SceneDescription
 from btmg_cli.commands.common import (
     BUNDLED_SCENARIOS,
@@ -42,10 +39,10 @@ from btmg_cli.commands.common import (
     load_scenario,
 )
 from btmg_cli.commands.experiment import experiment_command
-from btmg_cli.commands.learn import learn_command, objectives_help, read_learned_parameters, warning
+from btmg_cli.commands.learn import learn_command, objectives_help, warning
 from btmg_cli.commands.tree import tree_app
+from btmg_cli.commands.tree_display import render
 from btmg_cli.execution.executors import EXECUTORS, ExecutorUnavailable
-from btmg_cli.files.bounded_input import InputError, read_json
 from btmg_cli.files.limits import MAX_COUNT, MAX_SEED
 from btmg_cli.files.output_files import (
     STANDARD_OUTPUT,
@@ -57,11 +54,13 @@ from btmg_cli.files.output_files import (
     write_json,
     write_stdout,
 )
+from btmg_cli.learning.learned import learned_elsewhere, read_learned_parameters, read_recovery_history
 from btmg_cli.observation.engine_comparison import Comparison, compare, write
 from btmg_cli.observation.tick_log import TickLog
 from btmg_cli.observation.trace import FIGURE_SUFFIXES, trace_episode, write_trace
-from btmg_cli.observation.video import FrameRecorder, VideoError, check_video_path, parse_size, video_paths, write_video
-from btmg_cli.observation.viewer import VIEWER_FPS, EpisodeViewer, ViewerUnavailable, check_display
+from btmg_cli.observation.video import FrameRecorder, VideoError, check_video_path, parse_size, video_paths
+from btmg_cli.observation.viewer import EpisodeViewer, ViewerUnavailable, check_display
+from btmg_cli.observation.watch import EpisodeWatch, check_camera, frame_renderer, write_comparison_videos
 from btmg_cli.scenarios.catalog import load_catalogued_scenarios, scenario_specs, tree_file_problems, with_recoveries
 from btmg_cli.scenarios.checking import ScenarioError
 from btmg_cli.scenarios.episode import EpisodeResult, EpisodeRunner, parameters_the_file_fixes
@@ -69,10 +68,9 @@ from btmg_cli.scenarios.loader import parse_param_overrides
 from btmg_cli.scenarios.model import Scenario
 from recovery import RECOVERIES
 from skills.conditions import CONDITIONS
-from skills.recovery_history import HistoryError, RecoveryHistory
+from skills.recovery_history import HistoryError
 from skills.registry import SKILLS
 from skills.task import Task
-from skills.tree_display import render
 
 CameraOption = Annotated[
     str, typer.Option(help=f"The video's camera: {', '.join(CAMERAS)} (--viewer: its first view).")
@@ -250,7 +248,7 @@ def run(
         runner = EpisodeRunner(chosen, backend, with_recovery=not without_recovery, recovery_history=history)
     except BackendUnavailable as error:
         fail(str(error))
-    renderer = frame_renderer(runner.scene, width, height) if video is not None else None
+    renderer = renderer_or_fail(runner.scene, width, height) if video is not None else None
     watcher: EpisodeViewer | None = None
     if viewer:
         from backends.scene_renderer import SceneModel, read_poses
@@ -283,7 +281,7 @@ def run(
                 plot_trace(recorded, figure)
                 written.append(figure)
         results.append(result)
-        written += watch.finish(result, video_path, camera, notes)
+        written += watch.finish(result, video_path, camera, lambda line: notes.print(line, markup=False))
         if history is not None and recovery_history is not None:
             write_json(recovery_history, history.to_json())  # after every episode: a killed run keeps what it learned
     if log is not None:
@@ -312,6 +310,14 @@ def run(
         watcher.wait_closed()
 
 
+def renderer_or_fail(scene: SceneDescription, width: int, height: int) -> FrameRenderer:
+    """The offscreen renderer of `scene`'s videos, or the one-line error of a missing OpenGL."""
+    try:
+        return frame_renderer(scene, width, height)
+    except OffscreenGLUnavailable as error:
+        fail(str(error))
+
+
 def print_run(chosen: Scenario, backend: str, runner: EpisodeRunner, results: list[EpisodeResult]) -> None:
     console.print(f"[bold]{chosen.name}[/] on [bold]{backend}[/]: {chosen.description}")
     console.print(
@@ -332,78 +338,6 @@ def check_plot_path(path: Path) -> None:
         found = f"unknown suffix {path.suffix!r}" if path.suffix else "no suffix"
         fail(f"--plot {path}: {found}; expected a file name ending in .png or .svg")
     check_output_folder(path.parent, "--plot")
-
-
-class EpisodeWatch:
-    """What watches one episode: its video's frame recorder, and the viewer, live (MuJoCo keeps up
-    with real time) or through a recorder whose frames it replays after the episode. Neither changes
-    the episode's result."""
-
-    def __init__(
-        self, runner: EpisodeRunner, renderer: FrameRenderer | None, watcher: EpisodeViewer | None, fps: int
-    ) -> None:
-        self.renderer, self.watcher, self.fps = renderer, watcher, fps
-        self.recorder = FrameRecorder(runner, fps) if renderer is not None else None
-        live = watcher is not None and runner.robot.name == "mujoco"
-        self.replay = FrameRecorder(runner, VIEWER_FPS) if watcher is not None and not live else None
-        shown = watcher.live(runner) if live and watcher is not None else None
-        self.hook = both([hook for hook in (self.recorder, self.replay, shown) if hook is not None])
-
-    def finish(self, result: EpisodeResult, video: Path | None, camera: str, notes: Console) -> list[Path]:
-        """Replay the episode in the viewer and write its video, as asked; the files written."""
-        if self.replay is not None and self.watcher is not None:
-            self.watcher.replay(self.replay.finish(result.time_to_success))
-        if self.recorder is None or self.renderer is None or video is None:
-            return []
-        recording = self.recorder.finish(result.time_to_success)
-        if not recording.frames:
-            notes.print(f"no video of seed {result.seed}: its episode ended in its first control period", markup=False)
-            return []
-        write_video(video, [recording], self.renderer, camera, self.fps)
-        return [video]
-
-
-def check_camera(name: str) -> None:
-    if name not in CAMERAS:
-        raise VideoError(f"--camera {name}: unknown camera; expected one of {', '.join(CAMERAS)}")
-
-
-def frame_renderer(scene: SceneDescription, width: int, height: int) -> FrameRenderer:
-    """The offscreen renderer of `scene`'s videos, or the one-line error of a missing OpenGL."""
-    from backends.scene_renderer import FrameRenderer, SceneModel
-
-    try:
-        return FrameRenderer(SceneModel(scene, (width, height)), width, height)
-    except OffscreenGLUnavailable as error:
-        fail(str(error))
-
-
-def both(hooks: list[Callable[[RobotBackend], None]]) -> Callable[[RobotBackend], None] | None:
-    """One `after_period` hook calling each of `hooks` (None for none)."""
-    if len(hooks) <= 1:
-        return hooks[0] if hooks else None
-
-    def call(robot: RobotBackend) -> None:
-        for hook in hooks:
-            hook(robot)
-
-    return call
-
-
-def learned_elsewhere(path: Path, scenario: str, backend: str) -> list[str]:
-    """What differs between where a pareto.json was learned and where it is replayed."""
-    try:
-        pareto = read_json(path, "a learned pareto.json")
-    except InputError:
-        return []
-    if not isinstance(pareto, dict):
-        return []
-    found = []
-    for key, here in (("scenario", scenario), ("backend", backend)):
-        there = pareto.get(key)
-        if isinstance(there, str) and there != here:
-            found.append(f"on {key} {there}, and is replayed on {here}")
-    return found
 
 
 def results_table(results: list[EpisodeResult], task: Task) -> Table:
@@ -493,7 +427,7 @@ def compare_backends(
         except (VideoError, OffscreenGLUnavailable) as error:
             fail(str(error))
         check_output_folder(video, "--video")
-        renderer = frame_renderer(chosen.scene_description, width, height)
+        renderer = renderer_or_fail(chosen.scene_description, width, height)
     recorders: dict[tuple[str, int], FrameRecorder] = {}
 
     def record(runner: EpisodeRunner, episode_seed: int) -> FrameRecorder:
@@ -523,28 +457,6 @@ def compare_backends(
         console.print(differences_table(comparison))
     for path in written:
         console.print(f"wrote {path}")
-
-
-def write_comparison_videos(
-    comparison: Comparison,
-    recorders: dict[tuple[str, int], FrameRecorder],
-    renderer: FrameRenderer,
-    folder: Path,
-    camera: str,
-    fps: int,
-) -> list[Path]:
-    """One video per seed, the engines left to right in the order they ran, each labelled."""
-    paths = []
-    for i, episode_seed in enumerate(comparison.seeds):
-        recordings = [
-            recorders[backend, episode_seed].finish(results[i].time_to_success)
-            for backend, results in comparison.episodes.items()
-        ]
-        path = inside(folder, f"{comparison.scenario}-seed{episode_seed}.mp4")
-        if any(recording.frames for recording in recordings):  # else every engine's episode ended at once
-            write_video(path, recordings, renderer, camera, fps)
-            paths.append(path)
-    return paths
 
 
 def comparison_table(comparison: Comparison) -> Table:
@@ -649,17 +561,6 @@ def declarations_table() -> Table:
 
 
 WRITE_FAILURES = (errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EROFS, errno.EPIPE)  # nowhere to write to
-
-
-def read_recovery_history(path: Path) -> RecoveryHistory:
-    """The history in `path` (empty if there is none), read within the bounds of every input file."""
-    if not path.exists():
-        return RecoveryHistory()
-    try:
-        data = read_json(path, "a recovery history (JSON)")
-    except InputError as error:
-        raise HistoryError(str(error)) from None
-    return RecoveryHistory.from_json(data, str(path))
 
 
 def main() -> None:

@@ -28,7 +28,6 @@ from btmg_cli.commands.common import (
     open_executor,
 )
 from btmg_cli.execution.executors import ExecutorFailed
-from btmg_cli.files.bounded_input import InputError, decode, parse_json, read_bytes
 from btmg_cli.files.limits import MAX_COUNT, MAX_REPETITIONS, MAX_SEED, LimitError
 from btmg_cli.files.output_files import OutputError, inside
 from btmg_cli.learning.learner import (
@@ -37,16 +36,13 @@ from btmg_cli.learning.learner import (
     Learner,
     RunFolder,
     check_run_size,
-    default_initial,
     read_checkpoint,
 )
 from btmg_cli.learning.optimizers import OPTIMIZERS
+from btmg_cli.learning.settings import EXTENDABLE, new_learn_config, resumed_config
 from btmg_cli.learning.success_rates import format_rate
-from btmg_cli.scenarios.catalog import learnable_names, scenario_specs, scenario_task
-from btmg_cli.scenarios.checking import ScenarioError
+from btmg_cli.scenarios.catalog import scenario_specs, scenario_task
 from btmg_cli.scenarios.episode import parameters_the_file_fixes
-from btmg_cli.scenarios.model import Scenario
-from skills.parameters import ParameterSpec
 from skills.registry import SKILLS
 from skills.task import Objectives
 
@@ -166,7 +162,10 @@ def learn_command(
             fail(f"--resume: {folder.config} is a run of scenario {config.scenario}, not {scenario}")
         if param:
             fail("--resume: --param cannot change a run's parameters; start a new run with another --out")
-        stored, config = config, resumed_config(config, given, folder)
+        try:
+            stored, config = config, resumed_config(config, given, folder)
+        except CheckpointError as error:
+            fail(str(error))
         chosen = load_scenario(Path(config.scenarios_file), config.scenario, [])
         if set(config.parameters) != set(chosen.parameters):
             expected = ", ".join(chosen.parameters)
@@ -260,61 +259,7 @@ def learn_command(
     console.print(f"wrote {folder.path / 'pareto.json'}, pareto.png, pareto.svg, summary.json, evaluations.jsonl")
 
 
-def new_learn_config(chosen: Scenario, scenarios: Path, given: dict[str, Any]) -> LearnConfig:
-    """A new run's settings: those `given` (None: not given), else the scenario's, else btmg's defaults.
-    `btmg experiment` builds each of its runs with this too, so they are the runs `btmg learn` makes."""
-    learning = chosen.learning
-    budget = given["iterations"] or learning.iterations
-    evals = given["evals"] or chosen.evaluations
-    backend = given["backend"] or DEFAULT_BACKEND
-    return LearnConfig(
-        scenario=chosen.name,
-        scenarios_file=str(Path(scenarios).resolve()),
-        backend=backend,
-        optimizer=given["optimizer"] or learning.optimizer,
-        iterations=budget,
-        initial=given["initial"] or default_initial(budget, learning.initial_points),
-        evals=evals,
-        repetitions=given["repetitions"] or learning.repetitions,
-        held_out=learning.held_out_episodes if given["held_out"] is None else given["held_out"],
-        min_successes=chosen.success_rule.required(evals),
-        success_rule=chosen.success_rule.text,
-        success_target=learning.success_target,
-        common_seeds=True if given["common_seeds"] is None else given["common_seeds"],
-        batch=given["batch"] or 1,
-        start_from_hand_set=True if given["start_from_hand_set"] is None else given["start_from_hand_set"],
-        seed=given["seed"] or 0,
-        parameters=dict(chosen.parameters),
-        learnable=learnable_names(chosen),
-        physics_rate=chosen.timing.for_engine(backend).physics_rate,
-    )
-
-
-EXTENDABLE = ("iterations", "repetitions")
 PROGRESS_LINES = 10  # repetitions shown one line each
-
-
-def resumed_config(config: LearnConfig, given: dict[str, Any], folder: RunFolder) -> LearnConfig:
-    """The stored settings, with a larger --iterations or --repetitions taken as an extension (written
-    by the caller once the checkpoint verified); any other setting given differently is refused, naming it."""
-    stored = config.to_json()
-    changed = [
-        f"--{name.replace('_', '-')} {value!r} (the run has {stored[name]!r})"
-        for name, value in given.items()
-        if value is not None and value != stored[name] and not (name in EXTENDABLE and value > stored[name])
-    ]
-    if changed:
-        fail(
-            f"--resume: {folder.config}: cannot change " + "; ".join(changed)
-            + "; only a larger --iterations or --repetitions extends a run"
-        )
-    extended = {name: given[name] for name in EXTENDABLE if given[name] is not None and given[name] > stored[name]}
-    if not extended:
-        return config
-    try:
-        return LearnConfig.from_json(stored | extended, "--iterations, --repetitions")
-    except CheckpointError as error:
-        fail(str(error))
 
 
 def warning(message: str) -> None:
@@ -398,51 +343,3 @@ def against_hand_set(pareto: dict[str, Any], o: Objectives) -> str:
     )
 
 
-def read_pareto(path: Path) -> Any:
-    """A pareto.json's content, read within the bounds of every input file; ScenarioError naming --params."""
-    try:
-        raw = read_bytes(path, "a learned pareto.json")
-    except InputError as error:
-        raise ScenarioError(f"--params {error}") from None
-    try:
-        return parse_json(decode(raw, str(path)), str(path))
-    except InputError as error:
-        raise ScenarioError(f"--params {path}: not a JSON file ({str(error).removeprefix(f'{path}: ')})") from None
-
-
-def read_learned_parameters(path: Path, pick: str, specs: tuple[ParameterSpec, ...]) -> dict[str, float]:
-    """The parameters of one candidate of a pareto.json; ScenarioError (one line) on bad input."""
-    pareto = read_pareto(path)
-    candidates = pareto.get("policies") if isinstance(pareto, dict) else None
-    if not isinstance(candidates, list) or not candidates:
-        raise ScenarioError(f"{path}: policies: expected a non-empty list of learned parameter sets")
-    if pick == "best":
-        index = pareto.get("best")
-        if index is None:
-            raise ScenarioError(f"{path}: best: no successful policy was learned; pick one with --pick N")
-        if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < len(candidates):
-            raise ScenarioError(
-                f"{path}: best: expected null or an index in [0, {len(candidates) - 1}] of policies, got {index!r}"
-            )
-    else:
-        try:
-            index = int(pick)
-        except ValueError as error:
-            raise ScenarioError(
-                f"--pick {pick}: expected best or an index in [0, {len(candidates) - 1}]"
-            ) from error
-        if not 0 <= index < len(candidates):
-            raise ScenarioError(f"--pick {pick}: expected best or an index in [0, {len(candidates) - 1}]")
-    values = candidates[index].get("parameters") if isinstance(candidates[index], dict) else None
-    if not isinstance(values, dict) or not values:  # an empty table would silently run the hand-set values
-        raise ScenarioError(f"{path}: policies[{index}].parameters: expected a non-empty table of parameter values")
-    by_name = {spec.name: spec for spec in specs}
-    learned = {}
-    for name, value in values.items():
-        key = f"{path}: policies[{index}].parameters.{name}"
-        if name not in by_name:
-            raise ScenarioError(f"{key}: unknown parameter; expected one of {', '.join(by_name)}")
-        if isinstance(value, bool) or not isinstance(value, int | float) or not by_name[name].contains(value):
-            raise ScenarioError(f"{key}: expected {by_name[name].expectation()}, got {value!r}")
-        learned[name] = float(value)
-    return learned

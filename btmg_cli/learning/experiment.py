@@ -241,7 +241,7 @@ def load_study(path: Path, overrides: dict[str, Any] | None = None) -> Study:
         optimizers=optimizers, repetitions=repetitions, seed=seed, transfer_episodes=transfer,
         scenarios_file=str(scenarios_path), learning=learning,
     )  # fmt: skip
-    from btmg_cli.commands.learn import new_learn_config
+    from btmg_cli.learning.settings import new_learn_config
 
     for run in study.runs():  # before any work: every run's size, with its scenario's defaults
         config = new_learn_config(catalogue[run.scenario], scenarios_path, study.learn_settings(run))
@@ -310,7 +310,7 @@ class StudyRunner:
         return self.catalogue[name]
 
     def config(self, run: RunSpec) -> LearnConfig:
-        from btmg_cli.commands.learn import new_learn_config
+        from btmg_cli.learning.settings import new_learn_config
 
         scenario = self.scenario(run.scenario)
         return new_learn_config(scenario, Path(self.study.scenarios_file), self.study.learn_settings(run))

@@ -44,7 +44,7 @@ def scenario_tree(
 ) -> tuple[Node, Targets]:
     """A scenario's tree and the resolver of the targets it names, built with no engine.
 
-    Print it with `skills.tree_display`, check it with `skills.behavior_tree.validate` against
+    Print it with `btmg_cli.commands.tree_display`, check it with `skills.behavior_tree.validate` against
     `provided_by(scene, targets)`; an `EpisodeRunner` binds the same tree to its robot. A
     scenario with a tree file (`tree = "FILE.xml"`) gets that file's tree, with the targets of
     its skill and recoveries; it has no version without recovery (TreeFileError).
