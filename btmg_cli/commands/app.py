@@ -58,6 +58,15 @@ from btmg_cli.files.output_files import (
     write_stdout,
 )
 from btmg_cli.observation.engine_comparison import Comparison, compare, write
+from btmg_cli.observation.groot2 import (
+    DEFAULT_ADDRESS,
+    DEFAULT_PORT,
+    MAX_PORT,
+    WAIT_FOR_CLIENT,
+    Groot2BindError,
+    Groot2Publisher,
+    Groot2Unavailable,
+)
 from btmg_cli.observation.tick_log import TickLog
 from btmg_cli.observation.trace import FIGURE_SUFFIXES, trace_episode, write_trace
 from btmg_cli.observation.video import FrameRecorder, VideoError, check_video_path, parse_size, video_paths, write_video
@@ -111,6 +120,7 @@ def options(
 
 @app.command()
 def run(
+    context: typer.Context,
     scenario: Annotated[str, typer.Argument(help="Scenario name from the scenario file, e.g. baseline.")],
     backend: Annotated[str, typer.Option(help=f"Physics engine: {', '.join(sorted(BACKENDS))}.")] = DEFAULT_BACKEND,
     seed: Annotated[
@@ -175,7 +185,23 @@ def run(
     viewer: Annotated[
         bool, typer.Option("--viewer", help="Watch in MuJoCo's viewer (a display): live on mujoco, else replayed.")
     ] = False,
-    speed: Annotated[float, typer.Option(min=0.01, max=100.0, help="With --viewer: times real time.")] = 1.0,
+    speed: Annotated[
+        float, typer.Option(min=0.01, max=100.0, help="With --viewer or --groot2: times real time.")
+    ] = 1.0,
+    groot2: Annotated[
+        bool,
+        typer.Option(
+            "--groot2",
+            help="Serve the running tree and its status changes to Groot2 and btview (BT.CPP's Groot2 protocol,"
+            f" on 127.0.0.1), the episodes at --speed times real time, after up to {WAIT_FOR_CLIENT:g} s for a client.",
+        ),
+    ] = False,
+    groot2_port: Annotated[
+        int, typer.Option(min=1, max=MAX_PORT, help="With --groot2: its request port (PORT+1 publishes).")
+    ] = DEFAULT_PORT,
+    groot2_address: Annotated[
+        str, typer.Option(help="With --groot2: the address it binds; 0.0.0.0 for every interface.")
+    ] = DEFAULT_ADDRESS,
     scenarios: ScenariosOption = BUNDLED_SCENARIOS,
 ) -> None:
     """Run episodes of a scenario and show the tree's final statuses and the results."""
@@ -262,6 +288,14 @@ def run(
         notes.print(f"the viewer replays each episode once it has run on {backend}", markup=False, highlight=False)
     log = TickLog(chosen.name) if logs else None
     on_tree = None if log is None else log.attach
+    if groot2:
+        try:
+            publisher = Groot2Publisher(chosen.name, groot2_port, groot2_address, speed, WAIT_FOR_CLIENT)
+        except (Groot2BindError, Groot2Unavailable) as error:
+            fail(f"--groot2: {error}")
+        context.call_on_close(publisher.close)  # also after an error or Ctrl-C
+        notes.print(publisher.notice(), markup=False, highlight=False, soft_wrap=True)
+        on_tree = publisher.watching(on_tree)
     results, written = [], []
     for episode_seed, video_path in zip(seeds, paths or [None] * len(seeds), strict=True):
         watch = EpisodeWatch(runner, renderer, watcher, fps)
@@ -283,6 +317,8 @@ def run(
         written += watch.finish(result, video_path, camera, notes)
         if history is not None and recovery_history is not None:
             write_json(recovery_history, history.to_json())  # after every episode: a killed run keeps what it learned
+    if groot2:
+        publisher.finish()  # a watching client sees the final statuses first
     if log is not None:
         if tick_log is not None:
             log.write_jsonl(tick_log)
