@@ -114,6 +114,14 @@ def _port_attributes(node: Node, entry: NodeType) -> list[tuple[str, str]]:
     return pairs
 
 
+def xml_element(node: Node, registry: NodeRegistry | None = None) -> tuple[NodeType, list[tuple[str, str]]]:
+    """What `tree_to_xml` writes for `node`: its node type (whose `id` is the element's name) and its
+    port attributes in order, (XML name, text), after `name`; ExportError as `tree_to_xml`. For
+    pictures of a tree that show what its file says (`btmg_cli/observation/tree_svg.py`, DOT)."""
+    entry = _entry(node, NODES if registry is None else registry)
+    return entry, _port_attributes(node, entry)
+
+
 def _node_lines(root: Node, metadata: bool, depth: int, registry: NodeRegistry) -> Iterator[str]:
     """The elements of the subtree, one line each, in pre-order (explicit stack: any depth)."""
     uids = {id(node): uid for uid, node in enumerate(walk(root), start=1)}

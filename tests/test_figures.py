@@ -79,3 +79,47 @@ def test_no_held_out_label_covers_a_marker_or_another_label(pareto):
     centres = [axes.transData.transform((r[OBJECTIVES.cost], r[OBJECTIVES.reward])) for r in records]
     for box, text in zip(boxes, texts, strict=True):
         assert not any(box.contains(x, y) for x, y in centres), f"{text.get_text()} covers a marker's centre"
+
+
+# --------------------------------------------------------------------------- tree SVG
+
+
+@pytest.mark.parametrize("name", ["baseline", "static-recovery", "dynamic-recovery-behavior-change"])
+def test_the_tree_svg_says_what_the_xml_says_with_units_and_fits_a_page(name):
+    import xml.etree.ElementTree as ET
+
+    from btmg_cli.observation.tree_svg import PAGE_WIDTH, tree_to_svg
+    from btmg_cli.scenarios.catalog import load_catalogued_scenarios
+    from btmg_cli.scenarios.episode import scenario_tree
+    from skills.behavior_tree import walk
+    from skills.tree_xml import tree_to_xml, xml_element
+    from tests.conftest import SCENARIOS_FILE
+
+    scenario = load_catalogued_scenarios(SCENARIOS_FILE)[name]
+    root, _ = scenario_tree(scenario, scenario.parameters)
+    svg = tree_to_svg(root, name)
+    assert svg == tree_to_svg(root, name), "deterministic"
+    document = ET.fromstring(svg)
+    assert float(document.get("width")) <= PAGE_WIDTH
+    texts = ["".join(element.itertext()) for element in document.iter("{http://www.w3.org/2000/svg}text")]
+    shown = "\n".join(texts)
+    xml = ET.fromstring(tree_to_xml(root, name))
+    for element in xml.find("BehaviorTree").iter():  # every node's name, type and attribute text as in the file
+        if element.tag == "BehaviorTree":
+            continue
+        assert any(text.startswith(element.get("name")) for text in texts), element.get("name")
+        for attribute, value in element.attrib.items():
+            if attribute != "name":
+                assert f"{attribute} = {value}" in shown, (element.get("name"), attribute)
+    nodes = list(walk(root))
+    assert sum(1 for _ in document.iter("{http://www.w3.org/2000/svg}g")) == len(nodes)
+    for node in nodes:
+        entry, _ = xml_element(node)
+        if entry.id != node.name:
+            assert f"{node.name} {entry.id}" in texts
+    for python in ("'", "True", "False", "(", "success_threshold", "seconds"):
+        assert not any(python in text and "(N" not in text for text in texts), python
+    assert "tolerance = 0.005 m" in shown and "path_velocity = 0.1 m/s" in shown
+    assert "(N/m x3, N m/rad x3)" in shown
+    if name == "static-recovery":
+        assert "msec = 5000 ms" in shown

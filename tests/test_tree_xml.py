@@ -7,7 +7,6 @@ import dataclasses
 import inspect
 import json
 import re
-import shutil
 import subprocess
 import sys
 import time
@@ -286,13 +285,14 @@ def test_a_scenario_names_its_tree_file_and_a_bad_one_fails_in_one_line(tmp_path
 
 
 def test_dot_export_and_svg_without_graphviz():
+    """DOT labels say what the XML says; the SVG is laid out in Python (tests/test_figures.py)."""
     dot = btmg("tree", "export", "baseline", "--format", "dot")
     assert dot.returncode == 0, dot.stderr
     assert dot.stdout.startswith('digraph "baseline" {') and "  n1 -> n2;" in dot.stdout
-    assert 'n3 [label="Insert\\n[Parallel]\\nsuccess_threshold = 1' in dot.stdout
-    if shutil.which("dot") is None:
-        svg = btmg("tree", "export", "baseline", "--format", "svg")
-        assert svg.returncode == 2 and len(svg.stderr.splitlines()) == 1 and "Graphviz's dot" in svg.stderr
+    assert 'n3 [label="Insert\\n[Parallel]\\nsuccess_count = 1\\nfailure_count = 1"' in dot.stdout
+    assert "offset = 0.0;0.0;0.03" in dot.stdout and "'hole'" not in dot.stdout
+    svg = btmg("tree", "export", "baseline", "--format", "svg")
+    assert svg.returncode == 0 and svg.stdout.startswith("<?xml") and "<svg" in svg.stdout, svg.stderr
 
 
 # --------------------------------------------------------------------------- episodes on MuJoCo

@@ -2,9 +2,9 @@
 
 `export` writes the tree an episode of the scenario builds (its parameters with `--param`,
 `--without-recovery` for the skill alone) as BehaviorTree.CPP v4 XML (`skills/tree_xml.py`, the
-default), Graphviz DOT (`skills/tree_dot.py`) or SVG (DOT rendered by Graphviz's `dot`, which must
-be installed), to `--out` or standard output. A scenario naming such a file (`tree = "FILE.xml"`)
-runs it instead of its skill's own tree.
+default), Graphviz DOT (`skills/tree_dot.py`) or SVG laid out to fit a page, in pure Python
+(`btmg_cli/observation/tree_svg.py`: no Graphviz needed), to `--out` or standard output. A
+scenario naming such a file (`tree = "FILE.xml"`) runs it instead of its skill's own tree.
 
 `check` reads a tree file and lists every problem, one line each (file, line, node, what was
 expected): the XML, the node types and ports; with `--scenario`, also the parameters its
@@ -17,8 +17,6 @@ its package.
 from __future__ import annotations
 
 import dataclasses
-import shutil
-import subprocess
 from pathlib import Path
 from typing import Annotated
 
@@ -26,6 +24,7 @@ import typer
 
 from btmg_cli.commands.common import BUNDLED_SCENARIOS, ScenariosOption, console, errors, fail, load_scenario
 from btmg_cli.files.output_files import write_stdout, write_text
+from btmg_cli.observation.tree_svg import tree_to_svg
 from btmg_cli.scenarios.catalog import tree_file_problems
 from btmg_cli.scenarios.episode import scenario_tree
 from skills.behavior_tree import walk
@@ -46,18 +45,6 @@ tree_app = typer.Typer(
 ParamOption = Annotated[
     list[str] | None, typer.Option(help="Override a parameter: name=value (SI units). Repeatable.")
 ]
-
-
-def _render_svg(dot_text: str) -> str:
-    program = shutil.which("dot")
-    if program is None:
-        fail("--format svg: needs Graphviz's dot program, which is not on PATH; expected Graphviz installed "
-             "(or write --format dot and render it elsewhere)")  # fmt: skip
-    result = subprocess.run([program, "-Tsvg"], input=dot_text, capture_output=True, text=True, check=False)
-    if result.returncode != 0:
-        reason = (result.stderr.strip().splitlines() or ["no message"])[0]
-        fail(f"--format svg: dot failed ({reason})")
-    return result.stdout
 
 
 @tree_app.command("export")
@@ -82,12 +69,11 @@ def export_tree(
     except TreeFileError as error:
         fail(f"--without-recovery: {error}" if without_recovery else str(error))
     tree_id = f"{chosen.name}-without-recovery" if without_recovery else chosen.name
+    export = {"btcpp-xml": tree_to_xml, "dot": tree_to_dot, "svg": tree_to_svg}[output_format]
     try:
-        text = tree_to_xml(root, tree_id) if output_format == "btcpp-xml" else tree_to_dot(root, tree_id)
+        text = export(root, tree_id)
     except ExportError as error:
         fail(f"scenario {chosen.name}: {error}")
-    if output_format == "svg":
-        text = _render_svg(text)
     if out is None:
         write_stdout(text)
         return
