@@ -123,3 +123,75 @@ def test_the_tree_svg_says_what_the_xml_says_with_units_and_fits_a_page(name):
     assert "(N/m x3, N m/rad x3)" in shown
     if name == "static-recovery":
         assert "msec = 5000 ms" in shown
+
+
+# --------------------------------------------------------------------------- trace figure
+
+
+def synthetic_trace(node_count: int = 12):
+    """A trace shaped like a recovery episode's: the peg starts 270 mm above the box top and 90 mm off
+    the axis (beyond both panels' limits), `node_count` action nodes run one after another, the
+    last two side by side, and it inserts."""
+    from btmg_cli.observation.trace import RUNNING_ACTIONS, Trace
+    from btmg_cli.scenarios.episode import EpisodeResult
+    from skills.task import TraceColumn, TracePanel
+
+    columns = (TraceColumn("time_s", "s", "simulated time"),
+               TraceColumn("insertion_depth_m", "m", "peg tip below the box's top face (negative: above it)"),
+               TraceColumn("lateral_error_m", "m", "horizontal distance from the peg tip to the hole axis"),
+               TraceColumn(RUNNING_ACTIONS, "name", "action nodes RUNNING"))  # fmt: skip
+    panels = (TracePanel("insertion_depth_m", "insertion depth", 1000.0, "mm", 0.02, "required depth 20 mm",
+                         (-0.03, None)),
+              TracePanel("lateral_error_m", "lateral error", 1000.0, "mm", 0.0015, "radial clearance 1.5 mm",
+                         (0.0, 0.025)))  # fmt: skip
+    names = [f"Step{i:02d}" for i in range(node_count)]
+    rows = []
+    for k in range(1, 201):
+        t = k * 0.1
+        stage = min(node_count - 2, int(t / 20 * (node_count - 1)))
+        running = "+".join(names[stage:]) if stage == node_count - 2 else names[stage]
+        depth = -0.27 + 0.32 * max(0.0, t - 15) / 5
+        rows.append([t, depth, 0.09 * max(0.0, 1 - t / 18) + 0.001, running])
+    result = EpisodeResult("synthetic", "mujoco", 0, {"force": 8.0}, True, 19.5, [], None, "SUCCESS", 20.0)
+    return Trace("synthetic", "mujoco", 0, {"force": 8.0}, 0.1, columns, panels, "inserted", rows, result)
+
+
+@pytest.fixture
+def traced():
+    from btmg_cli.observation.trace_plot import trace_figure
+
+    trace = synthetic_trace()
+    figure = trace_figure(trace)
+    figure.canvas.draw()
+    yield figure, trace
+    plt.close(figure)
+
+
+def test_the_trace_figure_hides_no_data_beyond_a_panels_limits(traced):
+    """Depth down to -270 mm and lateral error up to 91 mm, beyond the panels' -30 mm and 25 mm:
+    each panel's axes together span all its data, and the panel says what is compressed."""
+    figure, trace = traced
+    titles = [axis.get_title(loc="left") for axis in figure.axes]
+    for panel in trace.panels:
+        values = [v * panel.display_scale for v in trace.column(panel.column)]
+        lines = [axis for axis in figure.axes for line in axis.get_lines() if list(line.get_ydata()) == values]
+        assert len(lines) == 2, f"{panel.column}: its limits' panel and one band beyond the break"
+        shown = [axis.get_ylim() for axis in lines]
+        assert all(any(min(lim) - 1e-9 <= v <= max(lim) + 1e-9 for lim in shown) for v in values), panel.column
+        low, high = (None if x is None else x * panel.display_scale for x in panel.limits)
+        limit = f"below {low:g} mm" if low is not None and min(values) < low else f"above {high:g} mm"
+        assert any(limit in title and "compressed, beyond the break" in title for title in titles), limit
+    assert any("negative: above it" in title for title in titles), "what a negative depth is"
+
+
+def test_the_trace_figure_names_every_node_on_its_own_row_and_no_label_on_the_data(traced):
+    figure, trace = traced
+    lanes = figure.axes[0]
+    names = [label.get_text() for label in lanes.get_yticklabels()]
+    assert names == [f"Step{i:02d}" for i in range(12)], "one named row per node, past 10"
+    for axis in figure.axes[1:]:
+        assert not axis.texts, "no text on a data panel"
+        legend = axis.get_legend()
+        if legend is not None:  # the reference level is named above the panel, outside its data area
+            assert legend.get_window_extent().y0 >= axis.get_window_extent().y1 - 1
+    assert not lanes.texts
