@@ -9,7 +9,7 @@ Contract:
   named cameras added. `show(poses)` writes the poses into its data (joint
   positions, the free bodies' poses, the box's mocap pose) and computes the kinematics only:
   nothing is simulated, so the same poses look the same whichever engine produced them. Its
-  cameras are `backends.cameras.CAMERAS`, by name.
+  cameras are `backends.cameras.CAMERAS`, by name, each framed for its scene.
 - `open_passive_viewer(model, timeout)` opens MuJoCo's passive viewer on the model's data, or
   raises WindowUnavailable (one line) when GLFW or the window fails, never hanging.
 - `FrameRenderer(model, width, height)` draws the model's data from a named camera into an RGB
@@ -185,7 +185,8 @@ def _style(spec: mujoco.MjSpec, scene: SceneDescription, offscreen_size: tuple[i
     # times the rest of a 640x480 frame (210 against 54 ms).
     world.add_light(type=directional, dir=(0.3, 0.5, -1.9), diffuse=(0.45, 0.45, 0.45), castshadow=False)
     world.add_light(type=directional, dir=(-1.0, -0.5, -2.0), diffuse=(0.15, 0.15, 0.15), castshadow=False)
-    for name, camera in CAMERAS.items():
+    for name, named in CAMERAS.items():
+        camera = named.for_scene(scene)
         world.add_camera(name=name, pos=camera.position, quat=camera.quaternion(), fovy=camera.fovy)
 
 

@@ -23,7 +23,9 @@ from tests.test_cli import assert_one_line_error
 ROOT = Path(__file__).resolve().parent.parent
 DURATION, FPS, WIDTH, HEIGHT = 2.0, 5, 160, 120
 FRAMES = round(DURATION * FPS)
-SMALL = ("--size", f"{WIDTH}x{HEIGHT}", "--fps", str(FPS))
+# the front camera: the first 2 s are the arms' travel, which the default work camera (framed on
+# the box, tested below) mostly leaves out of its frame
+SMALL = ("--size", f"{WIDTH}x{HEIGHT}", "--fps", str(FPS), "--camera", "front")
 
 
 def btmg(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
@@ -145,3 +147,76 @@ def test_offscreen_gl_keeps_the_users_choice_and_names_what_is_missing():
     # PyOpenGL serves one platform per process: one that is neither EGL nor OSMesa leaves none
     with pytest.raises(OffscreenGLUnavailable, match="libEGL .* or libOSMesa"):
         choose_offscreen_gl({"PYOPENGL_PLATFORM": "glx"})
+
+
+# --------------------------------------------------------------------------- framing and overlay
+
+
+BOX_ROWS = """
+import json, sys
+from backends.offscreen_gl import choose_offscreen_gl
+choose_offscreen_gl()  # before mujoco is imported
+import mujoco
+import numpy as np
+from backends.scene import SCENES, EpisodeSetup
+from backends.scene_renderer import SceneModel
+found = {}
+for name in sys.argv[1:]:
+    scene = SCENES[name]()
+    shown = SceneModel(scene, (320, 240))
+    model, data = shown.model, shown.data
+    setup = EpisodeSetup((0.0, 0.0), 0)  # the box at its nominal place, the obstacles on it
+    data.mocap_pos[model.body_mocapid[model.body("box").id]] = setup.box_position(scene)
+    for obstacle in scene.obstacles:
+        address = model.joint(f"{obstacle.name}_free").qposadr[0]
+        data.qpos[address : address + 3] = setup.obstacle_position(scene, obstacle)
+    mujoco.mj_forward(model, data)
+    renderer = mujoco.Renderer(model, 240, 320)
+    renderer.enable_segmentation_rendering()
+    renderer.update_scene(data, camera="work")
+    segmentation = renderer.render()
+    renderer.close()
+    box_geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] == model.body("box").id]
+    ids, kinds = segmentation[..., 0], segmentation[..., 1]
+    rows = np.flatnonzero((np.isin(ids, box_geoms) & (kinds == mujoco.mjtObj.mjOBJ_GEOM)).any(axis=1))
+    found[name] = [int(rows.min()), int(rows.max())] if rows.size else None
+print(json.dumps(found))
+"""
+WORK_SCENES = ["single-arm", "light-obstacle", "heavy-obstacle", "dropped-peg"]
+
+
+def test_the_work_camera_frames_each_scene_with_the_box_a_fifth_of_the_height_or_more():
+    """Rendered by the real renderer with MuJoCo's segmentation (in a process of its own, which
+    chooses the offscreen OpenGL first): the rows the box's geoms cover are at least a fifth of the
+    frame's height; and the whole work region projects into the frame."""
+    from backends.cameras import CAMERAS, work_region
+    from backends.scene import SCENES
+
+    for name in WORK_SCENES:
+        camera = CAMERAS["work"].for_scene(SCENES[name]())
+        for corner in work_region(SCENES[name]()):
+            x, y = camera.project(corner)
+            assert abs(x) <= 4 / 3 and abs(y) <= 1.0, (name, corner)
+    result = subprocess.run([sys.executable, "-c", BOX_ROWS, *WORK_SCENES], capture_output=True, text=True,
+                            timeout=300, cwd=ROOT)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    for name, rows in json.loads(result.stdout).items():
+        assert rows is not None, f"{name}: the box is in the frame"
+        assert (rows[1] - rows[0] + 1) / 240 >= 0.2, (name, rows)
+
+
+@pytest.mark.parametrize("size", [(160, 120), (320, 240), (640, 480), (1920, 1080)])
+def test_the_overlay_scales_with_the_frame_and_wraps_instead_of_cutting(size):
+    from btmg_cli.observation.video import MAX_BAND, MIN_FONT, overlay_layout
+
+    width, height = size
+    lines = ["mujoco   t = 12.30 s", "running: GoToHole, SoftenZ, PushDown, Spiral, UntilInserted",
+             "peg contact force: 8.1 N", "inserted at 3.7 s: success"]  # fmt: skip
+    font, margin, step, rows = overlay_layout(lines, width, height)
+    assert font.size == max(MIN_FONT, round(height / 24)), "a 24th of the height, never below 11 px"
+    assert all(font.getlength(text) <= width - 2 * margin for _, text in rows)
+    assert step * len(rows) + 2 * margin <= max(height * MAX_BAND, step + 2 * margin)
+    shown = " ".join(text.strip() for _, text in rows)
+    if width >= 320:  # every word of every line is there, wrapped, not cut
+        assert [index for index, _ in rows] == sorted(index for index, _ in rows)
+        assert shown.split() == " ".join(lines).split()

@@ -10,9 +10,12 @@ Contract:
   `FrameRenderer` (whichever engine produced the poses), one panel per recording from left to
   right, and writes it: `.mp4` as H.264 in yuv420p (imageio's ffmpeg plugin, which brings its own
   ffmpeg; width and height even) or `.gif` (Pillow; its frames are kept in memory until the end).
-- The overlay, the same font on every engine (Pillow's bundled one): the engine and the
-  simulated time, the running action nodes (`skills.behavior_tree.running_actions`), the peg's
-  contact force, and from the time of success on, that it succeeded.
+- The overlay, the same font on every engine (Pillow's bundled one): its lines are plain strings
+  (`overlay_lines`: the engine and the simulated time, the running action nodes
+  (`skills.behavior_tree.running_actions`), the peg's contact force; `outcome_line`: from the time
+  of success on, that it succeeded, in green). `overlay_layout` scales them with the frame: the
+  font is a 24th of its height (11 to 64 px, readable at 320x240), rows wrap at words to its
+  width, and the band covers at most `MAX_BAND` of its height.
 - `parse_size`, `check_video_path` and `video_paths` check what a user typed (VideoError, one line).
 """
 
@@ -217,43 +220,75 @@ def _write_frames(
 
 
 @lru_cache(maxsize=8)
-def overlay_font(height: int) -> ImageFont.FreeTypeFont | ImageFont.ImageFont:
-    """Pillow's bundled font, scaled to the frame: the same on every engine and machine."""
-    return ImageFont.load_default(size=max(8, round(height / 28)))
+def overlay_font(size: int) -> ImageFont.FreeTypeFont | ImageFont.ImageFont:
+    """Pillow's bundled font at `size` px: the same on every engine and machine."""
+    return ImageFont.load_default(size=size)
 
 
 SUCCESS_GREEN = (120, 230, 120)
 TEXT_WHITE = (255, 255, 255)
+FONT_PER_HEIGHT = 1 / 24  # the overlay's font size, a fraction of the frame's height...
+MIN_FONT, MAX_FONT = 11, 64  # ...within these (px): 11 px stays readable at 320x240
+MAX_BAND = 0.45  # of the frame's height: the overlay never covers more (lines past it are left out)
 
 
-def overlay_lines(recording: Recording, frame: RecordedFrame) -> list[tuple[str, tuple[int, int, int]]]:
-    lines = [
-        (f"{recording.engine}   t = {frame.time:.2f} s", TEXT_WHITE),
-        ("running: " + (", ".join(frame.actions) or "-"), TEXT_WHITE),
-        (f"peg contact force: {frame.contact_force:.1f} N", TEXT_WHITE),
+def overlay_lines(recording: Recording, frame: RecordedFrame) -> list[str]:
+    """The overlay's facts, one string a line (what they are is the task's business, issue 30)."""
+    return [
+        f"{recording.engine}   t = {frame.time:.2f} s",
+        "running: " + (", ".join(frame.actions) or "-"),
+        f"peg contact force: {frame.contact_force:.1f} N",
     ]
+
+
+def outcome_line(recording: Recording, frame: RecordedFrame) -> str | None:
+    """The success line, from the time of success on (drawn in green), else None."""
     success = recording.time_to_success
     if success is not None and frame.time >= success - 1e-9:
-        lines.append((f"inserted at {success:.1f} s: success", SUCCESS_GREEN))
-    return lines
+        return f"inserted at {success:.1f} s: success"
+    return None
+
+
+def overlay_layout(
+    lines: Sequence[str], width: int, height: int
+) -> tuple[ImageFont.FreeTypeFont | ImageFont.ImageFont, int, int, list[tuple[int, str]]]:
+    """How `lines` are drawn on a width x height frame: (font, margin, line step, [(index of the
+    line, text of one row)]), each line wrapped at word boundaries to the frame's width (a word
+    wider than the frame is cut with an ellipsis), all scaled with the frame's height."""
+    size = min(MAX_FONT, max(MIN_FONT, round(height * FONT_PER_HEIGHT)))
+    font = overlay_font(size)
+    margin, step = max(2, round(size * 0.4)), round(size * 1.25)
+    room = width - 2 * margin
+    rows: list[tuple[int, str]] = []
+    for index, line in enumerate(lines):
+        row = ""
+        for word in line.split(" "):
+            candidate = f"{row} {word}" if row else word
+            if row and font.getlength(candidate) > room:
+                rows.append((index, row))
+                row = "  " + word  # a continued line is indented
+            else:
+                row = candidate
+        rows.append((index, _fit(row, font, room)))
+    fitting = max(1, int((height * MAX_BAND - 2 * margin) // step))
+    return font, margin, step, rows[:fitting]
 
 
 def draw_overlay(image: np.ndarray, recording: Recording, frame: RecordedFrame) -> np.ndarray:
-    """The frame with the overlay's lines top left, on a darkened band as wide as the longest."""
+    """The frame with the overlay's lines top left, on a darkened band as wide as the longest row."""
     height, width = image.shape[:2]
-    font = overlay_font(height)
     lines = overlay_lines(recording, frame)
-    margin = max(2, height // 80)
-    step = round(font.size * 1.25) if hasattr(font, "size") else 12
-    texts = [_fit(text, font, width - 4 * margin) for text, _ in lines]
-    band_width = min(width, int(max(font.getlength(text) for text in texts)) + 2 * margin)
-    band_height = min(height, step * len(lines) + 2 * margin)
+    outcome = outcome_line(recording, frame)
+    colours = [TEXT_WHITE] * len(lines) + ([SUCCESS_GREEN] if outcome is not None else [])
+    font, margin, step, rows = overlay_layout([*lines, *([outcome] if outcome is not None else [])], width, height)
+    band_width = min(width, int(max(font.getlength(text) for _, text in rows)) + 2 * margin)
+    band_height = min(height, step * len(rows) + 2 * margin)
     shaded = image.copy()
     shaded[:band_height, :band_width] = (shaded[:band_height, :band_width] * 0.4).astype(np.uint8)
     picture = Image.fromarray(shaded)
     draw = ImageDraw.Draw(picture)
-    for i, (text, (_, colour)) in enumerate(zip(texts, lines, strict=True)):
-        draw.text((margin, margin + i * step), text, font=font, fill=colour)
+    for row, (index, text) in enumerate(rows):
+        draw.text((margin, margin + row * step), text, font=font, fill=colours[index])
     return np.asarray(picture)
 
 

@@ -23,8 +23,9 @@ import numpy as np
 from backends.offscreen_gl import has_display
 
 if TYPE_CHECKING:
+    from backends.cameras import Camera, WorkCamera
     from backends.robot_interface import RobotBackend
-    from backends.scene_renderer import Camera, SceneModel, ScenePoses
+    from backends.scene_renderer import SceneModel, ScenePoses
     from btmg_cli.observation.video import Recording
     from btmg_cli.scenarios.episode import EpisodeRunner
 
@@ -44,10 +45,11 @@ def check_display() -> None:
 
 
 class EpisodeViewer:
-    def __init__(self, scene_model: SceneModel, camera: Camera, speed: float) -> None:
+    def __init__(self, scene_model: SceneModel, named: Camera | WorkCamera, speed: float) -> None:
         check_display()
         self.scene_model, self.speed = scene_model, speed
         self.handle = _open(scene_model)
+        camera = named.for_scene(scene_model.scene)  # a framed camera frames this scene
         cam = self.handle.cam  # the free camera, looking from where `camera` does
         offset = np.subtract(camera.target, camera.position)
         cam.lookat[:] = camera.target
