@@ -134,6 +134,14 @@ def _port_attributes(node: Node, entry: NodeType) -> list[tuple[str, str]]:
     return pairs
 
 
+def xml_element(node: Node, registry: NodeRegistry | None = None) -> tuple[NodeType, list[tuple[str, str]]]:
+    """What `tree_to_xml` writes for `node`: its node type (whose `id` is the element's name) and its
+    port attributes in order, (XML name, text), after `name`; ExportError as `tree_to_xml`. For
+    pictures of a tree that show what its file says (`btmg_cli/observation/tree_svg.py`, DOT)."""
+    entry = _entry(node, NODES if registry is None else registry)
+    return entry, _port_attributes(node, entry)
+
+
 def _subtree_line(node: SubTree, metadata: bool, uid: int) -> str:
     pairs = [("ID", node.tree_id), ("name", node.name)]
     if metadata:
