@@ -35,7 +35,14 @@ Engine facts this module handles (both scenes):
   everywhere. Single-arm scene: every scene surface declares its coefficient (0.3 for all of
   them: peg, box, table, obstacles), so the pair coefficient is that value; arm links keep
   DART's default 1.0, so a link touching the world slides at the world's 0.3 (MuJoCo's maximum
-  rule gives 1.0 there; no choice matches both).
+  rule gives 1.0 there; no choice matches both). An episode's obstacle frictions
+  (`EpisodeSetup.obstacle_frictions`, the world is built anew for each episode): each obstacle's
+  shape carries its value, and the table and the welded peg the highest of them if that is above
+  their own, so an obstacle slides on the table, and is pushed by the peg, at exactly its value
+  (against the box min(value, box); the raised table meets the peg and arm links at min of the
+  two, unlike the declared 0.3, in places the single-arm skills do not touch). In the dual-arm
+  scene the obstacles carry the gripper's 1.0 (below), so the table carries the episode's value,
+  which must then be one for all obstacles (the free peg meets the table at it too).
 - Friction cone: DART's default contact solve (ODE's Dantzig LCP, PGS as fallback) bounds each
   of a contact's two tangent directions separately, a pyramid. The single-arm scene solves its
   contacts with DART's NsgsFrictionSolver and the Coulomb law instead (a circular cone per
@@ -241,6 +248,7 @@ class DartBackend(EngineAdapter):
         self.arms: list[dart.dynamics.Skeleton] = []
         self._bodies: dict[str, dart.dynamics.BodyNode] = {}
         self._build_scene(start)
+        self._place_obstacles(start)
         collision_filter = world.getConstraintSolver().getCollisionOption().collisionFilter
         for arm in self.arms:
             collision_filter.addBodyNodePairToBlackList(arm.getRootBodyNode(), self._table.getRootBodyNode())
@@ -316,6 +324,32 @@ class DartBackend(EngineAdapter):
         skeleton = build_obstacle(obstacle, position, friction)
         self.world.addSkeleton(skeleton)
         self._bodies[obstacle.name] = skeleton.getRootBodyNode()
+
+    def _place_obstacles(self, start: EpisodeStart) -> None:
+        """The episode's obstacle yaws and frictions (module docstring), where it has them."""
+        if start.turned:
+            for obstacle, position, yaw in zip(
+                self.scene.obstacles, start.obstacle_positions, start.obstacle_yaws, strict=True
+            ):
+                positions = np.zeros(6)  # the free joint's rotation vector, then its translation
+                positions[2], positions[3:] = yaw, position
+                self._bodies[obstacle.name].getSkeleton().setPositions(positions)
+        frictions = start.obstacle_frictions
+        if frictions is None:
+            return
+        table = self._table.getRootBodyNode()
+        if self.scene.gripper is None:  # the obstacles carry theirs; the table and the peg go up to the highest
+            for obstacle, friction in zip(self.scene.obstacles, frictions, strict=True):
+                _set_friction(self._bodies[obstacle.name], friction)
+            _set_friction(table, max(self.scene.table_friction, *frictions))
+            _set_friction(self._peg, max(self.scene.peg.friction, *frictions))
+            return
+        if len(set(frictions)) > 1:  # the obstacles carry the gripper's: one table coefficient for all
+            raise ValueError(
+                f"{self.name}: obstacle frictions {frictions} in a gripper scene: expected one value for all"
+                " (the table carries it under DART's minimum rule)"
+            )
+        _set_friction(table, frictions[0])
 
     def _move_obstacle(self, name: str, position: np.ndarray) -> None:
         skeleton = self._bodies[name].getSkeleton()
@@ -497,6 +531,14 @@ def shape_key(collision_object: dart.collision.CollisionObject) -> tuple[str, st
 
 def shape_nodes(body: dart.dynamics.BodyNode) -> list[dart.dynamics.ShapeNode]:
     return [body.getShapeNode(index) for index in range(body.getNumShapeNodes())]
+
+
+def _set_friction(body: dart.dynamics.BodyNode, friction: float) -> None:
+    """Every colliding shape of `body` gets the friction coefficient `friction`."""
+    for node in shape_nodes(body):
+        aspect = node.getDynamicsAspect()
+        if aspect is not None:
+            aspect.setFrictionCoeff(friction)
 
 
 # ---------------------------------------------------------------------- model building

@@ -9,9 +9,12 @@ Contract of every adapter built on `EngineAdapter` (on top of RobotBackend's):
 - An episode starts where `episode_start(scene, setup)` says: the arms at their start
   configurations at rest, fingers open (the peg arm's closed on the peg with the full force when
   it holds it), the box at `setup.box_position`, every obstacle at `setup.obstacle_position`
-  (relative to the hole when `on_hole`, in either scene) with the episode's mass
-  (`setup.obstacle_masses`, or its declared one), the free peg in the peg arm's hand or
-  standing on the table.
+  (relative to the hole when `on_hole`, in either scene, plus the episode's offset) turned by
+  `setup.obstacle_yaw`, with the episode's mass (`setup.obstacle_masses`, or its declared one)
+  and its friction against the table (`setup.obstacle_frictions`, or its declared surface:
+  each adapter's `_begin_episode` applies yaws and frictions), the free peg in the peg arm's
+  hand or standing on the table. Without those per-episode values an episode is bit-identical
+  to one of a setup that does not know them.
 - A scripted drop (`Obstacle.drop_at`) happens in `advance`, after the control period that
   reaches its time: the obstacle is set at rest over the hole where the box is
   (`EpisodeSetup.drop_position`), by the adapter's `_move_obstacle`, and the states refreshed.
@@ -36,6 +39,7 @@ An adapter supplies, for its engine:
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
@@ -111,12 +115,21 @@ class EpisodeStart:
 
     arms: tuple[ArmStart, ...]
     box_position: np.ndarray
-    obstacle_positions: tuple[np.ndarray, ...]  # in scene.obstacles' order, axis-aligned, at rest
+    obstacle_positions: tuple[np.ndarray, ...]  # in scene.obstacles' order, at rest
     peg: PegStart | None  # None: the peg is welded to the peg arm's flange
     obstacle_masses: tuple[float, ...] = ()  # kg, in scene.obstacles' order: this episode's
+    obstacle_yaws: tuple[float, ...] = ()  # rad about z, in scene.obstacles' order (0: axis-aligned)
+    # each obstacle's coefficient against the table this episode; None: the surfaces the scene declares
+    obstacle_frictions: tuple[float, ...] | None = None
+
+    @property
+    def turned(self) -> bool:
+        """Whether any obstacle starts turned (an adapter then sets its orientation)."""
+        return any(yaw != 0.0 for yaw in self.obstacle_yaws)
 
 
 def episode_start(scene: SceneDescription, setup: EpisodeSetup) -> EpisodeStart:
+    setup.check_obstacles(scene)
     gripper, peg = scene.gripper, scene.peg
     in_hand = gripper is not None and scene.peg_on_table is None
     configurations = [scene.start_configurations[setup.start_configuration]]
@@ -139,7 +152,15 @@ def episode_start(scene: SceneDescription, setup: EpisodeSetup) -> EpisodeStart:
         peg_start = PegStart(None, (x, y, peg.length / 2), TIP_DOWN_QUATERNION)
     obstacles = tuple(setup.obstacle_position(scene, obstacle) for obstacle in scene.obstacles)
     masses = tuple(setup.obstacle_mass(scene, index) for index in range(len(scene.obstacles)))
-    return EpisodeStart(tuple(arms), setup.box_position(scene), obstacles, peg_start, masses)
+    yaws = tuple(setup.obstacle_yaw(scene, obstacle) for obstacle in scene.obstacles)
+    return EpisodeStart(
+        tuple(arms), setup.box_position(scene), obstacles, peg_start, masses, yaws, setup.obstacle_frictions
+    )
+
+
+def yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
+    """(w, x, y, z) of a turn by `yaw` rad about the world z axis."""
+    return (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
 
 
 def finger_force(grip_force: float, max_force: float) -> float:

@@ -4,7 +4,14 @@ Engine facts this module handles:
 - The URDF's joint damping (0.5) is set to 0 on every engine so all of them see the same arm;
   damping is the controller's job.
 - MuJoCo combines friction by taking the maximum of the two geoms; every geom in the scene gets
-  the same coefficient, so the effective coefficient is that value (0.3).
+  the same coefficient, so the effective coefficient is that value (0.3). An episode's obstacle
+  frictions (`EpisodeSetup.obstacle_frictions`) are written into the model at reset: each
+  obstacle's geom gets its value and the table's geom the lowest of them if that is below its
+  own, so an obstacle on the table slides at exactly its value; its other pairs take the larger
+  coefficient (against the welded peg max(peg, value), against fingers the gripper's 1.0); the
+  lowered table changes no pair whose other surface carries at least the table's declared value
+  (every surface of the presets does).
+  Without them the declared coefficients are written back (only when they differ).
 - Contacts: elliptic cone, multi-point convex collision (on by default in MuJoCo 4),
   implicitfast integration.
 - The table is a plane at z = 0 (its top face; nothing reaches its edges or its underside):
@@ -76,6 +83,7 @@ from backends.engine_adapter import (
     arm_layouts,
     episode_start,
     validate_scene,
+    yaw_quaternion,
 )
 from backends.robot_interface import (
     ARM_JOINTS,
@@ -360,6 +368,10 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
         # each obstacle's body, declared mass and the inertia MuJoCo computed from it (scaled for other masses)
         self._obstacle_bodies = [m.body(o.name).id for o in self.scene.obstacles]
         self._declared_inertia = [(m.body_mass[b], m.body_inertia[b].copy()) for b in self._obstacle_bodies]
+        # per-episode friction (module docstring): the obstacles' and the table's geoms, declared coefficients
+        self._obstacle_geoms = [m.geom(o.name).id for o in self.scene.obstacles]
+        self._table_geom = m.geom("table").id
+        self._declared_friction = m.geom_friction[[self._table_geom, *self._obstacle_geoms], 0].copy()
 
     @staticmethod
     def engine_version() -> str:
@@ -382,11 +394,25 @@ class MujocoBackend(EngineAdapter, MujocoSceneBuilder):
                 changed = True
         if changed:
             mujoco.mj_setConst(m, d)  # the constants derived from masses (subtree masses, constraint weights)
+        self._set_frictions(start.obstacle_frictions)
         mujoco.mj_resetData(self.model, d)
         d.mocap_pos[self._box_mocap] = start.box_position
-        for address, position in zip(self._obstacle_qpos, start.obstacle_positions, strict=True):
+        yaws = start.obstacle_yaws or (0.0,) * len(self._obstacle_qpos)
+        for address, position, yaw in zip(self._obstacle_qpos, start.obstacle_positions, yaws, strict=True):
             d.qpos[address : address + 3] = position
-            d.qpos[address + 3 : address + 7] = (1.0, 0.0, 0.0, 0.0)
+            d.qpos[address + 3 : address + 7] = yaw_quaternion(yaw) if yaw else (1.0, 0.0, 0.0, 0.0)
+
+    def _set_frictions(self, frictions: tuple[float, ...] | None) -> None:
+        """The episode's obstacle frictions (module docstring), or the declared ones back."""
+        geoms = [self._table_geom, *self._obstacle_geoms]
+        if frictions is None:
+            values = self._declared_friction
+        else:  # the pair takes the larger coefficient: the table goes down to the lowest obstacle's
+            table = min(self._declared_friction[0], *frictions)
+            values = np.array([table, *frictions])
+        friction = self.model.geom_friction
+        if not np.array_equal(friction[geoms, 0], values):
+            friction[geoms, 0] = values
 
     def _move_obstacle(self, name: str, position: np.ndarray) -> None:
         index = [o.name for o in self.scene.obstacles].index(name)

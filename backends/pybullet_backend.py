@@ -23,6 +23,10 @@ Engine facts this module handles:
   contact (MuJoCo takes their maximum). Every surface gets the square root of its declared
   coefficient, so a pair of scene surfaces, which all declare 0.3, has the effective
   coefficient 0.3 (in general the pair gets the geometric mean of the two declared values).
+  An episode's obstacle friction f (`EpisodeSetup.obstacle_frictions`) is set on the obstacle's
+  surface as f / sqrt(table friction), so its pair with the table is exactly f; against another
+  surface declaring mu it is f sqrt(mu / table) (f against the welded peg and the box, which
+  declare the table's 0.3 in the presets). Start yaws are set after the obstacle is built.
   The arm's other links declare no friction: MuJoCo gives them its default 1.0, and max(1.0,
   0.3) = 1.0, so here they get 1.0 / sqrt(box friction), i.e. 1.0 against the box (where the
   flange lands when the peg is fully inserted). Rolling and spinning friction are 0 (except
@@ -133,7 +137,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from backends.engine_adapter import ArmLayout, EngineAdapter, EpisodeStart, PegStart
+from backends.engine_adapter import ArmLayout, EngineAdapter, EpisodeStart, PegStart, yaw_quaternion
 from backends.quiet_import import import_quietly
 from backends.robot_interface import ARM_JOINTS, Pose, RobotState
 from backends.robot_model import FINGER_JOINTS, FLANGE_LINK, PALM_LINK, PEG_LINK, TCP_LINK, peg_inertia, urdf_for_arm
@@ -296,6 +300,7 @@ class PybulletBackend(EngineAdapter):
         self._arms: list[_Arm] = []
         self._bodies = {}
         self._build_scene(start)
+        self._place_obstacles(start)
         self._hands = {arm.body: arm.gripper_links for arm in self._arms}
         self._steps = 0
 
@@ -457,6 +462,20 @@ class PybulletBackend(EngineAdapter):
         )
 
     # ------------------------------------------------------------------ placing
+
+    def _place_obstacles(self, start: EpisodeStart) -> None:
+        """The episode's obstacle yaws and frictions (module docstring), where it has them."""
+        c = self._client
+        if start.turned:
+            poses = zip(self.scene.obstacles, start.obstacle_positions, start.obstacle_yaws, strict=True)
+            for obstacle, position, yaw in poses:
+                w, x, y, z = yaw_quaternion(yaw)
+                body = self._bodies[obstacle.name]
+                p.resetBasePositionAndOrientation(body, position.tolist(), (x, y, z, w), physicsClientId=c)
+        if start.obstacle_frictions is not None:
+            table = math.sqrt(self.scene.table_friction)  # the table's surface value
+            for obstacle, friction in zip(self.scene.obstacles, start.obstacle_frictions, strict=True):
+                p.changeDynamics(self._bodies[obstacle.name], -1, lateralFriction=friction / table, physicsClientId=c)
 
     def _move_obstacle(self, name: str, position: np.ndarray) -> None:
         body, c = self._bodies[name], self._client

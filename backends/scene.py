@@ -307,12 +307,42 @@ def dual_arm_scene(
 
 @dataclass(frozen=True)
 class EpisodeSetup:
-    """What the seed decided for one episode: where the box is and how the arm starts."""
+    """What the seed decided for one episode: where the box is, how the arm starts, and (each
+    optional, one value per obstacle in scene.obstacles' order, None: as the scene declares) the
+    obstacles' masses, start poses and friction.
+
+    `obstacle_offsets` (m) are added to each obstacle's declared start x, y (after `on_hole`
+    placement); `obstacle_yaws` (rad, about world z) turn it at the start. `obstacle_frictions`
+    are each obstacle's friction coefficient against the table for the episode: the pair
+    coefficient an obstacle sliding on the table feels, the same on every engine whatever its
+    rule for combining two surfaces' coefficients (each backend's docstring says how it gets
+    there and what the obstacle's other pairs then are).
+    """
 
     box_offset: tuple[float, float]  # m, from the box's nominal x, y
     start_configuration: int  # index into SceneDescription.start_configurations
     # kg, one per obstacle in scene.obstacles' order, when the episode draws them; None: their declared masses
     obstacle_masses: tuple[float, ...] | None = None
+    obstacle_offsets: tuple[tuple[float, float], ...] | None = None  # m, x and y; None: the declared positions
+    obstacle_yaws: tuple[float, ...] | None = None  # rad about z; None: axis-aligned
+    obstacle_frictions: tuple[float, ...] | None = None  # against the table; None: the declared surfaces
+
+    def __post_init__(self) -> None:
+        for name in ("obstacle_masses", "obstacle_offsets", "obstacle_yaws", "obstacle_frictions"):
+            values = getattr(self, name)
+            if values is not None and not isinstance(values, tuple):
+                raise TypeError(f"EpisodeSetup.{name}: expected a tuple or None, got {type(values).__name__}")
+        frictions = self.obstacle_frictions
+        if frictions is not None and not all(math.isfinite(f) and f > 0.0 for f in frictions):
+            raise ValueError(f"EpisodeSetup.obstacle_frictions: expected positive numbers, got {frictions}")
+
+    def check_obstacles(self, scene: SceneDescription) -> None:
+        """ValueError unless every per-obstacle value given has one entry per obstacle of `scene`."""
+        count = len(scene.obstacles)
+        for name in ("obstacle_masses", "obstacle_offsets", "obstacle_yaws", "obstacle_frictions"):
+            values = getattr(self, name)
+            if values is not None and len(values) != count:
+                raise ValueError(f"EpisodeSetup.{name}: {len(values)} values for the scene's {count} obstacles")
 
     def box_position(self, scene: SceneDescription) -> np.ndarray:
         x, y = scene.box.nominal_position
@@ -344,7 +374,16 @@ class EpisodeSetup:
     def obstacle_position(self, scene: SceneDescription, obstacle: Obstacle) -> np.ndarray:
         """World position of an obstacle's centre at the start of the episode."""
         position = np.asarray(obstacle.position, dtype=float)
-        return self.hole_entry(scene) + position if obstacle.on_hole else position
+        if obstacle.on_hole:
+            position = self.hole_entry(scene) + position
+        if self.obstacle_offsets is not None:
+            dx, dy = self.obstacle_offsets[scene.obstacles.index(obstacle)]
+            position = position + np.array([dx, dy, 0.0])
+        return position
+
+    def obstacle_yaw(self, scene: SceneDescription, obstacle: Obstacle) -> float:
+        """The obstacle's start yaw (rad about z) in this episode: 0, axis-aligned, unless drawn."""
+        return 0.0 if self.obstacle_yaws is None else float(self.obstacle_yaws[scene.obstacles.index(obstacle)])
 
 
 DROP_GAP = 0.01  # m between a dropped obstacle and the box's top when it is let fall
