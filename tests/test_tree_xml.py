@@ -4,8 +4,10 @@ line each, and a scenario running its exported file plays a bit-identical episod
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import inspect
 import json
+import pkgutil
 import re
 import subprocess
 import sys
@@ -14,10 +16,8 @@ from pathlib import Path
 
 import pytest
 
-import skills.backchain as backchain
+import skills
 import skills.behavior_tree as behavior_tree
-import skills.conditions as conditions
-import skills.motion_nodes as motion_nodes
 from btmg_cli.commands.tree_display import render_text
 from btmg_cli.scenarios.catalog import load_catalogued_scenarios, tree_file_problems
 from btmg_cli.scenarios.checking import ScenarioError
@@ -125,10 +125,14 @@ def test_metadata_numbers_nodes_in_btcpp_uid_order_and_declares_every_model():
     assert printed(read_tree(text, "header.xml").root) == printed(root)  # a .btlog's XML reads back
 
 
+def skill_modules() -> list[object]:
+    return [importlib.import_module(f"skills.{info.name}") for info in pkgutil.iter_modules(skills.__path__)]
+
+
 def test_every_node_class_is_registered_under_its_own_name():
     classes = {
         cls
-        for module in (behavior_tree, motion_nodes, conditions, backchain)
+        for module in skill_modules()  # the core's and every skill's own node types
         for _, cls in inspect.getmembers(module, inspect.isclass)
         if issubclass(cls, Node) and not inspect.isabstract(cls) and not cls.__name__.startswith("_")
     }
