@@ -1,15 +1,24 @@
-"""The production skills this installation has, by name: the one place a skill is registered."""
+"""The production skills this installation has, by name: the one place a skill is registered.
+
+Each line names a module that exports its `SKILL` (`skills/skill.py`); adding a skill is adding
+its line.
+"""
 
 from __future__ import annotations
 
-from skills import peg_insertion
+import importlib
+
 from skills.parameters import ParameterSpec
 from skills.settings import ScenarioSchema
 from skills.skill import Skill
 
-SKILLS: dict[str, Skill] = {skill.name: skill for skill in (
-    peg_insertion.SKILL,
-)}  # fmt: skip
+SKILL_MODULES = (
+    "skills.peg_insertion",
+)  # fmt: skip
+
+SKILLS: dict[str, Skill] = {
+    skill.name: skill for skill in (importlib.import_module(module).SKILL for module in SKILL_MODULES)
+}
 
 
 def skill_parameters() -> dict[str, tuple[ParameterSpec, ...]]:
