@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import tomllib
 
 import numpy as np
 import pytest
@@ -39,6 +40,7 @@ BUILD_EVERY_SCENARIO = f"""
 import json, sys
 from btmg_cli.scenarios.catalog import load_catalogued_scenarios
 from btmg_cli.scenarios.episode import scenario_tree
+from tests.conftest import SCENARIOS_FILE
 from skills.behavior_tree import problems, walk
 from skills.motion_nodes import provided_by
 from btmg_cli.commands.tree_display import render_text
@@ -71,8 +73,9 @@ def test_every_scenario_tree_builds_prints_and_validates_with_no_engine_imported
     report = json.loads(result.stdout)
     assert report["loaded"] == []
     trees = report["trees"]
-    # the five of the paper, three compound failures and two harder baselines, each with and without recovery
-    assert len(trees) == 2 * 10
+    # every bundled scenario, with and without recovery
+    with open(SCENARIOS_FILE, "rb") as file:
+        assert len(trees) == 2 * len(tomllib.load(file))
     for name, tree in trees.items():
         assert tree["printed"] and tree["lines"] == tree["nodes"] and tree["written"], name
         assert tree["problems"] == [], name
