@@ -14,6 +14,7 @@ from skills.skill import Skill
 
 SKILL_MODULES = (
     "skills.peg_insertion",
+    "skills.push_to_goal",
 )  # fmt: skip
 
 SKILLS: dict[str, Skill] = {
