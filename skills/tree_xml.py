@@ -22,9 +22,12 @@ number), children a node's kind cannot have. `TreeFileError.problems` holds the 
 
 What a file may hold beyond what `tree_to_xml` writes (BT.CPP v4 features that mean something
 here): the explicit form `<Action ID="GoToLinear" .../>` (Condition, Control, Decorator too);
-`<SubTree ID="X"/>`, tree X of the same file inlined (without port remapping: our ports are
-values, not blackboard entries); a lone `<BehaviorTree>` without ID (BT.CPP calls it
-`BehaviorTree_0`); `<Retry attempts=N>`, which btmg wrote before, read as BT.CPP's
+`<SubTree ID="X" port="{key}" other="text" _autoremap="true"/>`, tree X of the same file under
+a SubTree node (`skills.behavior_tree.SubTree`) with a blackboard scope of its own, as BT.CPP's:
+`{key}` remaps the port to the parent's entry key (`{=}`: the same name), a text is written into
+the scope, `_autoremap` makes every key not starting with `_` the parent's; `tree_to_xml` writes
+each included tree as a `<BehaviorTree>` of its ID after the main one; a lone `<BehaviorTree>`
+without ID (BT.CPP calls it `BehaviorTree_0`); `<Retry attempts=N>`, which btmg wrote before, read as BT.CPP's
 `<RetryUntilSuccessful num_attempts=N>` with a note (`TreeDocument.notes`); a node without
 `name` (named by its type, as BT.CPP does);
 `_uid` and `_fullpath`, ignored; and parameter references in BT.CPP's blackboard syntax: a
@@ -43,7 +46,22 @@ from dataclasses import dataclass, field
 from typing import Any
 from xml.parsers import expat
 
-from skills.behavior_tree import REQUIRED, BlackboardRef, Node, PortType, Real, Vector, blackboard_ref, walk
+from skills import bt_script
+from skills.behavior_tree import (
+    CONDITIONS,
+    REQUIRED,
+    BlackboardRef,
+    Node,
+    PortType,
+    Real,
+    SubTree,
+    Vector,
+    blackboard_ref,
+    scoped_keys,
+    walk,
+    written_keys,
+)
+from skills.blackboard import type_conflict
 from skills.node_types import KINDS, LEGACY, NODES, NOT_YET, Attribute, NodeRegistry, NodeType
 
 __all__ = ["ExportError", "TreeDocument", "TreeFileError", "read_tree", "scene_problems", "tree_to_xml"]
@@ -58,6 +76,8 @@ MAX_TREE_NODES = 10_000
 MAX_PROBLEMS = 20  # problems listed; beyond, how many more
 MAX_PROBLEM_LENGTH = 500  # characters of one problem's line
 _METADATA = ("_uid", "_fullpath")  # what FileLogger2 adds; read and ignored
+_FLAGS = {"true": True, "True": True, "TRUE": True, "1": True, "false": False, "False": False, "FALSE": False,
+          "0": False}  # BT.CPP's convertFromString<bool>  # fmt: skip
 _REFERENCE = re.compile(r"(-?)\{([A-Za-z_][A-Za-z0-9_]*)\}")
 _NAMESPACE = re.compile(r"^(xmlns(:.*)?|xsi:.*)$")  # root attributes for an XSD check, harmless
 
@@ -114,14 +134,37 @@ def _port_attributes(node: Node, entry: NodeType) -> list[tuple[str, str]]:
     return pairs
 
 
-def _node_lines(root: Node, metadata: bool, depth: int, registry: NodeRegistry) -> Iterator[str]:
-    """The elements of the subtree, one line each, in pre-order (explicit stack: any depth)."""
-    uids = {id(node): uid for uid, node in enumerate(walk(root), start=1)}
+def xml_element(node: Node, registry: NodeRegistry | None = None) -> tuple[NodeType, list[tuple[str, str]]]:
+    """What `tree_to_xml` writes for `node`: its node type (whose `id` is the element's name) and its
+    port attributes in order, (XML name, text), after `name`; ExportError as `tree_to_xml`. For
+    pictures of a tree that show what its file says (`btmg_cli/observation/tree_svg.py`, DOT)."""
+    entry = _entry(node, NODES if registry is None else registry)
+    return entry, _port_attributes(node, entry)
+
+
+def _subtree_line(node: SubTree, metadata: bool, uid: int) -> str:
+    pairs = [("ID", node.tree_id), ("name", node.name)]
+    if metadata:
+        pairs.append(("_uid", str(uid)))
+    pairs += list(node.remapping.items())
+    if node.autoremap:
+        pairs.append(("_autoremap", "true"))
+    pairs += [(attribute, script.text) for attribute, script in node.conditions.items()]
+    return "<SubTree " + " ".join(f"{key}={_attribute(value)}" for key, value in pairs) + "/>"
+
+
+def _node_lines(root: Node, metadata: bool, depth: int, registry: NodeRegistry,
+                uids: Mapping[int, int]) -> Iterator[str]:  # fmt: skip
+    """The elements of the subtree, one line each, in pre-order (explicit stack: any depth); a
+    SubTree as its element, its tree written apart (`_subtrees`)."""
     stack: list[tuple[Node, int, bool]] = [(root, depth, False)]
     while stack:
         node, level, closing = stack.pop()
-        entry = _entry(node, registry)
         indent = "  " * level
+        if isinstance(node, SubTree) and not closing:
+            yield indent + _subtree_line(node, metadata, uids[id(node)])
+            continue
+        entry = _entry(node, registry)
         if closing:
             yield f"{indent}</{entry.id}>"
             continue
@@ -129,6 +172,7 @@ def _node_lines(root: Node, metadata: bool, depth: int, registry: NodeRegistry) 
         if metadata:
             pairs.append(("_uid", str(uids[id(node)])))
         pairs += _port_attributes(node, entry)
+        pairs += [(attribute, script.text) for attribute, script in node.conditions.items()]
         text = " ".join(f"{key}={_attribute(value)}" for key, value in pairs)
         if not node.children:
             yield f"{indent}<{entry.id} {text}/>"
@@ -160,6 +204,26 @@ def _model_port(attribute: Attribute) -> str:
     return f"<input_port {text}>{_text(meaning + attribute.type.text_expected)}</input_port>"
 
 
+def _subtrees(root: Node, main: str, metadata: bool, registry: NodeRegistry,
+              uids: Mapping[int, int]) -> list[tuple[str, Node]]:  # fmt: skip
+    """The trees the SubTrees include, by ID, in the order first met: one <BehaviorTree> each; two
+    SubTrees of one ID must include the same tree (ExportError)."""
+    found: dict[str, Node] = {}
+    for node in walk(root):
+        if not isinstance(node, SubTree):
+            continue
+        if node.tree_id == main:
+            raise ExportError(f"node {node.name!r} [SubTree]: includes the tree {main!r}, the main tree's ID")
+        known = found.get(node.tree_id)
+        if known is None:
+            found[node.tree_id] = node.child
+        elif list(_node_lines(known, False, 0, registry, uids)) != list(_node_lines(node.child, False, 0, registry,
+                                                                                     uids)):  # fmt: skip
+            raise ExportError(f"node {node.name!r} [SubTree]: includes a tree {node.tree_id!r} that differs from "
+                              "another SubTree's of that ID; expected one tree per ID")  # fmt: skip
+    return list(found.items())
+
+
 def tree_to_xml(root: Node, tree_id: str, metadata: bool = False, registry: NodeRegistry | None = None) -> str:
     """The tree as a BT.CPP v4 XML document (see the module docstring); ExportError if it cannot be.
 
@@ -168,9 +232,11 @@ def tree_to_xml(root: Node, tree_id: str, metadata: bool = False, registry: Node
     lines = ['<?xml version="1.0" encoding="UTF-8"?>']
     lines.append(f"<root BTCPP_format={_attribute(FORMAT)} main_tree_to_execute={_attribute(tree_id)}>")
     fullpath = ' _fullpath=""' if metadata else ""
-    lines.append(f"  <BehaviorTree ID={_attribute(tree_id)}{fullpath}>")
-    lines += _node_lines(root, metadata, 2, registry)
-    lines.append("  </BehaviorTree>")
+    uids = {id(node): uid for uid, node in enumerate(walk(root), start=1)}
+    for written_id, top in [(tree_id, root), *_subtrees(root, tree_id, metadata, registry, uids)]:
+        lines.append(f"  <BehaviorTree ID={_attribute(written_id)}{fullpath}>")
+        lines += _node_lines(top, metadata, 2, registry, uids)
+        lines.append("  </BehaviorTree>")
     lines.append("  <TreeNodesModel>")
     for entry in registry:
         if metadata or not entry.builtin:
@@ -234,16 +300,16 @@ def _parse_xml(data: bytes, source: str) -> _Element:
 
 
 def _own_shape(tree: _Element) -> tuple[int, int, list[tuple[str, int]]]:
-    """A <BehaviorTree>'s nodes and depth without its SubTrees, and the (ID, depth) of each SubTree."""
+    """A <BehaviorTree>'s nodes and depth without what its SubTrees include, and the (ID, depth) of
+    each SubTree (a node too, the included tree's root one level below it)."""
     nodes, depth, subtrees = 0, 0, []
     stack = [(child, 1) for child in tree.children]
     while stack:
         element, level = stack.pop()
         if element.tag == "SubTree":
             subtrees.append((element.attributes.get("ID", ""), level))
-        else:
-            nodes += 1
-            depth = max(depth, level)
+        nodes += 1
+        depth = max(depth, level)
         stack.extend((child, level + 1) for child in element.children)
     return nodes, depth, subtrees
 
@@ -349,7 +415,7 @@ class _Reader:
                     for sub_id, at in subs:
                         sub_nodes, sub_depth = expanded.get(sub_id, (0, 0))  # (0, 0): a cycle, reported when built
                         nodes = min(nodes + sub_nodes, MAX_TREE_NODES + 1)
-                        depth = max(depth, at - 1 + sub_depth)
+                        depth = max(depth, at + sub_depth)
                     expanded[tree_id] = (nodes, min(depth, MAX_TREE_DEPTH + 1))
                 elif sub[0] in shapes and sub[0] not in expanded and sub[0] not in path:
                     path.append(sub[0])
@@ -375,14 +441,32 @@ class _Reader:
         """Every blackboard entry a port reads is written by some node of the tree (a number port's
         `{name}` that is no parameter of the scenario is such an entry)."""
         nodes = list(walk(root))
-        written = {key for node in nodes for key in (*node.blackboard_writes, *node.port_keys("output"))}
+        scoped = scoped_keys(root)
+        declared: dict[tuple[int, str], str] = {}  # BT.CPP: the first port to name an entry types it
+        for node in nodes:
+            for port in type(node).provided_ports():
+                value = node.ports.get(port.name)
+                if not isinstance(value, BlackboardRef):
+                    continue
+                key, kind = scoped[id(node)](value.key), port.type.entry_type
+                first = declared.setdefault(key, kind)
+                if type_conflict(first, kind):
+                    entry = self.registry.of(node)
+                    label = f"node {node.name!r} [{entry.id if entry else type(node).__name__}]"
+                    self.problem(self.lines.get(id(node), 0), f"{label}: port {port.name!r} declares blackboard "
+                                 f"entry {value} as {kind}, which an earlier port declared as {first}; expected "
+                                 "one type (BT.CPP refuses the tree too)")  # fmt: skip
+        written = {scoped[id(node)](key) for node in nodes for key in written_keys(node)}
+        written |= {(id(node), port) for node in nodes if isinstance(node, SubTree) for port in node.literals}
         for node in nodes:
             entry = self.registry.of(node)
             attributes = {attribute.port.name: attribute for attribute in entry.attributes()} if entry else {}
             for port in type(node).provided_ports():
                 value = node.ports.get(port.name)
-                if port.direction != "input" or not isinstance(value, BlackboardRef) or value.key in written:
+                if port.direction != "input" or not isinstance(value, BlackboardRef):
                     continue
+                if value.key not in node.port_keys("input") or scoped[id(node)](value.key) in written:
+                    continue  # an entry looked at, not read (WasEntryUpdated), or written
                 attribute = attributes.get(port.name)
                 name = attribute.name if attribute else port.name
                 label = f"node {node.name!r} [{entry.id if entry else type(node).__name__}]"
@@ -425,10 +509,28 @@ class _Reader:
     def subtree(self, element: _Element, including: tuple[str, ...]) -> Node | None:
         attributes = dict(element.attributes)
         tree_id = attributes.pop("ID", None)
-        for key in attributes:
-            if key not in ("name", *_METADATA):
-                self.problem(element.line, f"<SubTree> attribute {key!r}: port remapping is not supported "
-                             "(btmg's ports are values); expected ID and name")  # fmt: skip
+        name = attributes.pop("name", tree_id or "SubTree")
+        count = self.found
+        label = f"<SubTree ID={tree_id!r}>"
+        autoremap = False
+        remapping: dict[str, str] = {}
+        for key, value in attributes.items():
+            if key in _METADATA or key in CONDITIONS:
+                continue
+            if key == "_autoremap":
+                if value not in _FLAGS:
+                    self.problem(element.line, f"{label}: _autoremap {_quoted(value)}; expected true or false")
+                autoremap = _FLAGS.get(value, False)
+            elif not key[:1].isalpha():
+                self.problem(element.line, f"{label}: attribute {key!r}; expected a port name (starting with a "
+                             f"letter), _autoremap or one of BT.CPP's {', '.join(CONDITIONS)}")  # fmt: skip
+            else:
+                value = f"{{{key}}}" if value.strip() == "{=}" else value  # BT.CPP's {=}: the same name outside
+                if value.strip().startswith("{") and value.strip().endswith("}") and blackboard_ref(value) is None:
+                    self.problem(element.line, f"{label}: port {key!r} = {_quoted(value)}; expected {{key}} "
+                                 "(letters, digits, _; @ for the root's), {=} or a text")  # fmt: skip
+                remapping[key] = value
+        scripts = self.condition_scripts(element, f"node {name!r} [SubTree]", element.attributes)
         if element.children:
             self.problem(element.line, "<SubTree> with children; expected none (its tree is its ID's)")
         if tree_id is None or tree_id not in self.trees:
@@ -438,7 +540,12 @@ class _Reader:
         if tree_id in including:
             self.problem(element.line, f"<SubTree ID={tree_id!r}> includes itself ({' -> '.join(including)})")
             return None
-        return self.behavior_tree(tree_id, including)
+        child = self.behavior_tree(tree_id, including)
+        if child is None or self.found > count:
+            return None
+        node = SubTree(name, child, tree_id, remapping, autoremap).set_conditions(scripts)
+        self.lines[id(node)] = element.line
+        return node
 
     def node(self, element: _Element, including: tuple[str, ...]) -> Node | None:
         if element.tag == "SubTree":
@@ -467,6 +574,7 @@ class _Reader:
         entry = self.registry.get(type_id)
         count = self.found
         values = None
+        scripts: dict[str, bt_script.Script] = {}
         if entry is None:
             self.unknown_types = True
             if type_id:
@@ -481,6 +589,7 @@ class _Reader:
                 self.problem(element.line, f"{label}: {type_id} is a {entry.kind}, not a {element.tag}")
             self.check_children(element, label, entry, len(element.children))
             values = self.port_values(element, label, entry, attributes)
+            scripts = self.condition_scripts(element, label, attributes)
         own_problems = self.found > count
         children = [self.node(child, including) for child in element.children]  # their problems after this one's
         if entry is None or own_problems or values is None or any(child is None for child in children):
@@ -491,6 +600,7 @@ class _Reader:
             message = _in_xml_terms(str(error), entry)
             self.problem(element.line, f"node {message}" if message.startswith(repr(name)) else f"{label}: {message}")
             return None
+        node.set_conditions(scripts)
         self.lines[id(node)] = element.line
         return node
 
@@ -509,10 +619,12 @@ class _Reader:
         """Our port values from the element's attributes (absent ones take their defaults); None if unresolved."""
         attributes = {attribute.name: attribute for attribute in entry.attributes()}
         for key in given:
-            if key in attributes or key in _METADATA:
+            if key in attributes or key in _METADATA or key in CONDITIONS:
                 continue
             if key.startswith("_"):
-                self.problem(element.line, f"{label}: attribute {key!r} (BT.CPP scripting) is not supported")
+                where = "; expected it on a <SubTree>" if key == "_autoremap" else (
+                    f"; expected a port of {entry.id} or one of BT.CPP's {', '.join(CONDITIONS)}")  # fmt: skip
+                self.problem(element.line, f"{label}: attribute {key!r}{where}")
             else:
                 self.problem(element.line, f"{label}: no port {key!r}; {entry.id} has "
                              f"{_names([repr(name) for name in attributes])}")  # fmt: skip
@@ -525,8 +637,9 @@ class _Reader:
                                  f"({attribute.type.text_expected})")  # fmt: skip
                 continue
             try:
-                runtime = attribute.port.name in entry.cls.runtime_ports or attribute.port.direction == "output"
-                text = self.resolve(element, label, name, attribute.type, given[name], runtime)
+                output = attribute.port.direction == "output"
+                runtime = attribute.port.name in entry.cls.runtime_ports or output
+                text = self.resolve(element, label, name, attribute.type, given[name], runtime, output)
             except _Reported:
                 continue
             if text is None:
@@ -548,16 +661,33 @@ class _Reader:
                              f"{_quoted(given[name])}{reason}")  # fmt: skip
         return values if resolved else None
 
+    def condition_scripts(self, element: _Element, label: str, given: dict[str, str]) -> dict[str, bt_script.Script]:
+        """The element's pre- and post-conditions (`_skipIf`, ...), parsed; a problem for each that does not."""
+        scripts = {}
+        for key in CONDITIONS:
+            if key not in given:
+                continue
+            try:
+                scripts[key] = bt_script.parse_script(given[key])
+            except bt_script.ScriptError as error:
+                self.problem(element.line, f"{label}: attribute {key!r}: expected a script in BT.CPP's script "
+                             f"language, got {_quoted(given[key])} ({error})")  # fmt: skip
+        return scripts
+
     def resolve(
-        self, element: _Element, label: str, name: str, port_type: PortType, text: str, runtime: bool = False
+        self, element: _Element, label: str, name: str, port_type: PortType, text: str, runtime: bool = False,
+        output: bool = False,
     ) -> str | BlackboardRef | None:
         """The text with its parameter references replaced by their values; a blackboard entry
         `{key}`, read or written at run time, where the whole text is one and the node type reads
         the port at run time (`runtime`), unless a number port names a parameter; None if left
-        unresolved (parameters not given)."""
+        unresolved (parameters not given). An output port's `{key}` is always an entry (a
+        parameter is not written)."""
         if "{" not in text:
             return text
         ref = blackboard_ref(text)
+        if ref is not None and output:
+            return ref
         number = isinstance(port_type, Real | Vector)
         if ref is not None and (runtime or not number) and not (number and (
                 self.parameters is None or ref.key in self.parameters)):  # fmt: skip

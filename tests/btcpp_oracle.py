@@ -12,7 +12,10 @@ Leaves (the same XML element in both engines; `scripts` says what each instance 
 Each leaf returns the next status of its script at each of its ticks (an action's start counts),
 cyclically. What an engine did is, per step, the root's status and the ordered events of every
 leaf, ("tick", N) and ("halt", N): BT.CPP's on_halted, btmg's on_halt. A step is a tick
-(`tick_once` or `tick_exactly_once`, the same in both) or a halt of the tree (`haltTree`).
+(`tick_once` or `tick_exactly_once`, the same in both) or a halt of the tree (`haltTree`). After
+each step, the entries of WATCHED the root blackboard has are one more event, ("board",
+"k=1;t=hi"), each as BT.CPP writes it as a text: what scripts did shows even where no status
+changes.
 """
 
 from __future__ import annotations
@@ -25,18 +28,22 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+from xml.sax.saxutils import quoteattr
 
 import behaviortreepy as btcpp
 
 from skills.behavior_tree import Action, BehaviorTree, Condition, Node, Status, SyncAction, walk
+from skills.blackboard import EMPTY, to_text
+from skills.bt_script import ScriptRuntimeError
 from skills.motion_nodes import WaitUntil
 from skills.node_types import BUILTIN, NodeRegistry
-from skills.tree_xml import read_tree
+from skills.tree_xml import TreeFileError, read_tree
 
 Event = tuple[str, str]
 Step = tuple[str, tuple[Event, ...]]  # the root's status ("-" for a halt), the leaves' events
 LEAF_TAGS = ("Cond", "Act", "Sync", "Motion")
 TICK, TICK_EXACTLY_ONCE, HALT = "tick", "tick_exactly_once", "halt"
+WATCHED = ("k", "h", "t", "g", "v")  # the entries the differential test's scripts write
 
 _FROM_BTCPP = {
     btcpp.NodeStatus.SUCCESS: "SUCCESS",
@@ -57,15 +64,24 @@ class Spec:
     children: list[Spec] = field(default_factory=list)
 
     def xml(self, indent: int = 2) -> str:
-        attributes = "".join(f' {key}="{value}"' for key, value in self.attributes.items())
+        """The element; a <SubTree> without its child, which `document` writes as the tree of its ID."""
+        attributes = "".join(f" {key}={quoteattr(value)}" for key, value in self.attributes.items())
         pad = "  " * indent
-        if not self.children:
+        if not self.children or self.tag == "SubTree":
             return f"{pad}<{self.tag}{attributes}/>"
         inner = "\n".join(child.xml(indent + 1) for child in self.children)
         return f"{pad}<{self.tag}{attributes}>\n{inner}\n{pad}</{self.tag}>"
 
     def document(self) -> str:
-        return f'<root BTCPP_format="4">\n <BehaviorTree ID="Main">\n{self.xml()}\n </BehaviorTree>\n</root>\n'
+        """The file: this tree as "Main", and the tree of each <SubTree ID=...> (its one child)."""
+        trees = [f' <BehaviorTree ID="Main">\n{self.xml()}\n </BehaviorTree>']
+        for node in self.walk():
+            if node.tag == "SubTree":
+                inner = "\n".join(child.xml() for child in node.children)
+                tree_id = quoteattr(node.attributes.get("ID", ""))
+                trees.append(f" <BehaviorTree ID={tree_id}>\n{inner}\n </BehaviorTree>")
+        body = "\n".join(trees)
+        return f'<root BTCPP_format="4" main_tree_to_execute="Main">\n{body}\n</root>\n'
 
     def leaves(self) -> list[Spec]:
         return [node for node in self.walk() if node.tag in LEAF_TAGS]
@@ -147,7 +163,20 @@ def run_btcpp(
     script = _Script(scripts)
     factory = btcpp_factory(script, stand_ins)  # alive as long as its tree: the tree calls what it registered
     tree = factory.create_tree_from_text(xml)
-    return _run(script, lambda step: _btcpp_step(tree, step), steps)
+    return _run(script, lambda step: _btcpp_step(tree, step), steps, lambda: _btcpp_board(tree))
+
+
+def _btcpp_board(tree: Any) -> str:
+    board = tree.root_blackboard()
+    keys = set(board.get_keys())
+    found = []
+    for key in WATCHED:
+        if key in keys:
+            try:
+                found.append(f"{key}={board.get_string(key)}")
+            except RuntimeError:
+                found.append(f"{key}=<empty>")
+    return ";".join(found)
 
 
 def _btcpp_step(tree: Any, step: str) -> str:
@@ -251,7 +280,16 @@ def run_btmg(
 ) -> list[Step]:
     script = _Script(scripts)
     tree = btmg_tree(xml, script, registry(stand_ins) if stand_ins else REGISTRY)
-    return _run(script, lambda step: _btmg_step(tree, step), steps)
+    return _run(script, lambda step: _btmg_step(tree, step), steps, lambda: _btmg_board(tree))
+
+
+def _btmg_board(tree: BehaviorTree) -> str:
+    found = []
+    for key in WATCHED:
+        entry = tree.blackboard.entry(key)
+        if entry is not None:
+            found.append(f"{key}={blackboard_text(entry.value)}")
+    return ";".join(found)
 
 
 def _btmg_step(tree: BehaviorTree, step: str) -> str:
@@ -273,11 +311,19 @@ def btmg_transitions(xml: str, scripts: Mapping[str, Sequence[str]], steps: Sequ
     return seen
 
 
-def _run(script: _Script, do: Any, steps: Sequence[str]) -> list[Step]:
-    """The steps until the first that does not end (LIVELOCK, the last then)."""
+def _run(script: _Script, do: Any, steps: Sequence[str], board: Any) -> list[Step]:
+    """The steps until the first that does not end (LIVELOCK, the last then) or that raised (ERROR,
+    the last then: a script or a port that failed), each with the watched entries after it
+    (`board()`) as its last event if there are any."""
     found = []
     for step in steps:
-        found.append(_step(script, lambda step=step: do(step)))
+        try:
+            status, events = _step(script, lambda step=step: do(step))
+        except (RuntimeError, ValueError, KeyError, IndexError):  # a script or port that failed: an exception in both
+            found.append(("ERROR", (*script.events, ("board", board()))))
+            break
+        shown = board()
+        found.append((status, (*events, ("board", shown)) if shown else events))
         if script.halted_by_livelock:
             break
     return found
@@ -297,3 +343,53 @@ def _step(script: _Script, run: Any) -> Step:
 
 def motion_nodes(tree: BehaviorTree) -> list[Node]:
     return [node for node in walk(tree.root) if node.commands_motion]
+
+
+# --------------------------------------------------------------------------- scripts
+
+
+def blackboard_text(value: Any) -> str:
+    """An entry's value as BT.CPP's `Blackboard::get<std::string>` writes it ("<empty>": no value)."""
+    return "<empty>" if value is EMPTY else to_text(value)
+
+
+def _script_tree(code: str, condition: bool) -> str:
+    tag = "ScriptCondition" if condition else "Script"
+    return f'<root BTCPP_format="4"><BehaviorTree ID="M"><{tag} code={quoteattr(code)}/></BehaviorTree></root>'
+
+
+def btcpp_script(code: str, condition: bool = False) -> tuple[str, dict[str, str]]:
+    """One script in BT.CPP, in a Script (or, `condition`, a ScriptCondition) alone in a tree, ticked
+    once: ("refused", {}) if the tree cannot be built, else ("error" or the status, the blackboard)."""
+    factory = btcpp.BehaviorTreeFactory()
+    try:
+        tree = factory.create_tree_from_text(_script_tree(code, condition))
+    except (RuntimeError, IndexError, ValueError):  # C++'s exceptions as pybind11 passes them (out_of_range)
+        return "refused", {}
+    try:
+        outcome = _FROM_BTCPP[tree.tick_once()]
+    except (RuntimeError, IndexError, ValueError):
+        outcome = "error"
+    board = tree.root_blackboard()
+    values = {}
+    for key in sorted(board.get_keys()):
+        try:
+            values[key] = board.get_string(key)
+        except RuntimeError:
+            values[key] = "<empty>"
+    return outcome, values
+
+
+def btmg_script(code: str, condition: bool = False) -> tuple[str, dict[str, str]]:
+    """The same in btmg: the same file read (`skills/tree_xml.py`) and ticked once."""
+    try:
+        root = read_tree(_script_tree(code, condition), "script.xml").root
+    except TreeFileError:
+        return "refused", {}
+    assert root is not None
+    tree = BehaviorTree(root)
+    try:
+        outcome = tree.tick().name
+    except ScriptRuntimeError:
+        outcome = "error"
+    return outcome, {key: blackboard_text(entry.value) for key, entry in tree.blackboard.entries()}

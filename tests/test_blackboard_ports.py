@@ -12,13 +12,16 @@ from skills.behavior_tree import (
     Action,
     AlwaysSuccess,
     BehaviorTree,
+    Blackboard,
     BlackboardRef,
     Integer,
     OutputPort,
     Repeat,
+    Script,
     Sequence,
     SetBlackboard,
     Status,
+    SubTree,
     Switch2,
 )
 from skills.motion_nodes import GoToLinear
@@ -52,13 +55,20 @@ def test_an_output_port_writes_what_an_input_port_of_another_node_reads():
     assert tree.blackboard.get("n") == 2
 
 
-def test_a_text_entry_is_parsed_by_the_reading_port_and_a_bad_one_is_named():
+def test_a_text_is_converted_to_the_entry_s_type_and_a_bad_one_is_named():
+    """As BT.CPP: SetBlackboard converts a text for an entry a port declared with a type (here
+    Repeat's int), and a text entry of any type is parsed by the port that reads it."""
     repeat = Repeat("again", AlwaysSuccess("ok"), num_cycles=BlackboardRef("n"))
     tree = BehaviorTree(Sequence("root", [SetBlackboard("set", value="2", output_key="n"), repeat]))
     assert tree.tick() is Status.SUCCESS and tree.root.children[1].child.ticks == 2
+    assert tree.blackboard.get("n") == 2
     tree.root.children[0].ports["value"] = "two"
-    with pytest.raises(ValueError, match=r"'again' \[Repeat\]: port 'num_cycles' reads blackboard entry 'n' = 'two'"):
+    with pytest.raises(ValueError, match=r"'set' \[SetBlackboard\]: cannot write 'two' to blackboard entry 'n', "
+                       r"which holds int values"):  # fmt: skip
         tree.tick()
+    untyped = BehaviorTree(Repeat("again", AlwaysSuccess("ok"), num_cycles=BlackboardRef("n")), Blackboard({"n": "x"}))
+    with pytest.raises(ValueError, match=r"'again' \[Repeat\]: port 'num_cycles' reads blackboard entry 'n' = 'x'"):
+        untyped.tick()
 
 
 def test_switch_reads_its_variable_when_ticked():
@@ -120,6 +130,19 @@ def test_a_motion_node_takes_its_target_from_an_entry_another_node_wrote(rig: Ri
     assert statuses[-1] is Status.SUCCESS
     np.testing.assert_allclose(move.goal, target)
     assert np.linalg.norm(rig.tcp - target) < 0.005
+
+
+def test_a_motion_node_in_a_subtree_takes_a_target_a_script_wrote_outside(rig: Rig):
+    """The entry a Script writes in the tree, remapped into a SubTree's scope as the motion's target."""
+    target = rig.tcp + DOWN_5CM
+    text = ";".join(repr(float(v)) for v in target)
+    write = Script("plan", code=f"goal := '{text}'")
+    move = GoToLinear("Down", target=BlackboardRef("target"), tolerance=0.005)
+    tree = rig.tree(Sequence("root", [write, SubTree("Approach", move, "Approach", {"target": "{goal}"})]))
+    statuses = run_ticks(rig, tree, 40)
+    assert statuses[-1] is Status.SUCCESS
+    np.testing.assert_allclose(move.goal, target)
+    assert "target" not in tree.blackboard and tree.blackboard.get("goal") == text
 
 
 def test_a_named_target_can_come_from_an_entry_too():

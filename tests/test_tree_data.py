@@ -10,11 +10,13 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import tomllib
 
 import numpy as np
 import pytest
 
 from backends.scene import SCENES
+from btmg_cli.commands.tree_display import render_text
 from btmg_cli.scenarios.episode import scenario_tree
 from skills import peg_insertion
 from skills.behavior_tree import BehaviorTree, Sequence, problems, walk
@@ -30,7 +32,6 @@ from skills.motion_nodes import (
     fixed,
     provided_by,
 )
-from skills.tree_display import render_text
 from tests.conftest import SCENARIOS_FILE
 
 ENGINE_MODULES = ("mujoco", "dartpy", "pybullet")
@@ -39,9 +40,10 @@ BUILD_EVERY_SCENARIO = f"""
 import json, sys
 from btmg_cli.scenarios.catalog import load_catalogued_scenarios
 from btmg_cli.scenarios.episode import scenario_tree
+from tests.conftest import SCENARIOS_FILE
 from skills.behavior_tree import problems, walk
 from skills.motion_nodes import provided_by
-from skills.tree_display import render_text
+from btmg_cli.commands.tree_display import render_text
 from skills.tree_xml import read_tree, tree_to_xml
 
 report = {{}}
@@ -71,8 +73,9 @@ def test_every_scenario_tree_builds_prints_and_validates_with_no_engine_imported
     report = json.loads(result.stdout)
     assert report["loaded"] == []
     trees = report["trees"]
-    # the five of the paper, three compound failures and two harder baselines, each with and without recovery
-    assert len(trees) == 2 * 10
+    # every bundled scenario, with and without recovery
+    with open(SCENARIOS_FILE, "rb") as file:
+        assert len(trees) == 2 * len(tomllib.load(file))
     for name, tree in trees.items():
         assert tree["printed"] and tree["lines"] == tree["nodes"] and tree["written"], name
         assert tree["problems"] == [], name

@@ -4,10 +4,11 @@ line each, and a scenario running its exported file plays a bit-identical episod
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import inspect
 import json
+import pkgutil
 import re
-import shutil
 import subprocess
 import sys
 import time
@@ -15,17 +16,26 @@ from pathlib import Path
 
 import pytest
 
-import skills.backchain as backchain
+import skills
 import skills.behavior_tree as behavior_tree
-import skills.conditions as conditions
-import skills.motion_nodes as motion_nodes
+from btmg_cli.commands.tree_display import render_text
 from btmg_cli.scenarios.catalog import load_catalogued_scenarios, tree_file_problems
 from btmg_cli.scenarios.checking import ScenarioError
 from btmg_cli.scenarios.episode import EpisodeRunner, parameters_the_file_fixes, scenario_tree
-from skills.behavior_tree import ActionFunction, Node, RetryUntilSuccessful, Sequence, Status, Timeout, Vector, walk
+from skills import tree_xml
+from skills.behavior_tree import (
+    ActionFunction,
+    Node,
+    RetryUntilSuccessful,
+    Sequence,
+    Status,
+    SubTree,
+    Timeout,
+    Vector,
+    walk,
+)
 from skills.motion_nodes import HoleClear, Place
 from skills.node_types import NODES
-from skills.tree_display import render_text
 from skills.tree_xml import ExportError, TreeFileError, read_tree, tree_to_xml
 from tests.conftest import SCENARIOS_FILE
 
@@ -85,12 +95,15 @@ def test_a_file_with_the_old_retry_still_loads_as_retry_until_successful_with_a_
     assert document.notes == ["old.xml:3: <Retry> is read as BT.CPP's RetryUntilSuccessful (attempts as num_attempts)"]
 
 
-def test_a_btcpp_node_btmg_does_not_have_yet_is_named_as_such():
-    text = '<root BTCPP_format="4"><BehaviorTree><Script code="x := 1"/></BehaviorTree></root>'
+def test_a_btcpp_node_btmg_does_not_have_yet_is_named_as_such(monkeypatch):
+    """btmg has all of BT.CPP 4.8.2's node types now (NOT_YET is empty); one it lacked would be named."""
+    assert tree_xml.NOT_YET == {}
+    monkeypatch.setitem(tree_xml.NOT_YET, "LoopPose", "it needs a pose type")
+    text = '<root BTCPP_format="4"><BehaviorTree><LoopPose queue="1"><AlwaysSuccess/></LoopPose></BehaviorTree></root>'
     with pytest.raises(TreeFileError) as raised:
-        read_tree(text, "script.xml")
-    assert raised.value.problems == ["script.xml:1: node 'Script' [Script]: unknown node type 'Script'; a BT.CPP node "
-                                     "type btmg does not have yet: it needs BT.CPP's script language, not written yet"]
+        read_tree(text, "loop.xml")
+    assert raised.value.problems == ["loop.xml:1: node 'LoopPose' [LoopPose]: unknown node type 'LoopPose'; a BT.CPP "
+                                     "node type btmg does not have yet: it needs a pose type"]
 
 
 def test_a_lone_behavior_tree_without_id_is_the_main_tree_as_in_bt_cpp():
@@ -112,14 +125,19 @@ def test_metadata_numbers_nodes_in_btcpp_uid_order_and_declares_every_model():
     assert printed(read_tree(text, "header.xml").root) == printed(root)  # a .btlog's XML reads back
 
 
+def skill_modules() -> list[object]:
+    return [importlib.import_module(f"skills.{info.name}") for info in pkgutil.iter_modules(skills.__path__)]
+
+
 def test_every_node_class_is_registered_under_its_own_name():
     classes = {
         cls
-        for module in (behavior_tree, motion_nodes, conditions, backchain)
+        for module in skill_modules()  # the core's and every skill's own node types
         for _, cls in inspect.getmembers(module, inspect.isclass)
         if issubclass(cls, Node) and not inspect.isabstract(cls) and not cls.__name__.startswith("_")
     }
     callables = {behavior_tree.ActionFunction, behavior_tree.ConditionFunction}  # no file can hold a callable
+    callables.add(behavior_tree.SubTree)  # its own element, <SubTree ID=...>, not a registered type
     entries = [entry for entry in NODES if entry.cls.__module__.startswith("skills.")]  # not plugins' types
     assert {entry.cls for entry in entries} == classes - callables
     assert all(entry.id == entry.cls.__name__ for entry in entries if entry.id != "SequenceStar")  # BT.CPP's alias
@@ -237,17 +255,24 @@ def test_a_vector_or_number_port_may_read_the_episodes_parameters():
         read_tree(text, "p.xml", {"force": 1.0, "path_velocity": 0.1})
 
 
-def test_subtrees_and_the_explicit_form_read_as_the_same_tree():
+def test_the_explicit_form_reads_as_the_same_tree_and_a_subtree_as_a_subtree_node():
     compact, _ = scenario_tree(SCENARIOS["baseline"], SCENARIOS["baseline"].parameters)
     explicit = tree_to_xml(compact, "baseline")
     explicit = explicit.replace('<GoToLinear name="GoToApproach"', '<Action ID="GoToLinear" name="GoToApproach"')
+    assert printed(read_tree(explicit, "explicit.xml").root) == printed(compact)
     explicit = re.sub(r'(<Action ID="GoToLinear" name="GoToApproach"[^>]*/>)', '<SubTree ID="Approach"/>', explicit)
     approach = '<GoToLinear name="GoToApproach" arm="0" target="hole" offset="0.0;0.0;0.03"/>'
     explicit = explicit.replace("  </BehaviorTree>\n", f'  </BehaviorTree>\n  <BehaviorTree ID="Approach">{approach}'
                                 "</BehaviorTree>\n", 1)  # fmt: skip
     document = read_tree(explicit, "sub.xml")
     assert document.main_tree == "baseline"
-    assert printed(document.root) == printed(compact)
+    sub = document.root.children[0]
+    assert isinstance(sub, SubTree) and sub.name == sub.tree_id == "Approach"  # a node of its own, as in BT.CPP
+    assert printed(sub.child) == printed(compact.children[0])
+    written = tree_to_xml(document.root, "baseline")
+    assert '<SubTree ID="Approach" name="Approach"/>' in written and '<BehaviorTree ID="Approach">' in written
+    again = read_tree(written, "again.xml").root
+    assert printed(again) == printed(document.root) and tree_to_xml(again, "baseline") == written
 
 
 def test_what_no_file_can_hold_is_refused_naming_the_node():
@@ -286,13 +311,14 @@ def test_a_scenario_names_its_tree_file_and_a_bad_one_fails_in_one_line(tmp_path
 
 
 def test_dot_export_and_svg_without_graphviz():
+    """DOT labels say what the XML says; the SVG is laid out in Python (tests/test_figures.py)."""
     dot = btmg("tree", "export", "baseline", "--format", "dot")
     assert dot.returncode == 0, dot.stderr
     assert dot.stdout.startswith('digraph "baseline" {') and "  n1 -> n2;" in dot.stdout
-    assert 'n3 [label="Insert\\n[Parallel]\\nsuccess_threshold = 1' in dot.stdout
-    if shutil.which("dot") is None:
-        svg = btmg("tree", "export", "baseline", "--format", "svg")
-        assert svg.returncode == 2 and len(svg.stderr.splitlines()) == 1 and "Graphviz's dot" in svg.stderr
+    assert 'n3 [label="Insert\\n[Parallel]\\nsuccess_count = 1\\nfailure_count = 1"' in dot.stdout
+    assert "offset = 0.0;0.0;0.03" in dot.stdout and "'hole'" not in dot.stdout
+    svg = btmg("tree", "export", "baseline", "--format", "svg")
+    assert svg.returncode == 0 and svg.stdout.startswith("<?xml") and "<svg" in svg.stdout, svg.stderr
 
 
 # --------------------------------------------------------------------------- episodes on MuJoCo
@@ -385,7 +411,10 @@ def test_deep_trees_and_subtree_fan_out_are_refused_before_anything_is_built(tex
 
 def test_trees_within_the_bounds_are_read():
     assert sum(1 for _ in walk(read_tree(nested_decorators(99), "t.xml").root)) == 100
-    assert sum(1 for _ in walk(read_tree(subtree_chain(11, includes=2), "t.xml").root)) == 2**11 + 2**11 - 1
+    nodes = 1  # tree i: a Sequence and two SubTrees, each including tree i + 1; the last a leaf
+    for _ in range(10):
+        nodes = 3 + 2 * nodes
+    assert sum(1 for _ in walk(read_tree(subtree_chain(10, includes=2), "t.xml").root)) == nodes > 4000
 
 
 def test_a_scenario_naming_a_fan_out_tree_fails_in_one_line_at_once(tmp_path):

@@ -10,19 +10,16 @@ from __future__ import annotations
 import errno
 import json
 import sys
-from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
 import typer
-from rich.console import Console
 from rich.table import Table
 from typer.exceptions import TyperException
 
 from backends import BACKENDS, DEFAULT_BACKEND, BackendUnavailable, backend_info
 from backends.cameras import CAMERAS, DEFAULT_CAMERA
 from backends.offscreen_gl import OffscreenGLUnavailable, choose_offscreen_gl
-from backends.robot_interface import RobotBackend
 from backends.scene import SceneDescription
 from btmg_cli.commands.common import (
     BUNDLED_SCENARIOS,
@@ -42,10 +39,10 @@ from btmg_cli.commands.common import (
     load_scenario,
 )
 from btmg_cli.commands.experiment import experiment_command
-from btmg_cli.commands.learn import OBJECTIVES_HELP, learn_command, read_learned_parameters, warning
+from btmg_cli.commands.learn import learn_command, objectives_help, warning
 from btmg_cli.commands.tree import tree_app
-from btmg_cli.execution.executors import ExecutorUnavailable
-from btmg_cli.files.bounded_input import InputError, read_json
+from btmg_cli.commands.tree_display import render
+from btmg_cli.execution.executors import EXECUTORS, ExecutorUnavailable
 from btmg_cli.files.limits import MAX_COUNT, MAX_SEED
 from btmg_cli.files.output_files import (
     STANDARD_OUTPUT,
@@ -57,11 +54,22 @@ from btmg_cli.files.output_files import (
     write_json,
     write_stdout,
 )
+from btmg_cli.learning.learned import learned_elsewhere, read_learned_parameters, read_recovery_history
 from btmg_cli.observation.engine_comparison import Comparison, compare, write
+from btmg_cli.observation.groot2 import (
+    DEFAULT_ADDRESS,
+    DEFAULT_PORT,
+    MAX_PORT,
+    WAIT_FOR_CLIENT,
+    Groot2BindError,
+    Groot2Publisher,
+    Groot2Unavailable,
+)
 from btmg_cli.observation.tick_log import TickLog
 from btmg_cli.observation.trace import FIGURE_SUFFIXES, trace_episode, write_trace
-from btmg_cli.observation.video import FrameRecorder, VideoError, check_video_path, parse_size, video_paths, write_video
-from btmg_cli.observation.viewer import VIEWER_FPS, EpisodeViewer, ViewerUnavailable, check_display
+from btmg_cli.observation.video import FrameRecorder, VideoError, check_video_path, parse_size, video_paths
+from btmg_cli.observation.viewer import EpisodeViewer, ViewerUnavailable, check_display
+from btmg_cli.observation.watch import EpisodeWatch, check_camera, frame_renderer, write_comparison_videos
 from btmg_cli.scenarios.catalog import load_catalogued_scenarios, scenario_specs, tree_file_problems, with_recoveries
 from btmg_cli.scenarios.checking import ScenarioError
 from btmg_cli.scenarios.episode import EpisodeResult, EpisodeRunner, parameters_the_file_fixes
@@ -69,9 +77,9 @@ from btmg_cli.scenarios.loader import parse_param_overrides
 from btmg_cli.scenarios.model import Scenario
 from recovery import RECOVERIES
 from skills.conditions import CONDITIONS
-from skills.recovery_history import HistoryError, RecoveryHistory
+from skills.recovery_history import HistoryError
 from skills.registry import SKILLS
-from skills.tree_display import render
+from skills.task import Task
 
 CameraOption = Annotated[
     str, typer.Option(help=f"The video's camera: {', '.join(CAMERAS)} (--viewer: its first view).")
@@ -113,6 +121,7 @@ def options(
 
 @app.command()
 def run(
+    context: typer.Context,
     scenario: Annotated[str, typer.Argument(help="Scenario name from the scenario file, e.g. baseline.")],
     backend: Annotated[str, typer.Option(help=f"Physics engine: {', '.join(sorted(BACKENDS))}.")] = DEFAULT_BACKEND,
     seed: Annotated[
@@ -177,7 +186,23 @@ def run(
     viewer: Annotated[
         bool, typer.Option("--viewer", help="Watch in MuJoCo's viewer (a display): live on mujoco, else replayed.")
     ] = False,
-    speed: Annotated[float, typer.Option(min=0.01, max=100.0, help="With --viewer: times real time.")] = 1.0,
+    speed: Annotated[
+        float, typer.Option(min=0.01, max=100.0, help="With --viewer or --groot2: times real time.")
+    ] = 1.0,
+    groot2: Annotated[
+        bool,
+        typer.Option(
+            "--groot2",
+            help="Serve the running tree and its status changes to Groot2 and btview (BT.CPP's Groot2 protocol,"
+            f" on 127.0.0.1), the episodes at --speed times real time, after up to {WAIT_FOR_CLIENT:g} s for a client.",
+        ),
+    ] = False,
+    groot2_port: Annotated[
+        int, typer.Option(min=1, max=MAX_PORT, help="With --groot2: its request port (PORT+1 publishes).")
+    ] = DEFAULT_PORT,
+    groot2_address: Annotated[
+        str, typer.Option(help="With --groot2: the address it binds; 0.0.0.0 for every interface.")
+    ] = DEFAULT_ADDRESS,
     scenarios: ScenariosOption = BUNDLED_SCENARIOS,
 ) -> None:
     """Run episodes of a scenario and show the tree's final statuses and the results."""
@@ -249,7 +274,7 @@ def run(
         runner = EpisodeRunner(chosen, backend, with_recovery=not without_recovery, recovery_history=history)
     except BackendUnavailable as error:
         fail(str(error))
-    renderer = frame_renderer(runner.scene, width, height) if video is not None else None
+    renderer = renderer_or_fail(runner.scene, width, height) if video is not None else None
     watcher: EpisodeViewer | None = None
     if viewer:
         from backends.scene_renderer import SceneModel, read_poses
@@ -264,6 +289,14 @@ def run(
         notes.print(f"the viewer replays each episode once it has run on {backend}", markup=False, highlight=False)
     log = TickLog(chosen.name) if logs else None
     on_tree = None if log is None else log.attach
+    if groot2:
+        try:
+            publisher = Groot2Publisher(chosen.name, groot2_port, groot2_address, speed, WAIT_FOR_CLIENT)
+        except (Groot2BindError, Groot2Unavailable) as error:
+            fail(f"--groot2: {error}")
+        context.call_on_close(publisher.close)  # also after an error or Ctrl-C
+        notes.print(publisher.notice(), markup=False, highlight=False, soft_wrap=True)
+        on_tree = publisher.watching(on_tree)
     results, written = [], []
     for episode_seed, video_path in zip(seeds, paths or [None] * len(seeds), strict=True):
         watch = EpisodeWatch(runner, renderer, watcher, fps)
@@ -282,9 +315,11 @@ def run(
                 plot_trace(recorded, figure)
                 written.append(figure)
         results.append(result)
-        written += watch.finish(result, video_path, camera, notes)
+        written += watch.finish(result, video_path, camera, lambda line: notes.print(line, markup=False))
         if history is not None and recovery_history is not None:
             write_json(recovery_history, history.to_json())  # after every episode: a killed run keeps what it learned
+    if groot2:
+        publisher.finish()  # a watching client sees the final statuses first
     if log is not None:
         if tick_log is not None:
             log.write_jsonl(tick_log)
@@ -311,6 +346,14 @@ def run(
         watcher.wait_closed()
 
 
+def renderer_or_fail(scene: SceneDescription, width: int, height: int) -> FrameRenderer:
+    """The offscreen renderer of `scene`'s videos, or the one-line error of a missing OpenGL."""
+    try:
+        return frame_renderer(scene, width, height)
+    except OffscreenGLUnavailable as error:
+        fail(str(error))
+
+
 def print_run(chosen: Scenario, backend: str, runner: EpisodeRunner, results: list[EpisodeResult]) -> None:
     console.print(f"[bold]{chosen.name}[/] on [bold]{backend}[/]: {chosen.description}")
     console.print(
@@ -320,7 +363,7 @@ def print_run(chosen: Scenario, backend: str, runner: EpisodeRunner, results: li
         last = results[-1].seed
         console.print(f"tree of the last episode (seed {last}):" if len(results) > 1 else f"tree (seed {last}):")
         console.print(render(runner.tree.root, show_ticks=True))
-    print_results(results)
+    print_results(results, runner.task)
 
 
 def check_plot_path(path: Path) -> None:
@@ -333,108 +376,26 @@ def check_plot_path(path: Path) -> None:
     check_output_folder(path.parent, "--plot")
 
 
-class EpisodeWatch:
-    """What watches one episode: its video's frame recorder, and the viewer, live (MuJoCo keeps up
-    with real time) or through a recorder whose frames it replays after the episode. Neither changes
-    the episode's result."""
-
-    def __init__(
-        self, runner: EpisodeRunner, renderer: FrameRenderer | None, watcher: EpisodeViewer | None, fps: int
-    ) -> None:
-        self.renderer, self.watcher, self.fps = renderer, watcher, fps
-        self.recorder = FrameRecorder(runner, fps) if renderer is not None else None
-        live = watcher is not None and runner.robot.name == "mujoco"
-        self.replay = FrameRecorder(runner, VIEWER_FPS) if watcher is not None and not live else None
-        shown = watcher.live(runner) if live and watcher is not None else None
-        self.hook = both([hook for hook in (self.recorder, self.replay, shown) if hook is not None])
-
-    def finish(self, result: EpisodeResult, video: Path | None, camera: str, notes: Console) -> list[Path]:
-        """Replay the episode in the viewer and write its video, as asked; the files written."""
-        if self.replay is not None and self.watcher is not None:
-            self.watcher.replay(self.replay.finish(result.time_to_success))
-        if self.recorder is None or self.renderer is None or video is None:
-            return []
-        recording = self.recorder.finish(result.time_to_success)
-        if not recording.frames:
-            notes.print(f"no video of seed {result.seed}: its episode ended in its first control period", markup=False)
-            return []
-        write_video(video, [recording], self.renderer, camera, self.fps)
-        return [video]
-
-
-def check_camera(name: str) -> None:
-    if name not in CAMERAS:
-        raise VideoError(f"--camera {name}: unknown camera; expected one of {', '.join(CAMERAS)}")
-
-
-def frame_renderer(scene: SceneDescription, width: int, height: int) -> FrameRenderer:
-    """The offscreen renderer of `scene`'s videos, or the one-line error of a missing OpenGL."""
-    from backends.scene_renderer import FrameRenderer, SceneModel
-
-    try:
-        return FrameRenderer(SceneModel(scene, (width, height)), width, height)
-    except OffscreenGLUnavailable as error:
-        fail(str(error))
-
-
-def both(hooks: list[Callable[[RobotBackend], None]]) -> Callable[[RobotBackend], None] | None:
-    """One `after_period` hook calling each of `hooks` (None for none)."""
-    if len(hooks) <= 1:
-        return hooks[0] if hooks else None
-
-    def call(robot: RobotBackend) -> None:
-        for hook in hooks:
-            hook(robot)
-
-    return call
-
-
-def learned_elsewhere(path: Path, scenario: str, backend: str) -> list[str]:
-    """What differs between where a pareto.json was learned and where it is replayed."""
-    try:
-        pareto = read_json(path, "a learned pareto.json")
-    except InputError:
-        return []
-    if not isinstance(pareto, dict):
-        return []
-    found = []
-    for key, here in (("scenario", scenario), ("backend", backend)):
-        there = pareto.get(key)
-        if isinstance(there, str) and there != here:
-            found.append(f"on {key} {there}, and is replayed on {here}")
-    return found
-
-
-def results_table(results: list[EpisodeResult]) -> Table:
-    inserted = sum(r.success for r in results)
-    table = Table(title="episodes", caption=f"inserted in {inserted} of {len(results)}")
-    columns = ("seed", "start", "box mm", "in", "t s", "depth mm", "F N s", "cmd N s", "reward", "force")
-    for column in columns:
+def results_table(results: list[EpisodeResult], task: Task) -> Table:
+    verb = task.objectives.success_verb
+    done = sum(r.success for r in results)
+    table = Table(title="episodes", caption=f"{verb} in {done} of {len(results)}")
+    for column in ("seed", verb, "t s", *(c.header for c in task.result_columns)):
         table.add_column(column, justify="right")
     for r in results:
         table.add_row(
             str(r.seed),
-            str(r.start_configuration),
-            f"{r.box_offset[0] * 1000:+.1f},{r.box_offset[1] * 1000:+.1f}",
             "[green]yes[/]" if r.success else "[red]no[/]",
             "-" if r.time_to_success is None else f"{r.time_to_success:.1f}",
-            "-" if r.insertion_depth is None else f"{r.insertion_depth * 1000 + 0.0:.1f}".replace("-0.0", "0.0"),
-            f"{r.contact_force_integral:.1f}",
-            f"{r.commanded_force_integral:.1f}",
-            f"{r.insertion_reward:.1f}",
-            f"{r.force_objective:.1f}",
+            *(column.show(r.measurements) for column in task.result_columns),
         )
     return table
 
 
-def print_results(results: list[EpisodeResult]) -> None:
-    console.print(results_table(results))
-    console.print(
-        "start: start configuration; in: inserted; t: time to insertion; depth: of the tip below the"
-        " box top at the end; F: measured contact force |Fx|+|Fy|+|Fz| integrated over time; cmd: the"
-        " same of the commanded wrench; reward and force: the two objectives.",
-        style="dim",
-    )
+def print_results(results: list[EpisodeResult], task: Task) -> None:
+    console.print(results_table(results, task))
+    verb = task.objectives.success_verb
+    console.print(f"{verb}: the episode succeeded; t: when; {task.result_legend}", style="dim")
     for r in results:
         if r.decisions:
             console.print(f"seed {r.seed}, decisions:", markup=False, highlight=False)
@@ -444,7 +405,7 @@ def print_results(results: list[EpisodeResult]) -> None:
             console.print(f"seed {r.seed}: {r.failure_reason}", markup=False, highlight=False, soft_wrap=True)
 
 
-app.command("learn", epilog=OBJECTIVES_HELP)(learn_command)
+app.command("learn", epilog=objectives_help())(learn_command)
 app.command("experiment")(experiment_command)
 app.add_typer(tree_app, name="tree")
 
@@ -490,7 +451,7 @@ def compare_backends(
         check_output_folder(out, "--out")
     renderer = None
     if video is not None:
-        if (workers or 1) > 1 or executor != "local":
+        if (workers or 1) > 1 or not EXECUTORS[executor].in_process:
             fail(
                 f"--video {video}: the episodes are recorded in this process; use it with --workers 1 and"
                 " --executor local"
@@ -502,7 +463,7 @@ def compare_backends(
         except (VideoError, OffscreenGLUnavailable) as error:
             fail(str(error))
         check_output_folder(video, "--video")
-        renderer = frame_renderer(chosen.scene_description, width, height)
+        renderer = renderer_or_fail(chosen.scene_description, width, height)
     recorders: dict[tuple[str, int], FrameRecorder] = {}
 
     def record(runner: EpisodeRunner, episode_seed: int) -> FrameRecorder:
@@ -532,28 +493,6 @@ def compare_backends(
         console.print(differences_table(comparison))
     for path in written:
         console.print(f"wrote {path}")
-
-
-def write_comparison_videos(
-    comparison: Comparison,
-    recorders: dict[tuple[str, int], FrameRecorder],
-    renderer: FrameRenderer,
-    folder: Path,
-    camera: str,
-    fps: int,
-) -> list[Path]:
-    """One video per seed, the engines left to right in the order they ran, each labelled."""
-    paths = []
-    for i, episode_seed in enumerate(comparison.seeds):
-        recordings = [
-            recorders[backend, episode_seed].finish(results[i].time_to_success)
-            for backend, results in comparison.episodes.items()
-        ]
-        path = inside(folder, f"{comparison.scenario}-seed{episode_seed}.mp4")
-        if any(recording.frames for recording in recordings):  # else every engine's episode ended at once
-            write_video(path, recordings, renderer, camera, fps)
-            paths.append(path)
-    return paths
 
 
 def comparison_table(comparison: Comparison) -> Table:
@@ -658,17 +597,6 @@ def declarations_table() -> Table:
 
 
 WRITE_FAILURES = (errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EROFS, errno.EPIPE)  # nowhere to write to
-
-
-def read_recovery_history(path: Path) -> RecoveryHistory:
-    """The history in `path` (empty if there is none), read within the bounds of every input file."""
-    if not path.exists():
-        return RecoveryHistory()
-    try:
-        data = read_json(path, "a recovery history (JSON)")
-    except InputError as error:
-        raise HistoryError(str(error)) from None
-    return RecoveryHistory.from_json(data, str(path))
 
 
 def main() -> None:

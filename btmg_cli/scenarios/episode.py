@@ -44,7 +44,7 @@ def scenario_tree(
 ) -> tuple[Node, Targets]:
     """A scenario's tree and the resolver of the targets it names, built with no engine.
 
-    Print it with `skills.tree_display`, check it with `skills.behavior_tree.validate` against
+    Print it with `btmg_cli.commands.tree_display`, check it with `skills.behavior_tree.validate` against
     `provided_by(scene, targets)`; an `EpisodeRunner` binds the same tree to its robot. A
     scenario with a tree file (`tree = "FILE.xml"`) gets that file's tree, with the targets of
     its skill and recoveries; it has no version without recovery (TreeFileError).
@@ -87,7 +87,7 @@ def parameters_the_file_fixes(scenario: Scenario, names: Iterable[str]) -> list[
 
 def draw_setup(scenario: Scenario, seed: int) -> EpisodeSetup:
     """The randomization of episode `seed`, as the scenario's task draws it."""
-    return SKILLS[scenario.skill].task(scenario.scene_description, scenario).draw_setup(seed)
+    return SKILLS[scenario.skill].task.for_scenario(scenario.scene_description, scenario).draw_setup(seed)
 
 
 @dataclass
@@ -180,7 +180,7 @@ class EpisodeRunner:
         ]
         self.controller = self.controllers[0]  # arm 0's, the one the skill moves
         self.skill = SKILLS[scenario.skill]
-        self.task: Task = self.skill.task(self.scene, scenario)
+        self.task: Task = self.skill.task.for_scenario(self.scene, scenario)
         self.recovery_labels = {RECOVERIES[name].label for name in scenario.recoveries}
         self.tree: BehaviorTree | None = None
 
@@ -217,7 +217,7 @@ class EpisodeRunner:
         self.tree = tree = self.build_tree(params)
         if on_tree is not None:
             on_tree(tree)
-        task.begin(robot, self.controllers, setup)
+        task.begin(robot, self.controllers, setup, params)
         ticks = int(round(scenario.episode_duration * timing.tree_rate))
         periods = timing.control_steps_per_tick
         substeps = timing.physics_steps_per_control
