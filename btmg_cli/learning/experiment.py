@@ -180,7 +180,7 @@ def load_study(path: Path, overrides: dict[str, Any] | None = None) -> Study:
     here = Path(path).resolve().parent
     scenarios_file = table.get("scenarios_file")
     if scenarios_file is None:
-        from btmg_cli.commands.common import BUNDLED_SCENARIOS
+        from btmg_cli.scenarios.catalog import BUNDLED_SCENARIOS
 
         scenarios_path = BUNDLED_SCENARIOS
     elif isinstance(scenarios_file, str) and scenarios_file.isprintable():

@@ -22,6 +22,9 @@ from skills.registry import SKILLS, skill_schemas
 from skills.task import Task
 from skills.tree_xml import TreeFileError, read_tree, scene_problems
 
+# the scenarios btmg ships (btmg_cli/scenarios.toml, the top-level file in a checkout)
+BUNDLED_SCENARIOS = (Path(__file__).resolve().parent.parent / "scenarios.toml").resolve()
+
 
 def load_catalogued_scenarios(path: str | Path) -> dict[str, Scenario]:
     """Every scenario of the file, validated; a scenario's tree file too, against the node types and its scene."""
