@@ -19,8 +19,6 @@ from btmg_cli.scenarios.checking import ScenarioError
 from btmg_cli.scenarios.loader import get_scenario, parse_param_overrides
 from btmg_cli.scenarios.model import Scenario
 
-# the top-level scenarios.toml, shipped inside the package (btmg_cli/scenarios.toml links to it)
-
 # piped output (files, CI logs) gets a width that fits the results table
 console = Console() if sys.stdout.isatty() else Console(width=130)
 errors = Console(stderr=True, width=1000)
