@@ -14,6 +14,7 @@ from backends import BACKENDS, backend_info
 from btmg_cli.execution import executors
 from btmg_cli.execution.executors import EXECUTORS, Executor, ExecutorUnavailable
 from btmg_cli.files.limits import MAX_SEED, MAX_WORKERS
+from btmg_cli.scenarios.catalog import BUNDLED_SCENARIOS as BUNDLED_SCENARIOS  # re-exported: every command's default
 from btmg_cli.scenarios.catalog import load_catalogued_scenarios, scenario_specs
 from btmg_cli.scenarios.checking import ScenarioError
 from btmg_cli.scenarios.loader import get_scenario, parse_param_overrides
