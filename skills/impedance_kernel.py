@@ -339,3 +339,16 @@ def _control_step_c(data):
         carray(_float64_pointer(addresses[4]), N),
         carray(_float64_pointer(addresses[5]), 1)[0],
     )
+
+
+def cached_on_disk() -> bool:
+    """Whether this process has `control_step` compiled, or numba's on-disk cache holds it for this
+    source (its index matches the file's stamp); False: the first call compiles it, about 10 s.
+    Read from numba's cache index without compiling anything; an unreadable index counts as cached
+    (nothing to announce that can be known)."""
+    if control_step.signatures:
+        return True
+    try:
+        return bool(control_step._cache._cache_file._load_index())
+    except Exception:  # numba's private layout changed: say nothing rather than something wrong
+        return True

@@ -192,7 +192,7 @@ def test_a_new_skill_runs_with_its_own_table_trace_and_video(folder: Path) -> No
     out = run_btmg(folder, "run", "tiny", "--trace", str(folder / "trace"), "--plot", str(folder / "t.png"),
                    "--video", str(folder / "v.mp4"), "--fps", "5", "--size", "160x120")  # fmt: skip
     assert out.returncode == 0, out.stderr
-    assert "reached in 1 of 1" in out.stdout and "d mm" in out.stdout, out.stdout
+    assert "reached in 1/1 (21-100%)" in out.stdout and "d mm" in out.stdout, out.stdout
     trace = json.loads((folder / "trace" / "tiny-mujoco-seed0.json").read_text())
     assert "distance_m" in json.dumps(trace)
     assert (folder / "t.png").stat().st_size > 0 and (folder / "v.mp4").stat().st_size > 0

@@ -60,7 +60,7 @@ def test_run_does_not_load_what_only_learning_needs(tmp_path):
     args = ("run", "baseline", "--scenarios", str(short_scenarios(tmp_path, duration=0.5)))
     result = subprocess.run([sys.executable, "-c", script, *args], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
-    assert "inserted in 0 of 1" in result.stdout
+    assert "inserted in 0/1 (0-79%)" in result.stdout
     assert result.stdout.splitlines()[-1] == "False"
 
 
@@ -70,7 +70,7 @@ def test_run_shows_tree_and_table(tmp_path):
     assert "PegInsertion [Sequence]" in result.stdout
     assert "Spiral [OverlayMotion]" in result.stdout
     assert "force = 0" in result.stdout
-    assert "inserted in 0 of 1" in result.stdout
+    assert "inserted in 0/1 (0-79%)" in result.stdout
 
 
 @pytest.mark.parametrize(

@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
+import click
 import typer
 from rich.table import Table
 from typer.exceptions import TyperException
@@ -40,9 +41,12 @@ from btmg_cli.commands.common import (
 )
 from btmg_cli.commands.experiment import experiment_command
 from btmg_cli.commands.learn import learn_command, objectives_help, warning
+from btmg_cli.commands.progress import ProgressDisplay, enabled
+from btmg_cli.commands.tables import show_table
 from btmg_cli.commands.tree import tree_app
 from btmg_cli.commands.tree_display import render
 from btmg_cli.execution.executors import EXECUTORS, ExecutorUnavailable
+from btmg_cli.execution.progress import Step, episode_clock
 from btmg_cli.files.limits import MAX_COUNT, MAX_SEED
 from btmg_cli.files.output_files import (
     STANDARD_OUTPUT,
@@ -55,7 +59,8 @@ from btmg_cli.files.output_files import (
     write_stdout,
 )
 from btmg_cli.learning.learned import learned_elsewhere, read_learned_parameters, read_recovery_history
-from btmg_cli.observation.engine_comparison import Comparison, compare, write
+from btmg_cli.learning.success_rates import format_rate
+from btmg_cli.observation.engine_comparison import Comparison, compare, held_results, write
 from btmg_cli.observation.groot2 import (
     DEFAULT_ADDRESS,
     DEFAULT_PORT,
@@ -89,6 +94,24 @@ SizeOption = Annotated[str, typer.Option(help="Video size in pixels, WIDTHxHEIGH
 
 if TYPE_CHECKING:  # it imports mujoco, which must wait for choose_offscreen_gl
     from backends.scene_renderer import FrameRenderer
+
+def _flags_without_a_type() -> None:
+    """typer 0.29 shows every flag with a value type (`--version <bool>`), as if it took a value;
+    a flag (`--json`, `--version`, `--common-seeds/--fresh-seeds`) shows no type, as before."""
+    from typer.core import TyperOption
+
+    shown = TyperOption.display_type_rich
+    if getattr(shown, "flag_aware", False):
+        return
+
+    def display_type_rich(self: TyperOption, ctx: click.Context) -> str | None:
+        return None if self.is_flag else shown(self, ctx)
+
+    display_type_rich.flag_aware = True  # type: ignore[attr-defined]
+    TyperOption.display_type_rich = display_type_rich  # type: ignore[method-assign]
+
+
+_flags_without_a_type()
 
 app = typer.Typer(
     help="Behavior Trees and Motion Generators: robot skills and recoveries on physics engines.",
@@ -206,6 +229,8 @@ def run(
     scenarios: ScenariosOption = BUNDLED_SCENARIOS,
 ) -> None:
     """Run episodes of a scenario and show the tree's final statuses and the results."""
+    shown = context.with_resource(ProgressDisplay(enabled(as_json), transient=True))
+    shown(Step("episodes", 0, None, note=f"loading {scenario}"))
     logs = [(option, path) for option, path in (("--tick-log", tick_log), ("--btlog", btlog)) if path is not None]
     if logs and episodes > 1:
         fail(f"{logs[0][0]}: logs one episode; expected --episodes 1, got {episodes}")
@@ -270,6 +295,8 @@ def run(
         check_output_folder(trace, "--trace")
     if plot is not None:
         check_plot_path(plot)
+    duration = chosen.episode_duration
+    shown(Step("episodes", 0, len(seeds) * duration, "s simulated", f"building the {backend} model"))
     try:
         runner = EpisodeRunner(chosen, backend, with_recovery=not without_recovery, recovery_history=history)
     except BackendUnavailable as error:
@@ -298,12 +325,18 @@ def run(
         notes.print(publisher.notice(), markup=False, highlight=False, soft_wrap=True)
         on_tree = publisher.watching(on_tree)
     results, written = [], []
-    for episode_seed, video_path in zip(seeds, paths or [None] * len(seeds), strict=True):
+    shown.compile_notice()
+    for index, (episode_seed, video_path) in enumerate(zip(seeds, paths or [None] * len(seeds), strict=True)):
         watch = EpisodeWatch(runner, renderer, watcher, fps)
+        what = f"episode {index + 1}/{len(seeds)}, seed {episode_seed}"
+        clock = episode_clock(shown, "episodes", index, len(seeds), duration, what)
+        shown(Step("episodes", index * duration, len(seeds) * duration, "s simulated", what))  # before it ticks
         if trace is None and plot is None:
-            result = runner.run(episode_seed, on_tree=on_tree, after_period=watch.hook)
+            result = runner.run(episode_seed, on_tree=on_tree, after_period=watch.hook, after_tick=clock)
         else:
-            recorded = trace_episode(runner, episode_seed, on_tree=on_tree, after_period=watch.hook)
+            recorded = trace_episode(
+                runner, episode_seed, on_tree=on_tree, after_period=watch.hook, after_tick=clock
+            )
             assert recorded.result is not None
             result = recorded.result
             if trace is not None:
@@ -315,9 +348,11 @@ def run(
                 plot_trace(recorded, figure)
                 written.append(figure)
         results.append(result)
-        written += watch.finish(result, video_path, camera, lambda line: notes.print(line, markup=False))
+        shown(Step("episodes", (index + 1) * duration, len(seeds) * duration, "s simulated", what))
+        written += watch.finish(result, video_path, camera, lambda line: notes.print(line, markup=False), shown)
         if history is not None and recovery_history is not None:
             write_json(recovery_history, history.to_json())  # after every episode: a killed run keeps what it learned
+    shown.stop()
     if groot2:
         publisher.finish()  # a watching client sees the final statuses first
     if log is not None:
@@ -379,7 +414,9 @@ def check_plot_path(path: Path) -> None:
 def results_table(results: list[EpisodeResult], task: Task) -> Table:
     verb = task.objectives.success_verb
     done = sum(r.success for r in results)
-    table = Table(title="episodes", caption=f"{verb} in {done} of {len(results)}")
+    table = Table(
+        title="episodes", caption=f"{verb} in {format_rate(done, len(results))} (95% Wilson interval)"
+    )
     for column in ("seed", verb, "t s", *(c.header for c in task.result_columns)):
         table.add_column(column, justify="right")
     for r in results:
@@ -393,7 +430,7 @@ def results_table(results: list[EpisodeResult], task: Task) -> Table:
 
 
 def print_results(results: list[EpisodeResult], task: Task) -> None:
-    console.print(results_table(results, task))
+    show_table(console, results_table(results, task))
     verb = task.objectives.success_verb
     console.print(f"{verb}: the episode succeeded; t: when; {task.result_legend}", style="dim")
     for r in results:
@@ -425,8 +462,12 @@ def compare_backends(
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the comparison as JSON only.")] = False,
     out: Annotated[
-        Path | None, typer.Option(help="Folder for episodes.csv, episodes.jsonl and summary.json.")
+        Path | None,
+        typer.Option(help="Folder for episodes.csv, episodes.jsonl and summary.json (refused if it holds them)."),
     ] = None,
+    replace: Annotated[
+        bool, typer.Option("--replace", help="With --out: replace the results of an earlier comparison there.")
+    ] = False,
     workers: WorkersOption = None,
     executor: ExecutorOption = "local",
     address: AddressOption = None,
@@ -447,7 +488,13 @@ def compare_backends(
     if unknown or not names:
         fail(f"--backends {backends}: expected a comma-separated subset of {', '.join(sorted(BACKENDS))}")
     seeds = check_episode_seeds(seed, episodes)
+    if replace and out is None:
+        fail("--replace: replaces the results in --out; expected --out DIR with it")
     if out is not None:
+        held = held_results(out) if out.is_dir() else []
+        if held and not replace:
+            fail(f"--out {out}: holds an earlier comparison ({', '.join(held)}); pass --replace to overwrite it"
+                 " or choose another folder")  # fmt: skip
         check_output_folder(out, "--out")
     renderer = None
     if video is not None:
@@ -475,28 +522,35 @@ def compare_backends(
             f"[bold]{chosen.name}[/]: {len(seeds)} episodes per engine, seeds {seeds[0]}..{seeds[-1]}"
         )
     watch = record if renderer is not None else None
-    try:
-        comparison = compare(chosen, names, seeds, workers, watch, executor, address, on_worker_lost=warning)
-    except ExecutorUnavailable as error:
-        fail(str(error))
-    written = write(comparison, out) if out is not None else []
-    if video is not None and renderer is not None and comparison.episodes:
-        written += write_comparison_videos(comparison, recorders, renderer, video, camera, fps)
+    with ProgressDisplay(enabled(as_json), transient=True) as shown:
+        shown.compile_notice()
+        try:
+            comparison = compare(
+                chosen, names, seeds, workers, watch, executor, address, on_worker_lost=warning, on_progress=shown
+            )
+        except ExecutorUnavailable as error:
+            fail(str(error))
+        written = write(comparison, out) if out is not None else []
+        if video is not None and renderer is not None and comparison.episodes:
+            written += write_comparison_videos(comparison, recorders, renderer, video, camera, fps, shown)
     if as_json:
         write_stdout(json.dumps(comparison.to_json(), indent=2, allow_nan=False) + "\n")
         return
     for name, reason in comparison.unavailable.items():
         console.print(f"[yellow]{name} unavailable:[/] {reason}")
     if comparison.summaries:
-        console.print(comparison_table(comparison))
+        show_table(console, comparison_table(comparison))
     if len(comparison.summaries) > 1:
-        console.print(differences_table(comparison))
+        show_table(console, differences_table(comparison))
     for path in written:
         console.print(f"wrote {path}")
 
 
 def comparison_table(comparison: Comparison) -> Table:
-    table = Table(title=f"{comparison.scenario} on each engine (same parameters, same seeds)")
+    table = Table(
+        title=f"{comparison.scenario} on each engine (same parameters, same seeds)",
+        caption="success rate: successful episodes of all, with the 95% Wilson interval",
+    )
     table.add_column("metric")
     for summary in comparison.summaries:
         table.add_column(f"{summary.backend} {summary.engine_version}", justify="right")
@@ -504,7 +558,10 @@ def comparison_table(comparison: Comparison) -> Table:
         cells = []
         for summary in comparison.summaries:
             value = summary.value(metric)
-            cells.append("-" if value is None else comparison.show(metric, value))
+            if metric == "success_rate":
+                cells.append(summary.success_text())
+            else:
+                cells.append("-" if value is None else comparison.show(metric, value))
         table.add_row(label, *cells)
     return table
 
@@ -529,27 +586,31 @@ def list_registries(scenarios: ScenariosOption = BUNDLED_SCENARIOS) -> None:
         loaded = load_catalogued_scenarios(scenarios)
     except ScenarioError as error:
         fail(str(error))
-    table = Table(title=f"scenarios ({scenarios})")
-    for column in ("name", "skill", "scene", "recoveries"):
-        table.add_column(column)
-    table.add_column("description", overflow="fold")
+    layered = "" if scenarios.resolve() == BUNDLED_SCENARIOS else f" over the bundled {BUNDLED_SCENARIOS}"
+    table = Table(title=f"scenarios ({scenarios}{layered})")
+    table.add_column("name", no_wrap=True)
+    for column in ("skill", "scene", "recoveries", "description"):
+        table.add_column(column, overflow="fold")
     for s in loaded.values():
         named = ", ".join(s.recoveries) or "-"
         table.add_row(s.name, s.skill, s.scene, f"auto: {named}" if s.auto_recoveries else named, s.description)
-    console.print(table)
+    show_table(console, table)
 
     table = Table(title="backends")
-    for column in ("name", "available", "engine version / reason"):
-        table.add_column(column)
+    table.add_column("name", no_wrap=True)
+    for column in ("available", "engine version / reason"):
+        table.add_column(column, overflow="fold")
     for name in BACKENDS:
         info = backend_info(name)
         default = " (default)" if name == DEFAULT_BACKEND else ""
         table.add_row(name + default, "yes" if info.available else "no", info.version)
-    console.print(table)
+    show_table(console, table)
 
     table = Table(title="skills, recovery behaviors and their parameters")
-    for column in ("skill / recovery", "parameter", "unit", "range", "default", "learnable", "meaning"):
-        table.add_column(column)
+    for column in ("skill / recovery", "parameter"):
+        table.add_column(column, no_wrap=True)
+    for column in ("unit", "range", "default", "learnable", "meaning"):
+        table.add_column(column, overflow="fold")
     owners = [(skill.name, skill.parameters) for skill in SKILLS.values()]
     owners += [(recovery.name, recovery.parameters) for recovery in RECOVERIES.values()]
     for owner, specs in owners:
@@ -563,15 +624,16 @@ def list_registries(scenarios: ScenariosOption = BUNDLED_SCENARIOS) -> None:
                 "yes" if spec.learnable else "no",
                 spec.description,
             )
-    console.print(table)
-    console.print(conditions_table())
-    console.print(declarations_table())
+    show_table(console, table)
+    show_table(console, conditions_table())
+    show_table(console, declarations_table())
 
 
 def conditions_table() -> Table:
     table = Table(title="conditions (what skills and recoveries declare)")
-    for column in ("name", "node", "meaning"):
-        table.add_column(column)
+    for column in ("name", "node"):
+        table.add_column(column, no_wrap=True)
+    table.add_column("meaning", overflow="fold")
     for spec in CONDITIONS.values():
         table.add_row(spec.name, spec.label, spec.description)
     return table
@@ -579,8 +641,9 @@ def conditions_table() -> Table:
 
 def declarations_table() -> Table:
     table = Table(title="what each skill and recovery needs and achieves")
-    for column in ("skill / recovery", "preconditions", "postconditions", "undoes", "arms", "cost"):
-        table.add_column(column)
+    table.add_column("skill / recovery", no_wrap=True)
+    for column in ("preconditions", "postconditions", "undoes", "arms", "cost"):
+        table.add_column(column, overflow="fold")
     for skill in SKILLS.values():
         table.add_row(skill.name, ", ".join(skill.preconditions), ", ".join(skill.postconditions), "-", "0", "-")
     for recovery in RECOVERIES.values():

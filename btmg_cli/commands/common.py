@@ -5,12 +5,13 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, NoReturn
+from typing import Annotated, Any, NoReturn
 
 import typer
 from rich.console import Console
 
 from backends import BACKENDS, backend_info
+from btmg_cli.commands import progress
 from btmg_cli.execution import executors
 from btmg_cli.execution.executors import EXECUTORS, Executor, ExecutorUnavailable
 from btmg_cli.files.limits import MAX_SEED, MAX_WORKERS
@@ -20,9 +21,22 @@ from btmg_cli.scenarios.checking import ScenarioError
 from btmg_cli.scenarios.loader import get_scenario, parse_param_overrides
 from btmg_cli.scenarios.model import Scenario
 
+
+class AboveProgress(Console):
+    """A console whose lines go above the progress bars while they are drawn (commands/progress.py),
+    instead of being drawn over by them."""
+
+    def print(self, *objects: Any, **options: Any) -> None:
+        display = progress.drawing()
+        if display is None:
+            super().print(*objects, **options)
+        else:
+            display.console.print(*objects, **options)
+
+
 # piped output (files, CI logs) gets a width that fits the results table
-console = Console() if sys.stdout.isatty() else Console(width=130)
-errors = Console(stderr=True, width=1000)
+console = AboveProgress() if sys.stdout.isatty() else Console(width=130)
+errors = AboveProgress(stderr=True, width=1000)
 
 ScenariosOption = Annotated[
     Path, typer.Option("--scenarios", help="Scenario file (TOML).", show_default="the bundled scenarios.toml")

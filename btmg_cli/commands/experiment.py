@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from btmg_cli.commands.common import (
     AddressOption,
@@ -22,9 +22,11 @@ from btmg_cli.commands.common import (
     fail,
 )
 from btmg_cli.commands.learn import warning
+from btmg_cli.commands.progress import ProgressDisplay, enabled
 from btmg_cli.execution.executors import ExecutorFailed, ExecutorUnavailable, executor_session, make_executor
 from btmg_cli.files.limits import MAX_COUNT, MAX_REPETITIONS
 from btmg_cli.learning.experiment import ExperimentError, RunSpec, StudyRunner, load_study
+from btmg_cli.learning.experiment_report import plural
 from btmg_cli.learning.experiment_sessions import read_sessions, session_end, session_start
 from btmg_cli.learning.learner import CheckpointError
 from btmg_cli.scenarios.model import Scenario
@@ -93,10 +95,12 @@ def experiment_command(
         fail(str(error))
     runs = study.runs()
     sets_per_run = {run.name: study.repetitions * study.learning.get("iterations", 0) for run in runs}
-    with session, Progress(
+    with session, ProgressDisplay(enabled(), columns=[
         TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[rate]}"),
-        TimeElapsedColumn(), TextColumn("left"), TimeRemainingColumn(), console=console,
-    ) as progress:  # fmt: skip
+        TimeElapsedColumn(), TextColumn("left"), TimeRemainingColumn(),
+    ]) as display:  # fmt: skip
+        progress = display.progress
+        display.compile_notice()
         counted: dict[str, set[tuple[int, int]]] = {}
         state = {"finished": 0, "episodes": 0, "start": time.perf_counter()}
         task = progress.add_task("", total=None, rate="")
@@ -137,8 +141,8 @@ def experiment_command(
             progress.update(task, total=sum(sets_per_run.values()), description=describe("starting"))
             console.print(
                 f"study [bold]{file}[/]: {len(runs)} learning runs ({', '.join(study.scenarios)} on"
-                f" {', '.join(study.backends)}; {', '.join(study.optimizers)}), {config.repetitions} repetitions"
-                f" each; results in [bold]{out}[/]"
+                f" {', '.join(study.backends)}; {', '.join(study.optimizers)}),"
+                f" {plural(config.repetitions, 'repetition')} each; results in [bold]{out}[/]"
             )
             started = session_start(out)
             runner.run()

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
 from backends import DEFAULT_BACKEND
@@ -27,6 +27,8 @@ from btmg_cli.commands.common import (
     load_scenario,
     open_executor,
 )
+from btmg_cli.commands.progress import ProgressDisplay, enabled
+from btmg_cli.commands.tables import show_table
 from btmg_cli.execution.executors import ExecutorFailed
 from btmg_cli.files.limits import MAX_COUNT, MAX_REPETITIONS, MAX_SEED, LimitError
 from btmg_cli.files.output_files import OutputError, inside
@@ -208,13 +210,12 @@ def learn_command(
     specs = scenario_specs(chosen)
     runner = open_executor(chosen, config.backend, workers, executor, address, on_worker_lost=warning)
     try:
-        with Progress(
-            TextColumn("{task.description}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeElapsedColumn(),
-            console=console,
-        ) as progress:
+        with ProgressDisplay(enabled(), columns=[
+            TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+            TextColumn("left"), TimeRemainingColumn(),
+        ]) as display:  # fmt: skip
+            progress = display.progress
+            display.compile_notice()
             one_line = config.repetitions > PROGRESS_LINES  # beyond, one line for all the repetitions
             tasks = [
                 progress.add_task(f"repetition {r + 1}", total=config.iterations)
@@ -254,7 +255,7 @@ def learn_command(
                 raise typer.Exit(code=1) from error
     finally:
         runner.close()
-    console.print(pareto_table(pareto, objectives))
+    show_table(console, pareto_table(pareto, objectives))
     console.print(against_hand_set(pareto, objectives), markup=False, highlight=False)
     console.print(f"wrote {folder.path / 'pareto.json'}, pareto.png, pareto.svg, summary.json, evaluations.jsonl")
 
@@ -282,11 +283,13 @@ def check_config(config: LearnConfig) -> None:
 
 def pareto_table(pareto: dict[str, Any], o: Objectives) -> Table:
     policies = pareto["policies"]
-    table = Table(title="Successful policies on the front, in the race, and the best (sorted by cost)")
+    table = Table(title="Successful policies on the front, in the race, and the best (sorted by weighted cost)")
     names = list(policies[0]["parameters"]) if policies else []
-    columns = ("reward", "cost", "successes", "held-out successes", "held-out cost")
-    for column in ("#", "rep", *names, *columns):
-        table.add_column(column, justify="right")
+    columns = ("reward", "weighted cost", "successes", "held-out successes", "held-out weighted cost")
+    for column in ("#", "rep", *names):
+        table.add_column(column, justify="right", no_wrap=True)
+    for column in columns:
+        table.add_column(column, justify="right", overflow="fold")
     shown = 0
     for index, p in enumerate(policies):
         held = p["held_out"]
@@ -313,7 +316,8 @@ def pareto_table(pareto: dict[str, Any], o: Objectives) -> Table:
     table.caption = (
         f"{successful} successful policies ({len(policies) - shown} more in pareto.json); best {best},"
         f" {pareto['best_selection']['rule']}. Hypervolume of the front per repetition: {hv}"
-        f" (reference: reward {ref[o.reward]:g}, cost {ref[o.cost]:g}). reward: {o.reward_label}; cost: {o.cost_label}"
+        f" (reference: reward {ref[o.reward]:g}, weighted cost {ref[o.cost]:g}). reward: {o.reward_label};"
+        f" weighted cost: {o.cost_label}"
     )
     return table
 

@@ -51,6 +51,7 @@ def run_summary(runner: StudyRunner, run: RunSpec) -> dict[str, Any]:
     pareto = runner.read_pareto(run)
     records = RunFolder.read(folder.evaluations)
     objectives = scenario_task(runner.scenario(run.scenario)).objectives
+    config = folder.read_config()
     found = {r["repetition"] for r in records if r["successful"]}
     best = None if pareto["best"] is None else pareto["policies"][pareto["best"]]
     hand_set = pareto["hand_set"]["held_out"]
@@ -83,6 +84,8 @@ def run_summary(runner: StudyRunner, run: RunSpec) -> dict[str, Any]:
         "hand_set_on_the_same_held_out_episodes": held(hand_set),
         "measured": objectives.measured,
         "measured_label": objectives.measured_label,
+        "evals": config.evals,
+        "held_out": config.held_out,
     }  # fmt: skip
 
 
@@ -197,12 +200,53 @@ def build_report(runner: StudyRunner, sessions: list[dict[str, Any]]) -> dict[st
     }
 
 
+ENGINE_NAMES = {"mujoco": "MuJoCo", "pybullet": "PyBullet", "dart": "DART"}
+
+
+def plural(count: int, word: str) -> str:
+    """`1 repetition`, `2 repetitions`."""
+    return f"{count} {word}{'' if count == 1 else 's'}"
+
+
+def listed(names: list[str]) -> str:
+    """`a`, `a and b`, `a, b and c`."""
+    return names[0] if len(names) == 1 else f"{', '.join(names[:-1])} and {names[-1]}"
+
+
+def study_title(study: dict[str, Any]) -> str:
+    """What ran, from the study as resolved (the file's settings narrowed by the command line), not
+    the file's description, which names the study it was written for."""
+    engines = listed([ENGINE_NAMES.get(name, name) for name in study["backends"]])
+    return (f"{plural(len(study['scenarios']), 'scenario')}, {plural(study['repetitions'], 'repetition')} per run"
+            f" on {engines}")  # fmt: skip
+
+
+def seeds_note(report: dict[str, Any]) -> str | None:
+    """Says, when the counts differ, that transfer and learning episodes are not the same episodes."""
+    study = report["study"]
+    transfer = study["transfer_episodes"]
+    if not transfer or not report["runs"]:
+        return None
+    evals = sorted({run["evals"] for run in report["runs"] if run.get("evals") is not None})
+    held = sorted({run["held_out"] for run in report["runs"] if run.get("held_out") is not None})
+    if evals == [transfer] and held in ([transfer], []):
+        return None
+    counts = f"{plural(transfer, 'fresh episode')} per policy and engine"
+    learning = f"{'/'.join(map(str, evals))} per parameter set" if evals else ""
+    held_text = f", {'/'.join(map(str, held))} held-out per repetition" if held else ""
+    return (f"The transfer matrix runs {counts}, on seeds of their own: never the seeds of the learning"
+            f" episodes ({learning}{held_text}), so its success rates are of other episodes than the learning's.")
+
+
 def markdown(report: dict[str, Any], drawn: dict[str, str]) -> str:
     study = report["study"]
-    lines = [f"# Study: {study['description'] or 'btmg experiment'}", ""]
+    lines = [f"# Study: {study_title(study)}", ""]
+    if study["description"]:
+        lines += [f"Experiment file's description: {study['description']}", ""]
     lines += [
         f"Scenarios {', '.join(study['scenarios'])}; engines {', '.join(study['backends'])}; optimizers"
-        f" {', '.join(study['optimizers'])}; {study['repetitions']} repetitions per run; seed {study['seed']};"
+        f" {', '.join(study['optimizers'])}; {plural(study['repetitions'], 'repetition')} per run;"
+        f" seed {study['seed']};"
         f" learning settings {json.dumps(study['learning']) if study['learning'] else 'each scenario own'}.",
         "",
         "## Repetitions that found a successful policy",
@@ -213,8 +257,11 @@ def markdown(report: dict[str, Any], drawn: dict[str, str]) -> str:
     for scenario, row in report["headline"].items():
         lines.append(f"| {scenario} | " + " | ".join(row.get(c, "-") for c in columns) + " |")
     lines += ["", "## The picked best of each run, beside the hand-set parameters on the same held-out episodes", ""]
+    labels = {r["measured_label"] for r in report["runs"]}
+    measured = labels.pop() if len(labels) == 1 else "measured"  # the physical quantity, in its unit
     lines += [
-        "| run | best (repetition, parameters) | learning | held-out | cost | hand-set held-out | hand-set cost |",
+        f"| run | best (repetition, parameters) | learning | held-out | {measured} | hand-set held-out"
+        f" | hand-set {measured} |",
         "|---|---|---|---|---|---|---|",
     ]
     for r in report["runs"]:
@@ -234,10 +281,15 @@ def markdown(report: dict[str, Any], drawn: dict[str, str]) -> str:
             f" | {_rate_text(held)} | {_measured_text(held)} | {_rate_text(hand)} | {_measured_text(hand)} |"
         )
     if report["runs"]:
-        lines += ["", f"cost: {report['runs'][0]['measured_label']}, mean per episode.", ""]
+        what = "; ".join(sorted({f"{r['scenario']}: {r['measured_label']}" for r in report["runs"]}))
+        lines += ["", f"{measured}: mean per held-out episode, the physical quantity ({what}); the learning"
+                  " minimizes it times the scenario's weight (its weighted cost, in each run's pareto.json).", ""]
+    note = seeds_note(report)
+    if note:
+        lines += [note, ""]
     if report["transfer"]:
         lines += ["## Transfer: each best on every engine's fresh episodes", ""]
-        lines += ["| scenario | policy | evaluated on | success | cost | points lost |", "|---|---|---|---|---|---|"]
+        lines += [f"| scenario | policy | evaluated on | success | {measured} | points lost |", "|---" * 6 + "|"]
         for t in report["transfer"]:
             policy = "hand-set" if t["optimizer"] == "hand-set" else f"{t['optimizer']} on {t['learned_on']}"
             lost = "-" if t["points_lost"] is None else f"{t['points_lost']:+.1f}"

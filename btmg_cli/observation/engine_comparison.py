@@ -27,7 +27,9 @@ from btmg_cli.execution.executors import (
     executor_session,
     make_executor,
 )
+from btmg_cli.execution.progress import OnProgress, Step
 from btmg_cli.files.output_files import write_json, write_text, writing
+from btmg_cli.learning.success_rates import format_rate, rate_json
 from btmg_cli.scenarios.catalog import scenario_task
 from btmg_cli.scenarios.episode import EpisodeResult
 from btmg_cli.scenarios.model import Scenario
@@ -49,11 +51,20 @@ class EngineSummary:
     def value(self, metric: str) -> float | None:
         return self.metrics[metric] if metric in self.metrics else getattr(self, metric)
 
+    @property
+    def successes(self) -> int:
+        return round(self.success_rate * self.episodes)
+
+    def success_text(self) -> str:
+        """`3/10 (11-60%)`: the successful episodes and their 95% Wilson interval."""
+        return format_rate(self.successes, self.episodes)
+
     def to_json(self) -> dict:
-        """Flat: the task's metrics sit beside the loop's figures, as summary.json always had them."""
+        """Flat: the task's metrics sit beside the loop's figures, as summary.json always had them;
+        `success` is the rate with its 95% Wilson interval (success_rates.rate_json)."""
         loop = asdict(self)
         del loop["metrics"], loop["speed"]
-        return loop | self.metrics | {"speed": self.speed}
+        return loop | self.metrics | {"speed": self.speed, "success": rate_json(self.successes, self.episodes)}
 
 
 # what every comparison shows besides the task's metrics: name -> label
@@ -159,20 +170,28 @@ def compare(
     executor: str = "local",
     address: str | None = None,
     on_worker_lost: Callable[[str], None] | None = None,
+    on_progress: OnProgress | None = None,
 ) -> Comparison:
     """Each engine's episodes on the learner's executors (`workers` processes, or a Ray cluster's
     actors): the same results for any executor and number of workers; `speed` is then simulated
     seconds per wall second of the pool. With `watch` the episodes run in this process, each
-    watched by the hook it returns. ExecutorUnavailable when the cluster cannot be reached."""
+    watched by the hook it returns. ExecutorUnavailable when the cluster cannot be reached.
+    `on_progress` hears of each engine's episodes as they finish (one task per engine)."""
     metrics = scenario_task(scenario).comparison_metrics
     comparison = Comparison(scenario.name, dict(scenario.parameters), seeds, [], {}, {}, metrics)
     jobs = [EpisodeJob(dict(scenario.parameters), seed) for seed in seeds]
+
+    def report(backend: str, done: int, note: str) -> None:
+        if on_progress is not None:
+            on_progress(Step(backend, done, len(jobs), "episodes", note))
+
     with executor_session(executor, address, workers):
         for backend in backends:
             info = backend_info(backend)
             if not info.available:
                 comparison.unavailable[backend] = info.version
                 continue
+            report(backend, 0, "building the model")
             start = time.perf_counter()
             try:
                 pool = (
@@ -183,7 +202,11 @@ def compare(
                 comparison.unavailable[backend] = str(error)
                 continue
             try:
-                results = [EpisodeResult.from_json(episode) for episode in pool.map(jobs)]
+                results: list[EpisodeResult] = []
+                report(backend, 0, f"seeds {seeds[0]}..{seeds[-1]}")
+                for episode in pool.map(jobs):
+                    results.append(EpisodeResult.from_json(episode))
+                    report(backend, len(results), f"seeds {seeds[0]}..{seeds[-1]}")
             except BrokenProcessPool as error:  # a worker could not build the engine's model
                 comparison.unavailable[backend] = f"a worker process failed ({error})"
                 continue
@@ -196,6 +219,14 @@ def compare(
             comparison.episodes[backend] = results
             comparison.summaries.append(summarize(backend, results, wall, metrics))
     return comparison
+
+
+RESULT_FILES = ("episodes.csv", "episodes.jsonl", "summary.json")  # what `write` puts in its folder
+
+
+def held_results(folder: Path) -> list[str]:
+    """The result files of an earlier comparison in `folder` (what `write` would replace)."""
+    return [name for name in RESULT_FILES if (folder / name).exists()]
 
 
 def write(comparison: Comparison, folder: Path) -> list[Path]:

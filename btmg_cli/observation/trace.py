@@ -129,12 +129,19 @@ def trace_episode(
     parameters: dict[str, float] | None = None,
     on_tree: Callable[[BehaviorTree], None] | None = None,
     after_period: Callable[[RobotBackend], None] | None = None,
+    after_tick: Callable[[RobotBackend], None] | None = None,
 ) -> Trace:
-    """One episode of `runner`, recorded; its result is `trace.result`. `on_tree` and `after_period`
-    (a video's frames) as in `EpisodeRunner.run`."""
+    """One episode of `runner`, recorded; its result is `trace.result`. `on_tree`, `after_period`
+    (a video's frames) and `after_tick` (called after the recorder's row) as in `EpisodeRunner.run`."""
     params = dict(runner.scenario.parameters if parameters is None else parameters)
     recorder = TraceRecorder(runner, seed, params)
-    recorder.trace.result = runner.run(seed, params, after_tick=recorder, on_tree=on_tree, after_period=after_period)
+
+    def tick(robot: RobotBackend) -> None:
+        recorder(robot)
+        if after_tick is not None:
+            after_tick(robot)
+
+    recorder.trace.result = runner.run(seed, params, after_tick=tick, on_tree=on_tree, after_period=after_period)
     return recorder.trace
 
 

@@ -35,6 +35,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
+from btmg_cli.execution.progress import OnProgress, Step
 from btmg_cli.files.output_files import write_with
 from skills.behavior_tree import running_actions
 
@@ -193,21 +194,39 @@ def complete_mp4(path: Path) -> bool:
 
 
 def write_video(
-    path: Path, recordings: Sequence[Recording], renderer: FrameRenderer, camera: str, fps: float
+    path: Path,
+    recordings: Sequence[Recording],
+    renderer: FrameRenderer,
+    camera: str,
+    fps: float,
+    on_progress: OnProgress | None = None,
 ) -> int:
     """Every frame of the recordings side by side (a shorter one holds its last frame, one without
-    any is black), the file replaced in one step; returns the count. At least one recording must have a frame."""
+    any is black), the file replaced in one step; returns the count. At least one recording must have a frame.
+    `on_progress` hears of every frame rendered and encoded (task "video")."""
     count = max(len(recording.frames) for recording in recordings)
-    write_with(path, lambda temporary: _write_frames(temporary, recordings, renderer, camera, fps, count))
+    write_with(
+        path, lambda temporary: _write_frames(temporary, recordings, renderer, camera, fps, count, on_progress, path)
+    )
     return count
 
 
 def _write_frames(
-    path: Path, recordings: Sequence[Recording], renderer: FrameRenderer, camera: str, fps: float, count: int
+    path: Path,
+    recordings: Sequence[Recording],
+    renderer: FrameRenderer,
+    camera: str,
+    fps: float,
+    count: int,
+    on_progress: OnProgress | None = None,
+    shown_as: Path | None = None,
 ) -> None:
     writer = VideoWriter(path, fps)
+    note = f"rendering and encoding {(shown_as or path).name}"
     try:
         for k in range(count):
+            if on_progress is not None:
+                on_progress(Step("video", k, count, "frames", note))
             panels = []
             for recording in recordings:
                 if not recording.frames:  # that engine's episode ended at once: a black panel
@@ -217,6 +236,8 @@ def _write_frames(
                 renderer.scene_model.show(frame.poses)
                 panels.append(draw_overlay(renderer.render(camera), recording, frame))
             writer.append(panels[0] if len(panels) == 1 else np.hstack(panels))
+        if on_progress is not None:
+            on_progress(Step("video", count, count, "frames", note))
     finally:
         writer.close()
 

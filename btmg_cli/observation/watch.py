@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 from backends.cameras import CAMERAS
 from backends.robot_interface import RobotBackend
 from backends.scene import SceneDescription
+from btmg_cli.execution.progress import OnProgress
 from btmg_cli.files.output_files import inside
 from btmg_cli.observation.engine_comparison import Comparison
 from btmg_cli.observation.video import FrameRecorder, VideoError, write_video
@@ -39,8 +40,16 @@ class EpisodeWatch:
         shown = watcher.live(runner) if live and watcher is not None else None
         self.hook = both([hook for hook in (self.recorder, self.replay, shown) if hook is not None])
 
-    def finish(self, result: EpisodeResult, video: Path | None, camera: str, note: Callable[[str], None]) -> list[Path]:
-        """Replay the episode in the viewer and write its video, as asked; the files written."""
+    def finish(
+        self,
+        result: EpisodeResult,
+        video: Path | None,
+        camera: str,
+        note: Callable[[str], None],
+        on_progress: OnProgress | None = None,
+    ) -> list[Path]:
+        """Replay the episode in the viewer and write its video, as asked; the files written.
+        `on_progress` hears of the video's frames as they are rendered and encoded."""
         if self.replay is not None and self.watcher is not None:
             self.watcher.replay(self.replay.finish(result.time_to_success))
         if self.recorder is None or self.renderer is None or video is None:
@@ -49,7 +58,7 @@ class EpisodeWatch:
         if not recording.frames:
             note(f"no video of seed {result.seed}: its episode ended in its first control period")
             return []
-        write_video(video, [recording], self.renderer, camera, self.fps)
+        write_video(video, [recording], self.renderer, camera, self.fps, on_progress)
         return [video]
 
 
@@ -84,8 +93,10 @@ def write_comparison_videos(
     folder: Path,
     camera: str,
     fps: int,
+    on_progress: OnProgress | None = None,
 ) -> list[Path]:
-    """One video per seed, the engines left to right in the order they ran, each labelled."""
+    """One video per seed, the engines left to right in the order they ran, each labelled;
+    `on_progress` hears of each video's frames."""
     paths = []
     for i, episode_seed in enumerate(comparison.seeds):
         recordings = [
@@ -94,6 +105,6 @@ def write_comparison_videos(
         ]
         path = inside(folder, f"{comparison.scenario}-seed{episode_seed}.mp4")
         if any(recording.frames for recording in recordings):  # else every engine's episode ended at once
-            write_video(path, recordings, renderer, camera, fps)
+            write_video(path, recordings, renderer, camera, fps, on_progress)
             paths.append(path)
     return paths

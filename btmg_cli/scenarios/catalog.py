@@ -6,7 +6,7 @@
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 from backends.scene import SCENES
@@ -26,11 +26,18 @@ from skills.tree_xml import TreeFileError, read_tree, scene_problems
 BUNDLED_SCENARIOS = (Path(__file__).resolve().parent.parent / "scenarios.toml").resolve()
 
 
-def load_catalogued_scenarios(path: str | Path) -> dict[str, Scenario]:
-    """Every scenario of the file, validated; a scenario's tree file too, against the node types and its scene."""
+def load_catalogued_scenarios(
+    path: str | Path, on_note: Callable[[str], None] | None = None, layered: bool = True
+) -> dict[str, Scenario]:
+    """Every scenario of the file, validated; a scenario's tree file too, against the node types and its scene.
+
+    `layered`: a file other than the bundled one is read over the bundled scenarios (loader.py,
+    `load_scenarios`' base): they are there too, its `extends` reaches them, and a name it defines
+    again shadows the bundled one, which `on_note` hears of in one line."""
     scenarios = load_scenarios(
-        path, skill_schemas(), recovery_parameters(), SCENES, recovery_applicability(), PLANNABLE
-    )
+        path, skill_schemas(), recovery_parameters(), SCENES, recovery_applicability(), PLANNABLE,
+        base=BUNDLED_SCENARIOS if layered else None, on_note=on_note,
+    )  # fmt: skip
     for name, scenario in scenarios.items():
         found = tree_file_problems(scenario, scenario.parameters)
         if found:

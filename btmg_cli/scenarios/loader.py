@@ -408,6 +408,8 @@ def load_scenarios(
     scenes: Mapping[str, Callable[[], SceneDescription]] | None = None,
     recovery_applicable: Mapping[str, Callable[[SceneDescription], bool]] | None = None,
     recovery_plannable: Iterable[str] | None = None,
+    base: str | Path | None = None,
+    on_note: Callable[[str], None] | None = None,
 ) -> dict[str, Scenario]:
     """Read and validate every scenario in `path`, in file order.
 
@@ -418,16 +420,48 @@ def load_scenarios(
     each one wherever there is a free arm), and "auto" chooses among `recovery_plannable` (default:
     every one). Raises `ScenarioError` (one line) for the first
     problem found.
+
+    Layering: with `base` (another scenario file: the bundled one, for a user's `--scenarios`),
+    the result is base's scenarios, then `path`'s, and `extends` in `path` may name a scenario of
+    either file. A name defined in both *shadows*: `path`'s definition is the one used (and may
+    `extends` the base's scenario of the same name, to change a few keys of it), and `on_note`
+    (if given) hears one line naming both files and the shadowed names. Base's scenarios extend
+    only each other, as when base is read alone; a `tree` file a base scenario names stays relative
+    to the base file. `base` naming `path` itself is the file alone.
     """
     recovery_parameters = recovery_parameters or {}
     scenes = scenes or {SINGLE_ARM_SCENE: single_arm_scene}
-    source = str(path)
-    check = Checker(source)
+    check = Checker(str(path))
+    layers = [(check, _read_document(check))]
+    if base is not None and Path(base).resolve() != Path(path).resolve():
+        layers.append((Checker(str(base)), _read_document(Checker(str(base)))))
+    document = layers[0][1]
+    scenarios: dict[str, Scenario] = {}
+    for layer in reversed(range(len(layers))):
+        layer_check, layer_document = layers[layer]
+        for name in layer_document:
+            if layer > 0 and name in document:
+                continue  # shadowed by the file's own
+            table = _inherited(layers, layer, name)
+            scenarios[name] = _parse_scenario(
+                layer_check, name, table, skills, recovery_parameters, scenes, recovery_applicable,
+                recovery_plannable,
+            )  # fmt: skip
+    if len(layers) > 1:
+        shadowed = [name for name in document if name in layers[1][1]]
+        if shadowed and on_note is not None:
+            on_note(f"{path}: {', '.join(shadowed)} shadow{'s' if len(shadowed) == 1 else ''} the scenario"
+                    f"{'' if len(shadowed) == 1 else 's'} of the same name in {base}; {path}'s are used")  # fmt: skip
+    return scenarios
+
+
+def _read_document(check: Checker) -> dict[str, Any]:
+    """A scenario file's tables by name, each checked to be a table with a usable name."""
+    source = check.source
     try:
-        document = parse_toml(read_text(path, "a scenario file"), source)
+        document = parse_toml(read_text(source, "a scenario file"), source)
     except InputError as error:
         raise ScenarioError(str(error)) from None
-
     if not document:
         raise ScenarioError(f"{source}: expected at least one scenario table (e.g. [baseline]), found none")
     for name, table in document.items():
@@ -436,38 +470,47 @@ def load_scenarios(
         problem = name_problem(name)
         if problem is not None:  # a scenario's name becomes part of file names (run folders, traces)
             raise check.fail(dotted_key(name), f"a scenario name: {problem}")
-    scenarios: dict[str, Scenario] = {}
-    for name in document:
-        table = _inherited(check, document, name)
-        scenarios[name] = _parse_scenario(
-            check, name, table, skills, recovery_parameters, scenes, recovery_applicable, recovery_plannable
-        )
-    return scenarios
+    return document
 
 
-def _inherited(check: Checker, document: Mapping[str, Any], name: str) -> dict[str, Any]:
-    """Scenario `name` with what it `extends` filled in: its own keys win, tables merge key by key.
+def _inherited(layers: list[tuple[Checker, Mapping[str, Any]]], layer: int, name: str) -> dict[str, Any]:
+    """Scenario `name` of file `layers[layer]` with what it `extends` filled in: its own keys win,
+    tables merge key by key.
 
     The chain is followed to its root (a scenario that extends nothing), so a scenario states
     only what differs from the one it extends; the merged table is validated as if written out.
-    A `[NAME.scene]` table changes the scene it inherits, even one named by a string; a string
-    `scene` picks that preset afresh.
+    A parent is looked up in the scenario's own file (not itself), then in the files below it
+    (`load_scenarios`, layering). A `[NAME.scene]` table changes the scene it inherits, even one
+    named by a string; a string `scene` picks that preset afresh.
     """
-    chain = [name]
-    while "extends" in document[chain[-1]]:
-        parent = document[chain[-1]]["extends"]
-        key = dotted_key(chain[-1], "extends")
-        others = [n for n in document if n != chain[-1]]
-        if not isinstance(parent, str) or parent not in others:
-            choices = f"one of {names_text(others)}" if others else "and the file has no other"
-            raise check.wrong(key, f"the name of another scenario in this file, {choices}", parent)
-        if parent in chain:
-            cycle = " -> ".join([*chain, parent])
+    chain = [(layer, name)]
+    while "extends" in layers[chain[-1][0]][1][chain[-1][1]]:
+        at, child = chain[-1]
+        check, document = layers[at]
+        parent = document[child]["extends"]
+        key = dotted_key(child, "extends")
+        found = None
+        if isinstance(parent, str):
+            found = next(
+                ((i, parent) for i in range(at, len(layers)) if parent in layers[i][1] and (i, parent) != (at, child)),
+                None,
+            )
+        if found is None:
+            others = [n for n in document if n != child]
+            below = [n for i in range(at + 1, len(layers)) for n in layers[i][1] if n not in others]
+            files = ", ".join(layers[i][0].source for i in range(at + 1, len(layers)))
+            where = f"this file or {files}" if below else "this file"
+            choices = f"one of {names_text(others + below)}" if others or below else "and the file has no other"
+            raise check.wrong(key, f"the name of another scenario in {where}, {choices}", parent)
+        if found in chain:
+            cycle = " -> ".join([*(n for _, n in chain), parent])
             raise check.fail(key, f"expected scenarios that do not extend each other in a circle, got {cycle}")
-        chain.append(parent)
+        chain.append(found)
     merged: dict[str, Any] = {}
-    for ancestor in reversed(chain):
-        own = {k: v for k, v in document[ancestor].items() if k != "extends"}
+    for at, ancestor in reversed(chain):
+        own = {k: v for k, v in layers[at][1][ancestor].items() if k != "extends"}
+        if at != layer and isinstance(own.get("tree"), str):  # relative to the file that names it
+            own["tree"] = str(Path(layers[at][0].source).parent / own["tree"])
         if isinstance(merged.get("scene"), str) and isinstance(own.get("scene"), dict):
             merged["scene"] = {"preset": merged["scene"]}  # a scene table changes the preset it inherits
         merged = _merge(merged, own)
