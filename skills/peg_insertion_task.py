@@ -95,7 +95,7 @@ class PegInsertionTask(Task):
         cost="force_cost",
         measured="contact_force_integral",
         reward_label="insertion reward (sum over 10 Hz samples), higher is better",
-        cost_label="force cost: force_weight x contact-force integral (weighted: a number, not N s), lower is gentler",
+        cost_label="force cost (weighted): force_weight x contact-force integral in N s, lower is gentler",
         measured_label="contact-force integral (N s)",
         success_verb="inserted",
     )

@@ -178,3 +178,30 @@ def test_a_params_file_that_is_not_text_fails_in_one_line(tmp_path: Path) -> Non
     result = btmg("run", "baseline", "--params", str(path))
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert f"--params {path}: not a JSON file" in result.stderr
+
+
+def test_compare_backends_refuses_an_out_folder_with_results_unless_replace(tmp_path):
+    scenarios = tmp_path / "my.toml"
+    scenarios.write_text('[quick]\nextends = "baseline"\nepisode_duration = 0.5\n')  # the user's file extends ours
+    out = tmp_path / "comparison"
+    args = ("compare-backends", "quick", "--backends", "mujoco", "--episodes", "1", "--scenarios", str(scenarios))
+    first = btmg(*args, "--out", str(out))
+    assert first.returncode == 0, first.stderr
+    assert "1/1 (" in first.stdout or "0/1 (0-79%)" in first.stdout  # the success rate with its interval
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["engines"][0]["success"]) == {"successes", "episodes", "rate", "low", "high"}
+    before = (out / "summary.json").read_text()
+    again = btmg(*args, "--out", str(out))
+    assert_one_line_error(again, f"--out {out}: holds an earlier comparison", "--replace")
+    assert (out / "summary.json").read_text() == before
+    replaced = btmg(*args, "--out", str(out), "--replace")
+    assert replaced.returncode == 0, replaced.stderr
+    assert_one_line_error(btmg(*args, "--replace"), "--replace:", "--out")
+
+
+def test_flags_render_as_flags_in_help():
+    for command in ((), ("run",), ("learn",), ("compare-backends",)):
+        result = btmg(*command, "--help")
+        assert result.returncode == 0, result.stderr
+        assert "<bool>" not in result.stdout, result.stdout
+    assert "--version" in btmg("--help").stdout

@@ -126,6 +126,9 @@ def test_a_study_writes_its_runs_transfer_matrix_figures_and_report(tmp_path):
     assert run["best"]["kept_hand_set"] == pareto["best_selection"]["kept_hand_set"]
     markdown = (tmp_path / "whole" / "report.md").read_text()
     assert ("(hand-set: nothing learned beat them" in markdown) == kept
+    # the title is the study that ran; the physical quantity is named with its unit, never "cost"
+    assert markdown.startswith("# Study: 1 scenario, 2 repetitions per run on MuJoCo\n")
+    assert "| contact-force integral (N s) |" in markdown and "| cost |" not in markdown
 
 
 @pytest.mark.slow
@@ -207,3 +210,25 @@ def test_a_resumed_study_verifies_what_it_reuses_and_a_refusal_changes_nothing(f
     assert refused.returncode == 2 and "Traceback" not in refused.stderr, refused.stderr
     assert len(refused.stderr.splitlines()) == 1 and fragment in refused.stderr, refused.stderr
     assert {p: p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()} == before
+
+
+def test_the_report_s_title_says_what_ran_in_correct_plurals():
+    from btmg_cli.learning.experiment_report import study_title
+
+    narrowed = {"scenarios": ["baseline"], "backends": ["mujoco"], "repetitions": 1}
+    assert study_title(narrowed) == "1 scenario, 1 repetition per run on MuJoCo"
+    whole = {"scenarios": ["a", "b"], "backends": ["mujoco", "pybullet", "dart"], "repetitions": 10}
+    assert study_title(whole) == "2 scenarios, 10 repetitions per run on MuJoCo, PyBullet and DART"
+
+
+def test_the_report_says_transfer_episodes_are_other_seeds_when_the_counts_differ():
+    from btmg_cli.learning.experiment_report import seeds_note
+
+    def report(transfer: int, evals: int, held_out: int) -> dict:
+        return {"study": {"transfer_episodes": transfer}, "runs": [{"evals": evals, "held_out": held_out}]}
+
+    note = seeds_note(report(20, 5, 100))
+    assert note is not None and "20 fresh episodes per policy and engine" in note
+    assert "never the seeds of the learning episodes (5 per parameter set, 100 held-out per repetition)" in note
+    assert seeds_note(report(5, 5, 5)) is None  # the same counts: nothing to tell apart
+    assert seeds_note(report(0, 5, 100)) is None  # no transfer matrix

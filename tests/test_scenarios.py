@@ -1058,3 +1058,63 @@ def test_bad_scene_values_name_the_key_in_one_line(tmp_path: Path, lines: str, m
     error = str(info.value)
     assert error.startswith(f"{FILE}: ") and message in error, error
     assert "\n" not in error
+
+
+# --------------------------------------------------------------------------- layering over the bundled file
+
+
+def test_a_user_file_extends_a_bundled_scenario(tmp_path: Path) -> None:
+    """The README's example: `[gentle] extends = "baseline"` in the user's own file."""
+    from btmg_cli.scenarios.catalog import BUNDLED_SCENARIOS, load_catalogued_scenarios
+
+    path = tmp_path / "my.toml"
+    path.write_text('[gentle]\nextends = "baseline"\ndescription = "pressing less"\n[gentle.parameters]\nforce = 4.0\n')
+    notes: list[str] = []
+    scenarios = load_catalogued_scenarios(path, on_note=notes.append)
+    bundled = load_catalogued_scenarios(BUNDLED_SCENARIOS)
+    assert list(scenarios) == [*bundled, "gentle"]  # the bundled ones are there too, then the file's
+    gentle = scenarios["gentle"]
+    assert gentle.parameters == {**bundled["baseline"].parameters, "force": 4.0}
+    assert gentle.source == str(path) and scenarios["baseline"].source == str(BUNDLED_SCENARIOS)
+    assert notes == []
+
+
+def test_a_name_in_both_files_shadows_the_bundled_one_with_a_note(tmp_path: Path) -> None:
+    from btmg_cli.scenarios.catalog import BUNDLED_SCENARIOS, load_catalogued_scenarios
+
+    path = tmp_path / "my.toml"
+    path.write_text('[baseline]\nextends = "baseline"\ndescription = "mine"\n[baseline.parameters]\nforce = 3.0\n'
+                    '[static-recovery]\nextends = "static-recovery"\ndescription = "also mine"\n')  # fmt: skip
+    notes: list[str] = []
+    scenarios = load_catalogued_scenarios(path, on_note=notes.append)
+    bundled = load_catalogued_scenarios(BUNDLED_SCENARIOS)
+    # the file's own is used, and may extend the bundled one of the same name
+    assert scenarios["baseline"].description == "mine" and scenarios["baseline"].parameters["force"] == 3.0
+    assert scenarios["baseline"].evaluations == bundled["baseline"].evaluations
+    # a bundled scenario extending a shadowed one still extends the bundled one, as when read alone
+    assert scenarios["dynamic-recovery"] == bundled["dynamic-recovery"]
+    assert notes == [f"{path}: baseline, static-recovery shadow the scenarios of the same name in {BUNDLED_SCENARIOS};"
+                     f" {path}'s are used"]  # fmt: skip
+
+
+def test_a_user_file_s_unknown_parent_names_both_files(tmp_path: Path) -> None:
+    from btmg_cli.scenarios.catalog import BUNDLED_SCENARIOS, load_catalogued_scenarios
+
+    path = tmp_path / "my.toml"
+    path.write_text('[gentle]\nextends = "basline"\n')
+    with pytest.raises(ScenarioError) as caught:
+        load_catalogued_scenarios(path)
+    message = str(caught.value)
+    assert message.startswith(f"{path}: gentle.extends: expected the name of another scenario in this file or"
+                              f" {BUNDLED_SCENARIOS}, one of baseline, ")  # fmt: skip
+    assert message.endswith('got the string "basline"') and "\n" not in message
+
+
+def test_the_bundled_file_given_as_scenarios_is_read_alone() -> None:
+    from btmg_cli.scenarios.catalog import BUNDLED_SCENARIOS, load_catalogued_scenarios
+
+    notes: list[str] = []
+    assert list(load_catalogued_scenarios(BUNDLED_SCENARIOS, on_note=notes.append)) == list(
+        load_catalogued_scenarios(BUNDLED_SCENARIOS, layered=False)
+    )
+    assert notes == []

@@ -296,7 +296,7 @@ def run(
     if plot is not None:
         check_plot_path(plot)
     duration = chosen.episode_duration
-    shown(Step("episodes", 0, len(seeds) * duration, "s simulated", f"building the {backend} model"))
+    shown(Step("episodes", 0, len(seeds) * duration, "sim s", f"building the {backend} model"))
     try:
         runner = EpisodeRunner(chosen, backend, with_recovery=not without_recovery, recovery_history=history)
     except BackendUnavailable as error:
@@ -330,7 +330,7 @@ def run(
         watch = EpisodeWatch(runner, renderer, watcher, fps)
         what = f"episode {index + 1}/{len(seeds)}, seed {episode_seed}"
         clock = episode_clock(shown, "episodes", index, len(seeds), duration, what)
-        shown(Step("episodes", index * duration, len(seeds) * duration, "s simulated", what))  # before it ticks
+        shown(Step("episodes", index * duration, len(seeds) * duration, "sim s", what))  # before it ticks
         if trace is None and plot is None:
             result = runner.run(episode_seed, on_tree=on_tree, after_period=watch.hook, after_tick=clock)
         else:
@@ -348,7 +348,7 @@ def run(
                 plot_trace(recorded, figure)
                 written.append(figure)
         results.append(result)
-        shown(Step("episodes", (index + 1) * duration, len(seeds) * duration, "s simulated", what))
+        shown(Step("episodes", (index + 1) * duration, len(seeds) * duration, "sim s", what))
         written += watch.finish(result, video_path, camera, lambda line: notes.print(line, markup=False), shown)
         if history is not None and recovery_history is not None:
             write_json(recovery_history, history.to_json())  # after every episode: a killed run keeps what it learned
@@ -449,6 +449,7 @@ app.add_typer(tree_app, name="tree")
 
 @app.command("compare-backends")
 def compare_backends(
+    context: typer.Context,
     scenario: Annotated[str, typer.Argument(help="Scenario name from the scenario file, e.g. baseline.")],
     backends: Annotated[str, typer.Option(help="Comma-separated engines to compare.")] = ",".join(
         sorted(BACKENDS)
@@ -481,6 +482,8 @@ def compare_backends(
     scenarios: ScenariosOption = BUNDLED_SCENARIOS,
 ) -> None:
     """Run the same parameters and seeds on several engines and show how far they agree."""
+    shown = context.with_resource(ProgressDisplay(enabled(as_json), transient=True))
+    shown(Step("all engines", 0, None, note=f"loading {scenario}"))
     check_executor(executor, address)
     chosen = load_scenario(scenarios, scenario, param or [])
     names = [name.strip() for name in backends.split(",") if name.strip()]
@@ -522,17 +525,26 @@ def compare_backends(
             f"[bold]{chosen.name}[/]: {len(seeds)} episodes per engine, seeds {seeds[0]}..{seeds[-1]}"
         )
     watch = record if renderer is not None else None
-    with ProgressDisplay(enabled(as_json), transient=True) as shown:
-        shown.compile_notice()
-        try:
-            comparison = compare(
-                chosen, names, seeds, workers, watch, executor, address, on_worker_lost=warning, on_progress=shown
-            )
-        except ExecutorUnavailable as error:
-            fail(str(error))
-        written = write(comparison, out) if out is not None else []
-        if video is not None and renderer is not None and comparison.episodes:
-            written += write_comparison_videos(comparison, recorders, renderer, video, camera, fps, shown)
+    done: dict[str, float] = {}
+
+    def on_progress(step: Step) -> None:  # each engine's line, and one for them all
+        if step.task in names:
+            done[step.task] = step.done
+            shown(Step("all engines", sum(done.values()), len(names) * len(seeds), "episodes", step.task))
+        shown(step)
+
+    on_progress(Step(names[0], 0, len(seeds), "episodes", "starting"))
+    shown.compile_notice()
+    try:
+        comparison = compare(
+            chosen, names, seeds, workers, watch, executor, address, on_worker_lost=warning, on_progress=on_progress
+        )
+    except ExecutorUnavailable as error:
+        fail(str(error))
+    written = write(comparison, out) if out is not None else []
+    if video is not None and renderer is not None and comparison.episodes:
+        written += write_comparison_videos(comparison, recorders, renderer, video, camera, fps, shown)
+    shown.stop()
     if as_json:
         write_stdout(json.dumps(comparison.to_json(), indent=2, allow_nan=False) + "\n")
         return
@@ -583,11 +595,12 @@ def differences_table(comparison: Comparison) -> Table:
 def list_registries(scenarios: ScenariosOption = BUNDLED_SCENARIOS) -> None:
     """Show the scenarios, backends and skills with their learnable parameters."""
     try:
-        loaded = load_catalogued_scenarios(scenarios)
+        notes: list[str] = []
+        loaded = load_catalogued_scenarios(scenarios, on_note=notes.append)
     except ScenarioError as error:
         fail(str(error))
     layered = "" if scenarios.resolve() == BUNDLED_SCENARIOS else f" over the bundled {BUNDLED_SCENARIOS}"
-    table = Table(title=f"scenarios ({scenarios}{layered})")
+    table = Table(title=f"scenarios ({scenarios}{layered})", caption="; ".join(f"note: {n}" for n in notes) or None)
     table.add_column("name", no_wrap=True)
     for column in ("skill", "scene", "recoveries", "description"):
         table.add_column(column, overflow="fold")

@@ -125,7 +125,7 @@ def check_output_file(path: Path, option: str, suffix: str | None = None) -> Non
 
 def load_scenario(path: Path, name: str, overrides: list[str]) -> Scenario:
     try:
-        scenarios = load_catalogued_scenarios(path)
+        scenarios = load_catalogued_scenarios(path)  # a shadowed name: noted by btmg list, not on every run
         scenario = get_scenario(scenarios, name, str(path))
         values = parse_param_overrides(overrides, scenario_specs(scenario))
     except ScenarioError as error:

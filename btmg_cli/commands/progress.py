@@ -38,12 +38,12 @@ COMPILE_NOTICE = "compiling the controller (numba, first run only, about 10 s; c
 
 
 class CountColumn(ProgressColumn):
-    """`3.2/18.0 s simulated`, `2/5 episodes`: done and total in the step's unit."""
+    """`3.2/18.0 sim s`, `2/5 episodes`: done and total in the step's unit."""
 
     def render(self, task: Task) -> Text:
         unit = task.fields.get("unit", "")
         whole = all(float(v).is_integer() for v in (task.completed, task.total or 0))
-        shown = (lambda v: f"{v:.0f}") if whole and unit != "s simulated" else (lambda v: f"{v:.1f}")
+        shown = (lambda v: f"{v:.0f}") if whole and unit != "sim s" else (lambda v: f"{v:.1f}")
         total = "?" if task.total is None else shown(task.total)
         return Text(f"{shown(task.completed)}/{total} {unit}".rstrip(), style="progress.download")
 

@@ -27,7 +27,7 @@ class Step:
     task: str  # a stable key: "episodes", "mujoco", "video"
     done: float
     total: float | None  # None: not known yet
-    unit: str = ""  # what done and total count: "episodes", "s simulated", "frames"
+    unit: str = ""  # what done and total count: "episodes", "sim s", "frames"
     note: str = ""  # what is happening now, e.g. "episode 2/5, seed 1"
 
 
@@ -41,7 +41,7 @@ def episode_clock(
     simulated seconds long, as simulated seconds of the whole run."""
 
     def tick(robot: RobotBackend) -> None:
-        on_progress(Step(task, index * duration + min(robot.time, duration), episodes * duration, "s simulated", note))
+        on_progress(Step(task, index * duration + min(robot.time, duration), episodes * duration, "sim s", note))
 
     return tick
 
