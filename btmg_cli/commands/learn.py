@@ -305,7 +305,7 @@ def pareto_table(pareto: dict[str, Any], o: Objectives) -> Table:
             *(f"{p['parameters'][n]:.4g}" for n in names),
             f"{p[o.reward]:.0f}" if learned else "-",
             f"{p[o.cost]:.0f}" if learned else "-",
-            f"{p['successes']}/{p['evaluations']}" if learned else "-",
+            format_rate(p["successes"], p["evaluations"]) if learned else "-",
             "-" if held is None else format_rate(held["successes"], held["evaluations"]),
             "-" if held is None else f"{held[o.cost]:.0f}",
         )
@@ -334,7 +334,8 @@ def against_hand_set(pareto: dict[str, Any], o: Objectives) -> str:
             record = f"{format_rate(held['successes'], held['evaluations'])} of their held-out episodes"
             record += f", {o.measured_label} {held[o.measured]:.1f}"
         else:
-            record = f"{best['successes']}/{best['evaluations']} of their learning episodes (no held-out race)"
+            learning = format_rate(best["successes"], best["evaluations"])
+            record = f"{learning} of their learning episodes (no held-out race)"
         return f"nothing learned beat the hand-set parameters{f' ({why})' if why else ''}; they stay the best:" \
             f" {o.success_verb} {record}"
     if held is None or hand_set is None:

@@ -29,7 +29,7 @@ from typing import Any
 from btmg_cli.files.output_files import inside, write_text, writing
 from btmg_cli.learning.experiment import RunSpec, StudyRunner
 from btmg_cli.learning.learner import RunFolder, write_json
-from btmg_cli.learning.success_rates import format_rate, wilson_interval
+from btmg_cli.learning.success_rates import format_rate, plural, wilson_interval
 from btmg_cli.scenarios.catalog import scenario_task
 
 
@@ -201,11 +201,6 @@ def build_report(runner: StudyRunner, sessions: list[dict[str, Any]]) -> dict[st
 
 
 ENGINE_NAMES = {"mujoco": "MuJoCo", "pybullet": "PyBullet", "dart": "DART"}
-
-
-def plural(count: int, word: str) -> str:
-    """`1 repetition`, `2 repetitions`."""
-    return f"{count} {word}{'' if count == 1 else 's'}"
 
 
 def listed(names: list[str]) -> str:

@@ -57,7 +57,7 @@ from btmg_cli.files.limits import (
 from btmg_cli.learning.optimizers import OPTIMIZERS, Observation, Proposer, random_parameters
 from btmg_cli.learning.pareto import hypervolume, pareto_mask
 from btmg_cli.learning.race import RaceResult, race
-from btmg_cli.learning.success_rates import rate_json, wilson_interval
+from btmg_cli.learning.success_rates import plural, rate_json, wilson_interval
 from btmg_cli.scenarios.catalog import scenario_task
 from btmg_cli.scenarios.model import Scenario
 from skills.parameters import ParameterSpec
@@ -259,8 +259,9 @@ class LearnConfig:
             else "no held-out race (--held-out 0)"
         )
         return (
-            f"{self.repetitions} repetition(s) of {self.iterations} iterations: {steps}; {self.evals} episodes"
-            f" per set, {seeds}; successful: {self.min_successes} of {self.evals} {success_verb}"
+            f"{plural(self.repetitions, 'repetition')} of {plural(self.iterations, 'iteration')}: {steps};"
+            f" {plural(self.evals, 'episode')} per set, {seeds}; successful: {self.min_successes} of {self.evals}"
+            f" {success_verb}"
             f" (the scenario's rule: {self.success_rule}); target success rate {self.success_target:g}; {race}"
         )
 

@@ -33,3 +33,8 @@ def format_rate(successes: int, episodes: int) -> str:
     """`47/50 (83-98%)`: the count and its 95% interval."""
     low, high = wilson_interval(successes, episodes)
     return f"{successes}/{episodes} ({100 * low:.0f}-{100 * high:.0f}%)"
+
+
+def plural(count: int, word: str) -> str:
+    """`1 repetition`, `2 repetitions`: a count as a sentence says it."""
+    return f"{count} {word}{'' if count == 1 else 's'}"
