@@ -36,7 +36,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from btmg_cli.execution.executors import EpisodeJob, make_executor  # noqa: E402
-from btmg_cli.learning.learner import fresh_seeds  # noqa: E402
+from btmg_cli.learning.config import fresh_seeds  # noqa: E402
 from btmg_cli.learning.success_rates import format_rate, wilson_interval  # noqa: E402
 from btmg_cli.scenarios.catalog import load_catalogued_scenarios  # noqa: E402
 

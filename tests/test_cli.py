@@ -160,7 +160,7 @@ def test_version_is_the_installed_package_version() -> None:
 
 
 def test_the_bundled_scenarios_ship_inside_the_package() -> None:
-    from btmg_cli.commands.common import BUNDLED_SCENARIOS
+    from btmg_cli.scenarios.catalog import BUNDLED_SCENARIOS
 
     packaged = Path(__file__).resolve().parent.parent / "btmg_cli" / "scenarios.toml"
     assert packaged.read_text() == SCENARIOS_FILE.read_text() and BUNDLED_SCENARIOS.read_text() == packaged.read_text()

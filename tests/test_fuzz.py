@@ -25,16 +25,10 @@ from pathlib import Path
 import pytest
 
 from btmg_cli.commands.tree_display import render_text
+from btmg_cli.learning.checkpoint import RunFolder, evaluation_check, held_out_check, read_checkpoint
+from btmg_cli.learning.config import CheckpointError, LearnConfig
 from btmg_cli.learning.experiment import ExperimentError, load_study
 from btmg_cli.learning.learned import read_learned_parameters
-from btmg_cli.learning.learner import (
-    CheckpointError,
-    LearnConfig,
-    RunFolder,
-    evaluation_check,
-    held_out_check,
-    read_checkpoint,
-)
 from btmg_cli.scenarios.catalog import load_catalogued_scenarios, scenario_specs, tree_file_problems
 from btmg_cli.scenarios.checking import ScenarioError
 from btmg_cli.scenarios.episode import draw_setup

@@ -19,15 +19,9 @@ import pytest
 
 from btmg_cli.commands.common import load_scenario
 from btmg_cli.execution.executors import Executor, SerialExecutor
-from btmg_cli.learning.learner import (
-    SEED_EPISODE,
-    SEED_HELD_OUT,
-    Learner,
-    RunFolder,
-    default_initial,
-    episode_seed,
-    fresh_seeds,
-)
+from btmg_cli.learning.checkpoint import RunFolder
+from btmg_cli.learning.config import SEED_EPISODE, SEED_HELD_OUT, default_initial, episode_seed, fresh_seeds
+from btmg_cli.learning.learner import Learner
 from btmg_cli.learning.optimizers import (
     ExpectedHypervolumeImprovement,
     Observation,

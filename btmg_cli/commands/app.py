@@ -22,7 +22,6 @@ from backends.cameras import CAMERAS, DEFAULT_CAMERA
 from backends.offscreen_gl import OffscreenGLUnavailable, choose_offscreen_gl
 from backends.scene import SceneDescription
 from btmg_cli.commands.common import (
-    BUNDLED_SCENARIOS,
     AddressOption,
     ExecutorOption,
     ScenariosOption,
@@ -70,7 +69,13 @@ from btmg_cli.observation.trace import FIGURE_SUFFIXES, trace_episode, write_tra
 from btmg_cli.observation.video import FrameRecorder, VideoError, check_video_path, parse_size, video_paths
 from btmg_cli.observation.viewer import EpisodeViewer, ViewerUnavailable, check_display
 from btmg_cli.observation.watch import EpisodeWatch, check_camera, frame_renderer, write_comparison_videos
-from btmg_cli.scenarios.catalog import load_catalogued_scenarios, scenario_specs, tree_file_problems, with_recoveries
+from btmg_cli.scenarios.catalog import (
+    BUNDLED_SCENARIOS,
+    load_catalogued_scenarios,
+    scenario_specs,
+    tree_file_problems,
+    with_recoveries,
+)
 from btmg_cli.scenarios.checking import ScenarioError
 from btmg_cli.scenarios.episode import EpisodeResult, EpisodeRunner, parameters_the_file_fixes
 from btmg_cli.scenarios.loader import parse_param_overrides

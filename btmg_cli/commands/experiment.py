@@ -24,9 +24,9 @@ from btmg_cli.commands.common import (
 from btmg_cli.commands.learn import warning
 from btmg_cli.execution.executors import ExecutorFailed, ExecutorUnavailable, executor_session, make_executor
 from btmg_cli.files.limits import MAX_COUNT, MAX_REPETITIONS
+from btmg_cli.learning.config import CheckpointError
 from btmg_cli.learning.experiment import ExperimentError, RunSpec, StudyRunner, load_study
 from btmg_cli.learning.experiment_sessions import read_sessions, session_end, session_start
-from btmg_cli.learning.learner import CheckpointError
 from btmg_cli.scenarios.model import Scenario
 
 

@@ -12,7 +12,6 @@ from rich.table import Table
 
 from backends import DEFAULT_BACKEND
 from btmg_cli.commands.common import (
-    BUNDLED_SCENARIOS,
     AddressOption,
     ExecutorOption,
     ScenariosOption,
@@ -30,18 +29,13 @@ from btmg_cli.commands.common import (
 from btmg_cli.execution.executors import ExecutorFailed
 from btmg_cli.files.limits import MAX_COUNT, MAX_REPETITIONS, MAX_SEED, LimitError
 from btmg_cli.files.output_files import OutputError, inside
-from btmg_cli.learning.learner import (
-    CheckpointError,
-    LearnConfig,
-    Learner,
-    RunFolder,
-    check_run_size,
-    read_checkpoint,
-)
+from btmg_cli.learning.checkpoint import RunFolder, read_checkpoint
+from btmg_cli.learning.config import CheckpointError, LearnConfig, check_run_size
+from btmg_cli.learning.learner import Learner
 from btmg_cli.learning.optimizers import OPTIMIZERS
 from btmg_cli.learning.settings import EXTENDABLE, new_learn_config, resumed_config
 from btmg_cli.learning.success_rates import format_rate
-from btmg_cli.scenarios.catalog import scenario_specs, scenario_task
+from btmg_cli.scenarios.catalog import BUNDLED_SCENARIOS, scenario_specs, scenario_task
 from btmg_cli.scenarios.episode import parameters_the_file_fixes
 from skills.registry import SKILLS
 from skills.task import Objectives

@@ -22,10 +22,10 @@ from typing import Annotated
 
 import typer
 
-from btmg_cli.commands.common import BUNDLED_SCENARIOS, ScenariosOption, console, errors, fail, load_scenario
+from btmg_cli.commands.common import ScenariosOption, console, errors, fail, load_scenario
 from btmg_cli.files.output_files import write_stdout, write_text
 from btmg_cli.observation.tree_svg import tree_to_svg
-from btmg_cli.scenarios.catalog import tree_file_problems
+from btmg_cli.scenarios.catalog import BUNDLED_SCENARIOS, tree_file_problems
 from btmg_cli.scenarios.episode import scenario_tree
 from skills.behavior_tree import walk
 from skills.conditions import provided_conditions

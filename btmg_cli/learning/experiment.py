@@ -36,16 +36,9 @@ from btmg_cli.execution.executors import EpisodeJob, Executor
 from btmg_cli.files.bounded_input import InputError, parse_toml, read_json, read_text
 from btmg_cli.files.limits import MAX_COUNT, MAX_REPETITIONS, MAX_SEED, MAX_TRANSFER_EPISODES, LimitError
 from btmg_cli.files.output_files import inside
-from btmg_cli.learning.learner import (
-    CheckpointError,
-    LearnConfig,
-    Learner,
-    RunFolder,
-    check_run_size,
-    fresh_seeds,
-    read_checkpoint,
-    write_json,
-)
+from btmg_cli.learning.checkpoint import RunFolder, read_checkpoint, write_json
+from btmg_cli.learning.config import CheckpointError, LearnConfig, check_run_size, fresh_seeds
+from btmg_cli.learning.learner import Learner
 from btmg_cli.learning.optimizers import OPTIMIZERS
 from btmg_cli.scenarios.catalog import load_catalogued_scenarios, scenario_specs, scenario_task
 from btmg_cli.scenarios.checking import ScenarioError

@@ -27,8 +27,8 @@ import statistics
 from typing import Any
 
 from btmg_cli.files.output_files import inside, write_text, writing
+from btmg_cli.learning.checkpoint import RunFolder, write_json
 from btmg_cli.learning.experiment import RunSpec, StudyRunner
-from btmg_cli.learning.learner import RunFolder, write_json
 from btmg_cli.learning.success_rates import format_rate, wilson_interval
 from btmg_cli.scenarios.catalog import scenario_task
 

@@ -8,7 +8,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from btmg_cli.learning.learner import CheckpointError, RunFolder
+from btmg_cli.learning.checkpoint import RunFolder
+from btmg_cli.learning.config import CheckpointError
 
 
 def session_start(out: Path) -> dict[str, Any]:

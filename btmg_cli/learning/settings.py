@@ -12,7 +12,8 @@ from pathlib import Path
 from typing import Any
 
 from backends import DEFAULT_BACKEND
-from btmg_cli.learning.learner import CheckpointError, LearnConfig, RunFolder, default_initial
+from btmg_cli.learning.checkpoint import RunFolder
+from btmg_cli.learning.config import CheckpointError, LearnConfig, default_initial
 from btmg_cli.scenarios.catalog import learnable_names
 from btmg_cli.scenarios.model import Scenario
 
