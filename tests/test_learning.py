@@ -777,3 +777,33 @@ def test_a_run_with_no_successful_policy_races_nothing_and_writes_strict_json(tm
     pareto = json.loads((tmp_path / "run" / "pareto.json").read_text(), parse_constant=lambda name: 1 / 0)
     best = pareto["policies"][pareto["best"]]
     assert best["proposed_by"] == "hand-set" and best["held_out"] is None and not best["successful"]
+
+
+def test_early_stop_skips_only_episodes_that_cannot_change_the_verdict(tmp_path):
+    # every one of its episodes must insert: a parameter set is decided by its first failure
+    text = short_scenarios(tmp_path).read_text().replace("min_inserts_for_success = 1", "min_inserts_for_success = 5")
+    scenarios = tmp_path / "strict.toml"
+    scenarios.write_text(text)
+    runs = {}
+    for name, extra in (("full", ()), ("early", ("--early-stop",)), ("early-2", ("--early-stop", "--workers", "2"))):
+        done = learn(scenarios, tmp_path / name, "--evals", "3", "--held-out", "0", *extra)
+        assert done.returncode == 0, done.stderr
+        runs[name] = results(tmp_path / name)[0]
+    assert json.loads((tmp_path / "early" / "config.json").read_text())["early_stop"] is True
+    assert json.loads((tmp_path / "full" / "config.json").read_text())["early_stop"] is False
+    assert all(len(r["episodes"]) == 3 for r in runs["full"])  # the paper's protocol: every episode runs
+    assert runs["early"] == runs["early-2"]  # decided in episode order: the same on any number of workers
+    first = runs["early"][0]  # the hand-set parameters meet the same first episodes either way
+    assert first["episodes"] == runs["full"][0]["episodes"][: len(first["episodes"])]
+    short = [r for r in runs["early"] if len(r["episodes"]) < 3]
+    assert short, "no parameter set was stopped early: the test's scenario no longer tests it"
+    for record in runs["early"]:
+        successes = [e["success"] for e in record["episodes"]]
+        if not all(successes):  # stopped at its first failure, and not successful
+            assert successes.index(False) == len(successes) - 1 and not record["successful"]
+    resumed = subprocess.run(
+        [sys.executable, "-m", "btmg_cli", "learn", "baseline", "--out", str(tmp_path / "early"), "--resume"],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )  # its shorter records verify as this run's checkpoint
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"{len(runs['early'])} evaluations done" in resumed.stdout

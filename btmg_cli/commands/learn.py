@@ -107,6 +107,16 @@ def learn_command(
             show_default=False,
         ),
     ] = None,
+    early_stop: Annotated[
+        bool | None,
+        typer.Option(
+            "--early-stop/--no-early-stop",
+            help="Skip a parameter set's remaining episodes once it can no longer be successful (faster;"
+            " the optimizer then sees fewer episodes of failing sets) [default: no-early-stop, the paper's"
+            " protocol]. Recorded in config.json.",
+            show_default=False,
+        ),
+    ] = None,
     batch: Annotated[
         int | None,
         typer.Option(
@@ -138,7 +148,7 @@ def learn_command(
     given = {
         "backend": backend, "iterations": iterations, "evals": evals, "repetitions": repetitions,
         "initial": initial, "held_out": held_out, "common_seeds": common_seeds, "seed": seed,
-        "start_from_hand_set": start_from_hand_set,
+        "start_from_hand_set": start_from_hand_set, "early_stop": early_stop,
         "optimizer": optimizer, "batch": batch,
     }  # fmt: skip
     check_executor(executor, address)

@@ -256,7 +256,12 @@ def evaluation_check(
             elif spec is not None and not spec.contains(value):
                 raise CheckpointError(f"{where}: parameters.{name}: expected {spec.expectation()}, got {value!r}")
         seeds = seeds_of(repetition, iteration)
-        _check_episodes(record["episodes"], where, config, objectives, seeds.__getitem__, parameters, config.evals)
+        episodes = record["episodes"]
+        count = config.evals
+        if config.early_stop and isinstance(episodes, list) and 0 < len(episodes) <= config.evals:
+            known = [e.get("success") if isinstance(e, dict) else None for e in episodes]
+            count = config.deciding_episodes([*known, *[None] * (config.evals - len(known))]) or config.evals
+        _check_episodes(episodes, where, config, objectives, seeds.__getitem__, parameters, count)
         summary = summarize_episodes(record["episodes"], config.min_successes, objectives)
         for key, value in summary.items():
             if record[key] != value:

@@ -99,6 +99,9 @@ class LearnConfig:
     parameters: dict[str, float]  # the starting (and fixed, for non-learnable) values
     learnable: list[str]
     physics_rate: float  # Hz: the rate the backend's episodes step at (the scenario's timing for it)
+    # skip a parameter set's remaining episodes once it can no longer be successful (`--early-stop`);
+    # off: the paper's protocol, every set runs all its `evals` episodes
+    early_stop: bool = False
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
@@ -109,7 +112,7 @@ class LearnConfig:
         if not isinstance(data, dict):
             raise CheckpointError(f"{source}: expected a JSON object of learning settings")
         names = [f.name for f in dataclasses.fields(cls)]
-        data = {"physics_rate": LEGACY_PHYSICS_RATE} | data
+        data = {"physics_rate": LEGACY_PHYSICS_RATE, "early_stop": False} | data
         for name in names:
             if name not in data:
                 raise CheckpointError(f"{source}: {name}: missing; expected the settings btmg learn wrote")
@@ -117,7 +120,7 @@ class LearnConfig:
             if name not in names:
                 raise CheckpointError(f"{source}: {name}: unknown key; expected only {', '.join(names)}")
         _expect(source, data, ("scenario", "scenarios_file", "backend", "optimizer", "success_rule"), str)
-        _expect(source, data, ("common_seeds", "start_from_hand_set"), bool)
+        _expect(source, data, ("common_seeds", "start_from_hand_set", "early_stop"), bool)
         ranges = {"iterations": (1, MAX_COUNT), "initial": (1, MAX_COUNT), "evals": (1, MAX_COUNT),
                   "repetitions": (1, MAX_REPETITIONS), "held_out": (0, MAX_COUNT), "min_successes": (1, MAX_COUNT),
                   "seed": (0, MAX_SEED), "batch": (1, MAX_COUNT)}  # fmt: skip
@@ -167,6 +170,22 @@ class LearnConfig:
             return [episode_seed(SEED_EPISODE, self.seed, repetition, e) for e in range(self.evals)]
         return [episode_seed(SEED_EPISODE, self.seed, repetition, iteration, e) for e in range(self.evals)]
 
+    def deciding_episodes(self, successes: list[bool | None]) -> int | None:
+        """How many leading episodes of a parameter set decide its record, given what is known of each
+        (True/False, None: not back yet); None until that is known. All `evals` of them, or with
+        `early_stop` the first k after which it has failed more than `evals - min_successes`
+        times: it can no longer be successful, and the rest are not run. Decided in episode order,
+        so the same for any number of workers and any order results come back in."""
+        allowed = self.evals - self.min_successes
+        failures = 0
+        for k, success in enumerate(successes):
+            if success is None:
+                return None
+            failures += not success
+            if self.early_stop and failures > allowed:
+                return k + 1
+        return self.evals
+
     @property
     def independent_until(self) -> int:
         """Iterations before this one propose without results (the initial design; all of random search)."""
@@ -203,6 +222,8 @@ class LearnConfig:
             if guided > 1 and self.batch > 1:
                 steps += f", {self.batch} at a time"
         seeds = "the same episodes for every candidate (--common-seeds)" if self.common_seeds else "fresh episodes each"
+        if self.early_stop:
+            seeds += "; a set that can no longer be successful skips its remaining episodes (--early-stop)"
         race = (
             f"then {self.held_out} held-out episodes per repetition race the successful policies for the best"
             if self.held_out

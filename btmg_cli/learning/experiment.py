@@ -49,6 +49,7 @@ ExecutorFactory = Callable[[Scenario, str], Executor]
 # btmg learn's settings an experiment may fix for every run (default: each scenario's own)
 LEARNING_KEYS = {
     "iterations": int, "evals": int, "initial": int, "held_out": int, "batch": int, "common_seeds": bool,
+    "early_stop": bool,
 }  # fmt: skip
 EXPERIMENT_KEYS = (
     "description", "scenarios", "backends", "optimizers", "repetitions", "seed", "transfer_episodes",

@@ -107,6 +107,7 @@ class LearningFlow:
         self.members: dict[PolicyKey, tuple[Proposal, list[Any]]] = {}  # evaluations under way: their episodes
         self.started: dict[PolicyKey, float] = {}  # when an evaluation's first episode was handed out
         self.complete: dict[PolicyKey, dict[str, Any]] = {}  # records not yet kept
+        self.skipped: set[tuple[Any, ...]] = set()  # episodes --early-stop decided not to run
         self.order: list[PolicyKey] = []
         for repetition in range(cfg.repetitions):
             records = learner.repetition_records(repetition)
@@ -145,6 +146,8 @@ class LearningFlow:
                 self.push(priority, ("episode", repetition, iteration, k), EpisodeJob(parameters, seed))
 
     def ready(self) -> tuple[tuple[Any, ...], Any] | None:
+        while self.ready_jobs and self.ready_jobs[0][2] in self.skipped:
+            self.skipped.discard(heapq.heappop(self.ready_jobs)[2])
         if not self.ready_jobs:
             return None
         *_, tag, job = heapq.heappop(self.ready_jobs)
@@ -158,10 +161,16 @@ class LearningFlow:
             self.evaluate(tag[1], result)
             return
         _, repetition, iteration, k = tag
+        if (repetition, iteration) not in self.members:
+            return  # an episode --early-stop skipped that was already running: its result is not used
         proposal, episodes = self.members[repetition, iteration]
         episodes[k] = result
-        if any(episode is None for episode in episodes):
+        needed = self.config.deciding_episodes([None if e is None else e["success"] for e in episodes])
+        if needed is None:
             return
+        self.skipped |= {("episode", repetition, iteration, j) for j in range(needed, len(episodes))
+                         if episodes[j] is None}  # fmt: skip
+        episodes = episodes[:needed]
         del self.members[repetition, iteration]
         seconds = time.perf_counter() - self.started.pop((repetition, iteration))
         record = self.learner.record(repetition, iteration, proposal, episodes, seconds)

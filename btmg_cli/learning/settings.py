@@ -45,6 +45,7 @@ def new_learn_config(chosen: Scenario, scenarios: Path, given: dict[str, Any]) -
         parameters=dict(chosen.parameters),
         learnable=learnable_names(chosen),
         physics_rate=chosen.timing.for_engine(backend).physics_rate,
+        early_stop=bool(given.get("early_stop")),
     )
 
 
