@@ -48,7 +48,7 @@ Engine facts this module handles (both scenes):
   contacts with DART's NsgsFrictionSolver and the Coulomb law instead (a circular cone per
   contact, as MuJoCo's elliptic one and PyBullet's cone; NSGS_TOLERANCE, NSGS_SWEEPS): the peg
   dragged across the box top off the world axes felt 0.70-0.77 of the normal force as friction
-  with the LCP, 0.30 with the cone, the pair's coefficient (README, Engines). The dual-arm scene
+  with the LCP, 0.30 with the cone, the pair's coefficient (docs/engines.md). The dual-arm scene
   keeps the Dantzig LCP: its grasps are tuned on it (below), and with NSGS static-recovery seed 4
   no longer inserted and its episodes took 1.5-4x as long.
 - Sleeping of resting bodies ("deactivation", on by default in this DART) is switched off: no

@@ -100,15 +100,15 @@ class PegInsertionTask(Task):
         success_verb="inserted",
     )
     objectives_help = (
-        "Objectives (README, Objectives), with the scenario's weights (baseline's in brackets): insertion"
+        "Objectives (docs/learning.md, Objectives), with the scenario's weights (baseline's in brackets): insertion"
         " reward, to maximize, a sum over the episode's 10 Hz samples of success_weight [10] once inserted +"
         " goal_proximity_weight [50] x exp(-(d^2 + 0.25) / 0.32) + box_distance_weight [0.15] / (2 (d + 0.006)),"
         " d (m) the distance of the peg tip to its fully inserted position in the real box; dimensionless, about"
         " 23 per sample with the peg on the box top and 45 fully inserted, so ~4200 for an 18 s episode that"
         " never inserts and ~6900 for one that inserts at 4 s. Force cost, to minimize: force_weight [10] x"
         " the time integral of |Fx|+|Fy|+|Fz| measured on the peg (N s), plus that of the force a recovery"
-        " commands; 10 x 4.7 N s = 47 for a gentle insertion. The force objective of the paper is minus the"
-        " force cost."
+        " commands; 10 x 6.4 N s = 64 for the hand-set insertion of seed 0. The force objective of the paper"
+        " is minus the force cost."
     )
     result_columns = (
         ResultColumn("start", lambda r: str(r["start_configuration"])),

@@ -3,7 +3,7 @@
 Contract: every count on the command line (typer's `max=`) and in a file (scenario, experiment,
 config.json) is checked against these bounds before any work, and a refusal is one line naming
 the option or file and key, the bound and the value. The bounds are documented in docs/limits.md
-and the README's errors section; a test reads them from here.
+and docs/reproducibility.md's errors section; a test reads them from here.
 
 Why bounds at all: without them a typo (`--episodes 1000000000000`) ends in a MemoryError or an
 OverflowError after minutes, or in a run that can never finish; with them it ends at once, in one

@@ -7,7 +7,7 @@ candidate of a repetition meets the same `evals` randomized episodes, so candida
 on equal terms; without it every evaluation draws its own randomization (seeds from run seed,
 repetition, iteration and episode index) and the Gaussian processes see noisier samples.
 Measured on the baseline, learning on common episodes and then racing on held-out ones
-generalized better (README). A candidate is successful (the paper's rule) if it succeeds in at
+generalized better (docs/learning-results.md). A candidate is successful (the paper's rule) if it succeeds in at
 least `min_successes` of its episodes. After learning, a race on held-out episodes (`race.py`,
 seeds never used in learning) among the successful policies picks the best.
 
@@ -55,7 +55,7 @@ from skills.parameters import ParameterSpec
 
 
 # held-out episodes per entrant of the race: the budget decides how many policies it can tell apart
-# (README, Learning parameters: with 5 entrants and the hand-set parameters, 16 episodes each, a
+# (docs/learning.md, Learning parameters: with 5 entrants and the hand-set parameters, 16 episodes each, a
 # lucky policy kept a perfect record and then failed 7 of 50 fresh episodes)
 EPISODES_PER_ENTRANT = 30
 
@@ -347,7 +347,7 @@ class Learner:
             "backend": self.config.backend,
             "optimizer": self.config.optimizer,
             "objectives": {
-                o.reward: f"maximize: {o.reward_label} (README, Objectives)",
+                o.reward: f"maximize: {o.reward_label} (docs/learning.md, Objectives)",
                 o.cost: f"minimize: {o.cost_label}; = -{o.objective}",
             },
             "success_rule": f"{self.config.min_successes} of {self.config.evals} learning episodes {o.success_verb}",
