@@ -12,7 +12,6 @@ from rich.table import Table
 
 from backends import DEFAULT_BACKEND
 from btmg_cli.commands.common import (
-    BUNDLED_SCENARIOS,
     AddressOption,
     ExecutorOption,
     ScenariosOption,
@@ -32,18 +31,13 @@ from btmg_cli.commands.tables import show_table
 from btmg_cli.execution.executors import ExecutorFailed
 from btmg_cli.files.limits import MAX_COUNT, MAX_REPETITIONS, MAX_SEED, LimitError
 from btmg_cli.files.output_files import OutputError, inside
-from btmg_cli.learning.learner import (
-    CheckpointError,
-    LearnConfig,
-    Learner,
-    RunFolder,
-    check_run_size,
-    read_checkpoint,
-)
+from btmg_cli.learning.checkpoint import RunFolder, read_checkpoint
+from btmg_cli.learning.config import CheckpointError, LearnConfig, check_run_size
+from btmg_cli.learning.learner import Learner
 from btmg_cli.learning.optimizers import OPTIMIZERS
 from btmg_cli.learning.settings import EXTENDABLE, new_learn_config, resumed_config
 from btmg_cli.learning.success_rates import format_rate
-from btmg_cli.scenarios.catalog import scenario_specs, scenario_task
+from btmg_cli.scenarios.catalog import BUNDLED_SCENARIOS, scenario_specs, scenario_task
 from btmg_cli.scenarios.episode import parameters_the_file_fixes
 from skills.registry import SKILLS
 from skills.task import Objectives
@@ -115,6 +109,16 @@ def learn_command(
             show_default=False,
         ),
     ] = None,
+    early_stop: Annotated[
+        bool | None,
+        typer.Option(
+            "--early-stop/--no-early-stop",
+            help="Skip a parameter set's remaining episodes once it can no longer be successful (faster;"
+            " the optimizer then sees fewer episodes of failing sets) [default: no-early-stop, the paper's"
+            " protocol]. Recorded in config.json.",
+            show_default=False,
+        ),
+    ] = None,
     batch: Annotated[
         int | None,
         typer.Option(
@@ -146,7 +150,7 @@ def learn_command(
     given = {
         "backend": backend, "iterations": iterations, "evals": evals, "repetitions": repetitions,
         "initial": initial, "held_out": held_out, "common_seeds": common_seeds, "seed": seed,
-        "start_from_hand_set": start_from_hand_set,
+        "start_from_hand_set": start_from_hand_set, "early_stop": early_stop,
         "optimizer": optimizer, "batch": batch,
     }  # fmt: skip
     check_executor(executor, address)

@@ -12,7 +12,8 @@ from pathlib import Path
 from typing import Any
 
 from backends import DEFAULT_BACKEND
-from btmg_cli.learning.learner import CheckpointError, LearnConfig, RunFolder, default_initial
+from btmg_cli.learning.checkpoint import RunFolder
+from btmg_cli.learning.config import CheckpointError, LearnConfig, default_initial
 from btmg_cli.scenarios.catalog import learnable_names
 from btmg_cli.scenarios.model import Scenario
 
@@ -44,6 +45,7 @@ def new_learn_config(chosen: Scenario, scenarios: Path, given: dict[str, Any]) -
         parameters=dict(chosen.parameters),
         learnable=learnable_names(chosen),
         physics_rate=chosen.timing.for_engine(backend).physics_rate,
+        early_stop=bool(given.get("early_stop")),
     )
 
 
