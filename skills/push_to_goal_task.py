@@ -134,7 +134,7 @@ class PushToGoalTask(Task):
         objective="force_objective",
         cost="force_cost",
         measured="contact_force_integral",
-        reward_label="push reward (closeness of the block to its goal, summed over 10 Hz samples), higher is better",
+        reward_label="push reward (sum over 10 Hz samples), higher is better",
         cost_label="force cost (weighted): force_weight x contact-force integral in N s, lower is gentler",
         measured_label="contact-force integral (N s)",
         success_verb="at goal",
