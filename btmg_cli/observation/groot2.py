@@ -62,6 +62,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from btmg_cli.observation.pace import Pace
 from skills.behavior_tree import BehaviorTree, Node, Status, walk
 from skills.node_types import NodeRegistry
 from skills.tree_xml import tree_to_xml
@@ -155,22 +156,6 @@ def _status_byte(previous: Status, status: Status) -> int:
     return STATUS_CODE[status]
 
 
-class _Pace:
-    """Holds the caller back until the wall clock has caught up with simulated time / speed."""
-
-    def __init__(self, speed: float) -> None:
-        self.speed = speed
-        self.start: float | None = None
-
-    def wait(self, simulated: float) -> None:
-        now = time.perf_counter()
-        if self.start is None:
-            self.start = now - simulated / self.speed
-        ahead = self.start + simulated / self.speed - now
-        if ahead > 0:
-            time.sleep(ahead)
-
-
 class Groot2Publisher:
     """Serves the attached tree and its statuses to Groot2 and btview (see the module docstring).
 
@@ -203,7 +188,7 @@ class Groot2Publisher:
         self._lock = threading.Lock()
         self._served: _Served | None = None
         self._unsubscribe: Any = None
-        self._pace: _Pace | None = None
+        self._pace: Pace | None = None
         self._attached_once = False
         self._recording_since: int | None = None  # wall clock, microseconds since the epoch
         self._recorded: collections.deque[bytes] = collections.deque(maxlen=RECORDED_TRANSITIONS)
@@ -282,7 +267,7 @@ class Groot2Publisher:
             self._unsubscribe()
         with self._lock:
             self._served = served
-        self._pace = _Pace(self.speed) if self.speed is not None else None
+        self._pace = Pace(self.speed) if self.speed is not None else None
         self._unsubscribe = tree.subscribe(self._record)
         if not self._attached_once:
             self._attached_once = True

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from backends.offscreen_gl import has_display
+from btmg_cli.observation.pace import Pace
 
 if TYPE_CHECKING:
     from backends.cameras import Camera, WorkCamera
@@ -66,7 +67,7 @@ class EpisodeViewer:
         """An `after_period` hook showing the engine's poses as the episode runs."""
         from backends.scene_renderer import read_poses
 
-        pace = _Pace(self.speed)
+        pace = Pace(self.speed)
         next_time = [0.0]
 
         def show(robot: RobotBackend) -> None:
@@ -80,7 +81,7 @@ class EpisodeViewer:
         return show
 
     def replay(self, recording: Recording) -> None:
-        pace = _Pace(self.speed)
+        pace = Pace(self.speed)
         for frame in recording.frames:
             if not self.is_open:
                 return
@@ -95,22 +96,6 @@ class EpisodeViewer:
         with self.handle.lock():
             self.scene_model.show(poses)
         self.handle.sync()
-
-
-class _Pace:
-    """Sleeps until the wall clock has caught up with simulated time / speed (from the first call)."""
-
-    def __init__(self, speed: float) -> None:
-        self.speed = speed
-        self.start: float | None = None
-
-    def wait(self, simulated: float) -> None:
-        now = time.perf_counter()
-        if self.start is None:
-            self.start = now - simulated / self.speed
-        ahead = self.start + simulated / self.speed - now
-        if ahead > 0:
-            time.sleep(ahead)
 
 
 def _open(scene_model: SceneModel) -> Any:
