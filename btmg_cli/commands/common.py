@@ -5,26 +5,38 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, NoReturn
+from typing import Annotated, Any, NoReturn
 
 import typer
 from rich.console import Console
 
 from backends import BACKENDS, backend_info
+from btmg_cli.commands import progress
 from btmg_cli.execution import executors
 from btmg_cli.execution.executors import EXECUTORS, Executor, ExecutorUnavailable
 from btmg_cli.files.limits import MAX_SEED, MAX_WORKERS
+from btmg_cli.scenarios.catalog import BUNDLED_SCENARIOS as BUNDLED_SCENARIOS  # re-exported: every command's default
 from btmg_cli.scenarios.catalog import load_catalogued_scenarios, scenario_specs
 from btmg_cli.scenarios.checking import ScenarioError
 from btmg_cli.scenarios.loader import get_scenario, parse_param_overrides
 from btmg_cli.scenarios.model import Scenario
 
-# the top-level scenarios.toml, shipped inside the package (btmg_cli/scenarios.toml links to it)
-BUNDLED_SCENARIOS = (Path(__file__).resolve().parent.parent / "scenarios.toml").resolve()
+
+class AboveProgress(Console):
+    """A console whose lines go above the progress bars while they are drawn (commands/progress.py),
+    instead of being drawn over by them."""
+
+    def print(self, *objects: Any, **options: Any) -> None:
+        display = progress.drawing()
+        if display is None:
+            super().print(*objects, **options)
+        else:
+            display.console.print(*objects, **options)
+
 
 # piped output (files, CI logs) gets a width that fits the results table
-console = Console() if sys.stdout.isatty() else Console(width=130)
-errors = Console(stderr=True, width=1000)
+console = AboveProgress() if sys.stdout.isatty() else Console(width=130)
+errors = AboveProgress(stderr=True, width=1000)
 
 ScenariosOption = Annotated[
     Path, typer.Option("--scenarios", help="Scenario file (TOML).", show_default="the bundled scenarios.toml")
@@ -113,7 +125,7 @@ def check_output_file(path: Path, option: str, suffix: str | None = None) -> Non
 
 def load_scenario(path: Path, name: str, overrides: list[str]) -> Scenario:
     try:
-        scenarios = load_catalogued_scenarios(path)
+        scenarios = load_catalogued_scenarios(path)  # a shadowed name: noted by btmg list, not on every run
         scenario = get_scenario(scenarios, name, str(path))
         values = parse_param_overrides(overrides, scenario_specs(scenario))
     except ScenarioError as error:

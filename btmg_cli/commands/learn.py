@@ -7,12 +7,11 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
 from backends import DEFAULT_BACKEND
 from btmg_cli.commands.common import (
-    BUNDLED_SCENARIOS,
     AddressOption,
     ExecutorOption,
     ScenariosOption,
@@ -27,21 +26,18 @@ from btmg_cli.commands.common import (
     load_scenario,
     open_executor,
 )
+from btmg_cli.commands.progress import ProgressDisplay, enabled
+from btmg_cli.commands.tables import show_table
 from btmg_cli.execution.executors import ExecutorFailed
 from btmg_cli.files.limits import MAX_COUNT, MAX_REPETITIONS, MAX_SEED, LimitError
 from btmg_cli.files.output_files import OutputError, inside
-from btmg_cli.learning.learner import (
-    CheckpointError,
-    LearnConfig,
-    Learner,
-    RunFolder,
-    check_run_size,
-    read_checkpoint,
-)
+from btmg_cli.learning.checkpoint import RunFolder, read_checkpoint
+from btmg_cli.learning.config import CheckpointError, LearnConfig, check_run_size
+from btmg_cli.learning.learner import Learner
 from btmg_cli.learning.optimizers import OPTIMIZERS
 from btmg_cli.learning.settings import EXTENDABLE, new_learn_config, resumed_config
 from btmg_cli.learning.success_rates import format_rate
-from btmg_cli.scenarios.catalog import scenario_specs, scenario_task
+from btmg_cli.scenarios.catalog import BUNDLED_SCENARIOS, scenario_specs, scenario_task
 from btmg_cli.scenarios.episode import parameters_the_file_fixes
 from skills.registry import SKILLS
 from skills.task import Objectives
@@ -113,6 +109,16 @@ def learn_command(
             show_default=False,
         ),
     ] = None,
+    early_stop: Annotated[
+        bool | None,
+        typer.Option(
+            "--early-stop/--no-early-stop",
+            help="Skip a parameter set's remaining episodes once it can no longer be successful (faster;"
+            " the optimizer then sees fewer episodes of failing sets) [default: no-early-stop, the paper's"
+            " protocol]. Recorded in config.json.",
+            show_default=False,
+        ),
+    ] = None,
     batch: Annotated[
         int | None,
         typer.Option(
@@ -144,7 +150,7 @@ def learn_command(
     given = {
         "backend": backend, "iterations": iterations, "evals": evals, "repetitions": repetitions,
         "initial": initial, "held_out": held_out, "common_seeds": common_seeds, "seed": seed,
-        "start_from_hand_set": start_from_hand_set,
+        "start_from_hand_set": start_from_hand_set, "early_stop": early_stop,
         "optimizer": optimizer, "batch": batch,
     }  # fmt: skip
     check_executor(executor, address)
@@ -208,13 +214,12 @@ def learn_command(
     specs = scenario_specs(chosen)
     runner = open_executor(chosen, config.backend, workers, executor, address, on_worker_lost=warning)
     try:
-        with Progress(
-            TextColumn("{task.description}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeElapsedColumn(),
-            console=console,
-        ) as progress:
+        with ProgressDisplay(enabled(), columns=[
+            TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+            TextColumn("left"), TimeRemainingColumn(),
+        ]) as display:  # fmt: skip
+            progress = display.progress
+            display.compile_notice()
             one_line = config.repetitions > PROGRESS_LINES  # beyond, one line for all the repetitions
             tasks = [
                 progress.add_task(f"repetition {r + 1}", total=config.iterations)
@@ -254,7 +259,7 @@ def learn_command(
                 raise typer.Exit(code=1) from error
     finally:
         runner.close()
-    console.print(pareto_table(pareto, objectives))
+    show_table(console, pareto_table(pareto, objectives))
     console.print(against_hand_set(pareto, objectives), markup=False, highlight=False)
     console.print(f"wrote {folder.path / 'pareto.json'}, pareto.png, pareto.svg, summary.json, evaluations.jsonl")
 
@@ -282,11 +287,13 @@ def check_config(config: LearnConfig) -> None:
 
 def pareto_table(pareto: dict[str, Any], o: Objectives) -> Table:
     policies = pareto["policies"]
-    table = Table(title="Successful policies on the front, in the race, and the best (sorted by cost)")
+    table = Table(title="Successful policies on the front, in the race, and the best (sorted by weighted cost)")
     names = list(policies[0]["parameters"]) if policies else []
-    columns = ("reward", "cost", "successes", "held-out successes", "held-out cost")
-    for column in ("#", "rep", *names, *columns):
-        table.add_column(column, justify="right")
+    columns = ("reward", "weighted cost", "successes", "held-out successes", "held-out weighted cost")
+    for column in ("#", "rep", *names):
+        table.add_column(column, justify="right", no_wrap=True)
+    for column in columns:
+        table.add_column(column, justify="right", overflow="fold")
     shown = 0
     for index, p in enumerate(policies):
         held = p["held_out"]
@@ -302,7 +309,7 @@ def pareto_table(pareto: dict[str, Any], o: Objectives) -> Table:
             *(f"{p['parameters'][n]:.4g}" for n in names),
             f"{p[o.reward]:.0f}" if learned else "-",
             f"{p[o.cost]:.0f}" if learned else "-",
-            f"{p['successes']}/{p['evaluations']}" if learned else "-",
+            format_rate(p["successes"], p["evaluations"]) if learned else "-",
             "-" if held is None else format_rate(held["successes"], held["evaluations"]),
             "-" if held is None else f"{held[o.cost]:.0f}",
         )
@@ -313,7 +320,8 @@ def pareto_table(pareto: dict[str, Any], o: Objectives) -> Table:
     table.caption = (
         f"{successful} successful policies ({len(policies) - shown} more in pareto.json); best {best},"
         f" {pareto['best_selection']['rule']}. Hypervolume of the front per repetition: {hv}"
-        f" (reference: reward {ref[o.reward]:g}, cost {ref[o.cost]:g}). reward: {o.reward_label}; cost: {o.cost_label}"
+        f" (reference: reward {ref[o.reward]:g}, weighted cost {ref[o.cost]:g}). reward: {o.reward_label};"
+        f" weighted cost: {o.cost_label}"
     )
     return table
 
@@ -330,7 +338,8 @@ def against_hand_set(pareto: dict[str, Any], o: Objectives) -> str:
             record = f"{format_rate(held['successes'], held['evaluations'])} of their held-out episodes"
             record += f", {o.measured_label} {held[o.measured]:.1f}"
         else:
-            record = f"{best['successes']}/{best['evaluations']} of their learning episodes (no held-out race)"
+            learning = format_rate(best["successes"], best["evaluations"])
+            record = f"{learning} of their learning episodes (no held-out race)"
         return f"nothing learned beat the hand-set parameters{f' ({why})' if why else ''}; they stay the best:" \
             f" {o.success_verb} {record}"
     if held is None or hand_set is None:
