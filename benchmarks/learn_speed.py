@@ -19,7 +19,8 @@ and prints its wall time.
 protocol (10 repetitions x 40 iterations, 10 of them the initial design, x 5 episodes), 2
 workers, held-out race off, one `btmg learn` run after the other; it prints each scenario's wall
 time, episodes per second and the load average before and after it, then the total. Its table
-has one column per protocol variant (`STUDY_VARIANTS`: the default, the paper's protocol).
+has one column per protocol variant (`STUDY_VARIANTS`: the default, the paper's protocol, and
+`--early-stop`), each with the episodes it actually ran per second.
 
 `--overhead` measures what a learning run spends beside its episodes' closed loops, per scenario:
 two `btmg learn` runs of the same seed (all-random designs of `OVERHEAD_SIZES` iterations x 5
@@ -54,7 +55,8 @@ STUDY = (
 )  # fmt: skip
 # (column, extra `btmg learn` options): the paper's protocol; a variant that skips a parameter
 # set's remaining episodes once it can no longer be successful goes here as a second column
-STUDY_VARIANTS: tuple[tuple[str, tuple[str, ...]], ...] = (("default", ()),)
+# the paper's protocol, and `--early-stop` (a set that can no longer be successful skips its rest)
+STUDY_VARIANTS: tuple[tuple[str, tuple[str, ...]], ...] = (("default", ()), ("early-stop", ("--early-stop",)))
 OVERHEAD_SIZES = (2, 8)  # iterations of the two --overhead runs (x 5 episodes)
 
 
@@ -89,9 +91,11 @@ def study(args: argparse.Namespace, folder: Path) -> None:
     for scenario in args.scenarios:
         load_before, cells = os.getloadavg()[0], []
         for name, extra in STUDY_VARIANTS:
-            wall = learn(folder / f"{scenario}-{name}", 2, args, scenario, extra)
+            out = folder / f"{scenario}-{name}"
+            wall = learn(out, 2, args, scenario, extra)
             totals[name] += wall
-            cells.append(f"{wall:>12.0f} {episodes / wall:>10.2f}")
+            ran = sum(len(json.loads(line)["episodes"]) for line in (out / "evaluations.jsonl").open())
+            cells.append(f"{wall:>12.0f} {ran / wall:>10.2f}")
         print(f"{scenario:>34} {' '.join(cells)} {load_before:>11.2f} {os.getloadavg()[0]:>10.2f}", flush=True)
     print(f"{'total':>34} " + " ".join(f"{totals[name]:>12.0f} {'':>10}" for name in names)
           + f" ({' / '.join(f'{totals[name] / 60:.1f}' for name in names)} minutes)", flush=True)  # fmt: skip
