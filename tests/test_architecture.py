@@ -12,6 +12,7 @@ from __future__ import annotations
 import ast
 import json
 import math
+import re
 import subprocess
 import sys
 import textwrap
@@ -259,3 +260,33 @@ def test_no_library_module_imports_the_command_line(path: Path) -> None:
     found = {name for name in imported_modules(path) if name.split(".")[0] in ("typer", "rich")
              or name.startswith("btmg_cli.commands")}  # fmt: skip
     assert not found, f"{path.relative_to(ROOT)} imports {sorted(found)}: library code stays below the commands"
+
+
+def declared_distributions() -> set[str]:
+    """The distributions pyproject.toml declares: dependencies and optional extras but the test one."""
+    import tomllib
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    wanted = list(project["dependencies"])
+    extras = project.get("optional-dependencies", {})
+    wanted += [dep for extra, deps in extras.items() if extra != "test" for dep in deps]
+    return {re.split(r"[\[<>=!~; ]", dep, maxsplit=1)[0].lower().replace("_", "-") for dep in wanted}
+
+
+def test_every_third_party_import_is_a_declared_dependency() -> None:
+    # a package another one happens to bring (click with ray) is missing on a user's fresh install
+    from importlib.metadata import packages_distributions
+
+    by_module = packages_distributions()
+    first_party = {"btmg_cli", "skills", "recovery", "backends"}
+    declared = declared_distributions()
+    missing = set()
+    for path in [*LIBRARY, *(ROOT / "btmg_cli" / "commands").rglob("*.py")]:
+        for name in imported_modules(path):
+            top = name.split(".")[0]
+            if top in sys.stdlib_module_names or top in first_party:
+                continue
+            distributions = {d.lower().replace("_", "-") for d in by_module.get(top, [top])}
+            if not distributions & declared:
+                missing.add(f"{path.relative_to(ROOT)}: {top} ({', '.join(sorted(distributions))})")
+    assert not missing, sorted(missing)

@@ -11,9 +11,8 @@ import errno
 import json
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
-import click
 import typer
 from rich.table import Table
 from typer.exceptions import TyperException
@@ -100,6 +99,7 @@ SizeOption = Annotated[str, typer.Option(help="Video size in pixels, WIDTHxHEIGH
 if TYPE_CHECKING:  # it imports mujoco, which must wait for choose_offscreen_gl
     from backends.scene_renderer import FrameRenderer
 
+
 def _flags_without_a_type() -> None:
     """typer 0.29 shows every flag with a value type (`--version <bool>`), as if it took a value;
     a flag (`--json`, `--version`, `--common-seeds/--fresh-seeds`) shows no type, as before."""
@@ -109,7 +109,7 @@ def _flags_without_a_type() -> None:
     if getattr(shown, "flag_aware", False):
         return
 
-    def display_type_rich(self: TyperOption, ctx: click.Context) -> str | None:
+    def display_type_rich(self: TyperOption, ctx: Any) -> str | None:  # a click.Context (typer bundles click)
         return None if self.is_flag else shown(self, ctx)
 
     display_type_rich.flag_aware = True  # type: ignore[attr-defined]
