@@ -92,11 +92,9 @@ def random_parameters(specs: tuple[ParameterSpec, ...], seed: int) -> dict[str, 
     return {spec.name: float(rng.uniform(spec.low, spec.high)) for spec in specs}
 
 
-class RandomSearch:
-    """The baseline every optimizer result is compared with."""
-
-    name = "random"
-    uses_history = False
+class ProposerBase:
+    """What every proposer is built from: the learnable parameters' bounds, the hypervolume
+    reference point and the success target (module docstring)."""
 
     def __init__(
         self, specs: tuple[ParameterSpec, ...], reference: tuple[float, float], target: float = DEFAULT_SUCCESS_TARGET
@@ -104,6 +102,14 @@ class RandomSearch:
         self.specs = specs
         self.reference = reference
         self.target = target
+
+
+class RandomSearch(ProposerBase):
+    """The baseline every optimizer result is compared with."""
+
+    name = "random"
+    uses_history = False
+
 
     def propose(self, history: list[Observation], seed: int, repetition: int = 0) -> dict[str, float]:
         return random_parameters(self.specs, seed)
@@ -127,16 +133,10 @@ def scalarize(history: list[Observation], weights: np.ndarray, target: float) ->
     return tchebyshev(rewards, costs, weights) + FAILURE_PENALTY * shortfall
 
 
-class ParEgoGaussianProcess:
+class ParEgoGaussianProcess(ProposerBase):
     name = "parego"
     uses_history = True
 
-    def __init__(
-        self, specs: tuple[ParameterSpec, ...], reference: tuple[float, float], target: float = DEFAULT_SUCCESS_TARGET
-    ) -> None:
-        self.specs = specs
-        self.reference = reference
-        self.target = target
 
     def propose(self, history: list[Observation], seed: int, repetition: int = 0) -> dict[str, float]:
         from skopt import Optimizer  # imported here: only learning needs scikit-optimize
@@ -189,7 +189,7 @@ def hypervolume_improvement(
     return own - covered
 
 
-class ExpectedHypervolumeImprovement:
+class ExpectedHypervolumeImprovement(ProposerBase):
     """Constrained EHVI with skopt's Gaussian processes (Matern 5/2, one length scale per parameter)."""
 
     name = "bo"
@@ -201,9 +201,7 @@ class ExpectedHypervolumeImprovement:
     def __init__(
         self, specs: tuple[ParameterSpec, ...], reference: tuple[float, float], target: float = DEFAULT_SUCCESS_TARGET
     ) -> None:
-        self.specs = specs
-        self.reference = reference
-        self.target = target
+        super().__init__(specs, reference, target)
         self.low = np.array([spec.low for spec in specs])
         self.span = np.array([spec.high - spec.low for spec in specs])
 
