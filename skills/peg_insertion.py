@@ -125,7 +125,7 @@ def _placement_margin(values: Mapping[str, Any]) -> float:
 WEIGHT = dict(low=0.0, high=1e6)  # large enough for any scaling, small enough that sums stay finite
 SCHEMA = ScenarioSchema(
     PARAMETERS,
-    settings=(Number("insertion_depth", 0.0, 0.09, "m", low_open=True, required=True),),
+    settings=(Number("insertion_depth", 0.0, 0.09, "m", low_open=True),),
     sections=(
         Section("randomization", Randomization, (
             Number("box_offset_sigma", 0.0, 0.05, "m"),

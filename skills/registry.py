@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import importlib
 
-from skills.parameters import ParameterSpec
 from skills.settings import ScenarioSchema
 from skills.skill import Skill
 
@@ -20,10 +19,6 @@ SKILL_MODULES = (
 SKILLS: dict[str, Skill] = {
     skill.name: skill for skill in (importlib.import_module(module).SKILL for module in SKILL_MODULES)
 }
-
-
-def skill_parameters() -> dict[str, tuple[ParameterSpec, ...]]:
-    return {name: skill.parameters for name, skill in SKILLS.items()}
 
 
 def skill_schemas() -> dict[str, ScenarioSchema]:

@@ -24,8 +24,8 @@ from skills.parameters import ParameterSpec
 
 @dataclass(frozen=True)
 class Number:
-    """One numeric key: its bounds (None: unbounded), openness, SI unit and integer-ness.
-    `required`: a top-level setting the file must give; a section's key defaults to the field's."""
+    """One numeric key: its bounds (None: unbounded), openness, SI unit and integer-ness. A skill's
+    top-level setting must be given; a section's key defaults to its dataclass field's value."""
 
     key: str
     low: float | None = None
@@ -34,21 +34,13 @@ class Number:
     integer: bool = False
     low_open: bool = False
     high_open: bool = False
-    required: bool = False
 
 
 @dataclass(frozen=True)
-class NumberList:
+class NumberList(Number):
     """A non-empty list of numbers, each within the bounds; `distinct`: no value twice. `what`
     names the items in messages ("masses")."""
 
-    key: str
-    low: float | None = None
-    high: float | None = None
-    unit: str = ""
-    integer: bool = False
-    low_open: bool = False
-    high_open: bool = False
     distinct: bool = False
     what: str = "numbers"
 

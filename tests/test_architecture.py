@@ -130,7 +130,7 @@ TINY_REACH = Skill(
     "move the TCP to a point above the box and hold it there",
     ScenarioSchema(
         PARAMETERS,
-        settings=(Number("hold_time", 0.0, 5.0, "s", required=True),),
+        settings=(Number("hold_time", 0.0, 5.0, "s"),),
         sections=(Section("weights", Weights, (Number("distance_weight", 0.0, 100.0),)),),
         success_key="min_reaches",
     ),
