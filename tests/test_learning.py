@@ -21,7 +21,7 @@ from btmg_cli.commands.common import load_scenario
 from btmg_cli.execution.executors import Executor, SerialExecutor
 from btmg_cli.learning.checkpoint import RunFolder
 from btmg_cli.learning.config import SEED_EPISODE, SEED_HELD_OUT, default_initial, episode_seed, fresh_seeds
-from btmg_cli.learning.learner import Learner
+from btmg_cli.learning.learner import Learner, distinct_first
 from btmg_cli.learning.optimizers import (
     ExpectedHypervolumeImprovement,
     Observation,
@@ -129,6 +129,17 @@ def test_a_policy_at_the_target_rate_scores_between_its_likely_counts():
 
 def test_initial_design_is_at_most_a_quarter_of_the_budget():
     assert [default_initial(n, 10) for n in (2, 12, 40, 100)] == [1, 3, 10, 10]
+
+
+def test_race_entrants_are_distinct_first_and_near_neighbours_fill_the_slots_left():
+    """Distinct policies take the race's slots first, in the order given (most learning successes,
+    then least cost); when too few are distinct, the next policies fill the rest instead of the
+    held-out budget going to fewer runners."""
+    cheap, copy, far, other_copy = (np.array(p) for p in ([0.2, 0.2], [0.25, 0.2], [0.9, 0.9], [0.2, 0.25]))
+    assert distinct_first([cheap, copy, far, other_copy], 2) == [0, 2]
+    assert distinct_first([cheap, copy, far, other_copy], 3) == [0, 2, 1]
+    assert distinct_first([cheap, copy, far, other_copy], 9) == [0, 2, 1, 3]
+    assert distinct_first([], 3) == []
 
 
 def coin_policies(rates: dict[str, float]):

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import platform
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -63,6 +63,19 @@ EPISODES_PER_ENTRANT = 30
 # how far apart (Euclidean, in the unit cube of the learnable parameters' ranges) two entrants of a
 # race are at least; uniform random policies lie ~sqrt(d/6) apart (1 for 6 parameters)
 DISTINCT_ENTRANTS = 0.3
+
+
+def distinct_first(positions: Sequence[np.ndarray], slots: int) -> list[int]:
+    """Indices of up to `slots` of `positions` (best first): greedily those at least DISTINCT_ENTRANTS
+    from every one taken, then, for the slots left, the next ones in order."""
+    picked: list[int] = []
+    for index, where in enumerate(positions):
+        if len(picked) == slots:
+            return picked
+        if all(np.linalg.norm(where - positions[other]) >= DISTINCT_ENTRANTS for other in picked):
+            picked.append(index)
+    spare = [index for index in range(len(positions)) if index not in picked]
+    return picked + spare[: slots - len(picked)]
 
 
 BEST_RULE = (
@@ -199,6 +212,9 @@ class Learner:
         Distinct ones: when the common learning episodes are easy, many policies are perfect on them,
         and the cheapest are often near-copies of one policy that only fits those episodes; a race
         among copies learns nothing, a race among different policies finds the one that generalizes.
+        Slots that distinct policies cannot fill go to the next ones in the same order: near
+        neighbours can still differ on fresh episodes (docs/peg-insertion-search.md, The race), and
+        the held-out budget is better spent on them than on fewer runners.
         """
         per_repetition = max(1, self.config.held_out // EPISODES_PER_ENTRANT)
         low = np.array([spec.low for spec in self.learnable_specs])
@@ -212,14 +228,7 @@ class Learner:
         for repetition in range(self.config.repetitions):
             mine = [r for r in self.learned_successful_policies() if r["repetition"] == repetition]
             mine.sort(key=lambda r: (-r["successes"], r[self.objectives.cost], r["iteration"]))
-            picked: list[dict[str, Any]] = []
-            for record in mine:
-                where = position(record)
-                if all(np.linalg.norm(where - position(other)) >= DISTINCT_ENTRANTS for other in picked):
-                    picked.append(record)
-                if len(picked) == per_repetition:
-                    break
-            chosen += picked
+            chosen += [mine[i] for i in distinct_first([position(r) for r in mine], per_repetition)]
         return chosen
 
     def race_successful_policies(self) -> tuple[RaceResult | None, list[dict[str, Any]]]:
