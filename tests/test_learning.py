@@ -501,6 +501,33 @@ def test_resume_with_a_larger_budget_gives_the_run_started_with_it(reference_run
     assert results(out) == results(reference)
 
 
+def test_resume_with_a_larger_race_gives_the_run_started_with_it(reference_run, tmp_path):
+    """A finished run whose race was too small to decide is raced again on more held-out episodes
+    without learning again: the held-out seeds are one stream, so the grown race is the one a run
+    started with that budget runs."""
+    scenarios, reference = reference_run
+    out = tmp_path / "grown"
+    shutil.copytree(reference, out)
+    grown = resume(out, "--held-out", "8")
+    assert grown.returncode == 0, grown.stderr
+    assert "held_out 4 -> 8" in grown.stdout
+    started = learn(scenarios, tmp_path / "started", "--held-out", "8")
+    assert started.returncode == 0, started.stderr
+    assert results(out) == results(tmp_path / "started")
+
+    def held_out_episodes(folder: Path) -> dict[tuple[int, int], list[dict]]:
+        """Each policy's held-out episodes in seed order (the grown run appended to its first race's lines)."""
+        episodes: dict[tuple[int, int], list[dict]] = {}
+        for line in (folder / "heldout.jsonl").read_text().splitlines():
+            record = json.loads(line)
+            key = (record["repetition"], record["iteration"])
+            assert record["first_seed_index"] == len(episodes.setdefault(key, []))
+            episodes[key] += record["episodes"]
+        return episodes
+
+    assert held_out_episodes(out) == held_out_episodes(tmp_path / "started")
+
+
 @pytest.mark.parametrize(
     ("extra", "named"),
     [(("--evals", "3"), "--evals 3 (the run has 2)"), (("--iterations", "4"), "--iterations 4 (the run has 5)"),

@@ -88,7 +88,8 @@ def learn_command(
             min=0,
             callback=at_most(MAX_COUNT),
             help="Held-out episodes per repetition for the race that picks the best among the successful"
-            " policies, 0: none (default: scenario's held_out_episodes).",
+            " policies, 0: none (default: scenario's held_out_episodes). With --resume: a larger budget"
+            " races a finished run again.",
         ),
     ] = None,
     common_seeds: Annotated[

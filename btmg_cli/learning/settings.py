@@ -49,12 +49,14 @@ def new_learn_config(chosen: Scenario, scenarios: Path, given: dict[str, Any]) -
     )
 
 
-EXTENDABLE = ("iterations", "repetitions")
+# settings a resumed run may grow: the learning episodes and the held-out seeds are streams whose
+# first values do not depend on how many are drawn, so the grown run is the run started with them
+EXTENDABLE = ("iterations", "repetitions", "held_out")
 
 
 
 def resumed_config(config: LearnConfig, given: dict[str, Any], folder: RunFolder) -> LearnConfig:
-    """The stored settings, with a larger --iterations or --repetitions taken as an extension (written
+    """The stored settings, with a larger --iterations, --repetitions or --held-out taken as an extension (written
     by the caller once the checkpoint verified); any other setting given differently is refused, naming it
     (CheckpointError, one line)."""
     stored = config.to_json()
@@ -66,9 +68,9 @@ def resumed_config(config: LearnConfig, given: dict[str, Any], folder: RunFolder
     if changed:
         raise CheckpointError(
             f"--resume: {folder.config}: cannot change " + "; ".join(changed)
-            + "; only a larger --iterations or --repetitions extends a run"
+            + "; only a larger --iterations, --repetitions or --held-out extends a run"
         )
     extended = {name: given[name] for name in EXTENDABLE if given[name] is not None and given[name] > stored[name]}
     if not extended:
         return config
-    return LearnConfig.from_json(stored | extended, "--iterations, --repetitions")
+    return LearnConfig.from_json(stored | extended, "--iterations, --repetitions, --held-out")
