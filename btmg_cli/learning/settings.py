@@ -49,8 +49,8 @@ def new_learn_config(chosen: Scenario, scenarios: Path, given: dict[str, Any]) -
     )
 
 
-# settings a resumed run may grow: the learning episodes and the held-out seeds are streams whose
-# first values do not depend on how many are drawn, so the grown run is the run started with them
+# settings a resumed run may grow: no proposal, learning episode or held-out seed depends on how many
+# come after it, so the grown run is the run started with the larger value
 EXTENDABLE = ("iterations", "repetitions", "held_out")
 
 
