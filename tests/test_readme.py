@@ -127,7 +127,7 @@ def test_quick_start_install_command_installs_and_runs_the_baseline() -> None:
     install, test = QUICK_START
     venv = "python3 -m venv .venv && "
     assert install == f"{venv}.venv/bin/pip install -e . && .venv/bin/btmg run baseline"
-    assert test == f"{venv}.venv/bin/pip install -e '.[test]' && .venv/bin/python -m pytest -q"
+    assert test == f"{venv}.venv/bin/pip install -e '.[test]' && .venv/bin/python -m pytest -q -n 2 --dist loadfile"
     result = subprocess.run(
         [sys.executable, "-m", "pip", "install", "--dry-run", "--no-deps", "-e", "."],
         cwd=ROOT, capture_output=True, text=True, timeout=300,
