@@ -118,16 +118,22 @@ def test_a_peg_centred_in_the_hole_meets_no_ring_segment_and_one_at_the_wall_mee
     assert math.isclose(float(data.contact.dist[0]), -1e-4, abs_tol=2e-5)
 
 
-def test_an_episode_is_bit_identical_with_and_without_the_filter(mujoco_runner):
-    filtered = mujoco_runner.run(0)
-    state = mujoco_runner.robot.data.qpos.copy()
+def run_with_and_without_the_filter(runner, seed: int):
+    """The episode with the filter, then without; each result and the final joint positions."""
+    filtered = runner.run(seed)
+    state = runner.robot.data.qpos.copy()
     mujoco.set_mjcb_contactfilter(None)
     try:
-        unfiltered = mujoco_runner.run(0)
+        unfiltered = runner.run(seed)
     finally:
         assert mujoco_contact_filter.install()
+    return filtered, unfiltered, state, runner.robot.data.qpos.copy()
+
+
+def test_an_episode_is_bit_identical_with_and_without_the_filter(mujoco_runner):
+    filtered, unfiltered, state, unfiltered_state = run_with_and_without_the_filter(mujoco_runner, 0)
     assert filtered == unfiltered
-    assert np.array_equal(state, mujoco_runner.robot.data.qpos)
+    assert np.array_equal(state, unfiltered_state)
 
 
 def test_a_dual_arm_episode_is_bit_identical_with_and_without_the_filter():
@@ -140,15 +146,9 @@ def test_a_dual_arm_episode_is_bit_identical_with_and_without_the_filter():
     model = runner.robot.model
     peg = model.geom("peg").id
     assert peg > max(g for g in range(model.ngeom) if model.geom_bodyid[g] == model.body("box").id)
-    filtered = runner.run(0)
-    state = runner.robot.data.qpos.copy()
-    mujoco.set_mjcb_contactfilter(None)
-    try:
-        unfiltered = runner.run(0)
-    finally:
-        assert mujoco_contact_filter.install()
+    filtered, unfiltered, state, unfiltered_state = run_with_and_without_the_filter(runner, 0)
     assert filtered.success and filtered == unfiltered
-    assert np.array_equal(state, runner.robot.data.qpos)
+    assert np.array_equal(state, unfiltered_state)
 
 
 def test_it_keeps_a_filter_someone_else_installed(without_filter):
